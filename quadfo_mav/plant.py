@@ -1,0 +1,112 @@
+"""The rigid-body quadrotor of SPEC §2 with rotor dynamics and ground contact, stepped by fixed-step RK4.
+
+Pure: a plant state is a plain tuple of 16 floats, ``y1..y12`` of the paper (φ, φ̇, θ, θ̇, ψ, ψ̇, x, ẋ,
+y, ẏ, z, ż in NWU/FLU) followed by the four rotor speeds Ω1..Ω4 (rad/s). Plain floats, not numpy: for a
+state this small, numpy's per-call overhead would dominate.
+
+Rotor speeds follow their commands through a first-order lag, integrated exactly; the wrench they
+produce enters RK4 at the stage times. The ground is the plane z = 0: the vehicle cannot go below it,
+and while its thrust cannot lift it the vehicle rests level, without sliding or spinning.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from .model import Coefficients, VehicleParams, mix
+from .state import Vec3, VehicleState
+
+PlantState = tuple[float, ...]
+Disturbance = tuple[float, float, float, float, float, float]
+"""Additive accelerations (dx, dy, dz in m/s², NWU; dφ, dθ, dψ in rad/s²), SPEC §7."""
+NO_DISTURBANCE: Disturbance = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class Plant:
+    """The vehicle model of SPEC §2 for one :class:`VehicleParams`."""
+
+    def __init__(self, params: VehicleParams):
+        self.params = params
+        self.coefficients = Coefficients.of(params)
+        c = self.coefficients
+        ixx, iyy, izz = params.inertia_kg_m2
+        self._k = (c.lam, 1.0 / ixx, 1.0 / iyy, 1.0 / izz, 1.0 / params.mass_kg, params.gravity_m_s2)
+
+    def initial_state(self, pos_nwu_m: Vec3 = (0.0, 0.0, 0.0), yaw_rad: float = 0.0,
+                      rotor_speed_rad_s: float | None = None) -> PlantState:
+        """At rest at ``pos_nwu_m``, level, rotors at ``rotor_speed_rad_s`` (default: the minimum)."""
+        w = self.params.rotor_speed_min_rad_s if rotor_speed_rad_s is None else rotor_speed_rad_s
+        x, y, z = pos_nwu_m
+        return (0.0, 0.0, 0.0, 0.0, yaw_rad, 0.0, x, 0.0, y, 0.0, max(z, 0.0), 0.0, w, w, w, w)
+
+    def derivative(self, y: Sequence[float], thrust_n: float, torque_flu_nm: Vec3, residual_rad_s: float,
+                   d: Disturbance) -> tuple[float, ...]:
+        """dy/dt of the 12 rigid-body states (paper eq. 9 and 14) for a given wrench, without ground."""
+        lam, iixx, iiyy, iizz, im, g = self._k
+        phi, dphi, th, dth, psi, dpsi, _, vx, _, vy, _, vz = y[:12]
+        sphi, cphi, sth, cth, spsi, cpsi = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
+        tm = thrust_n * im
+        tx, ty, tz = torque_flu_nm
+        return (
+            dphi, lam[0] * dth * dpsi + lam[1] * residual_rad_s * dth + lam[2] * dphi * dphi + tx * iixx + d[3],
+            dth, lam[3] * dphi * dpsi + lam[4] * residual_rad_s * dphi + lam[5] * dth * dth + ty * iiyy + d[4],
+            dpsi, lam[6] * dphi * dth + lam[7] * dpsi * dpsi + tz * iizz + d[5],
+            vx, lam[8] * vx + tm * (cphi * sth * cpsi + sphi * spsi) + d[0],
+            vy, lam[9] * vy + tm * (cphi * sth * spsi - sphi * cpsi) + d[1],
+            vz, lam[10] * vz + tm * cphi * cth - g + d[2],
+        )
+
+    def step(self, x: PlantState, omega_cmd_rad_s: Sequence[float], d: Disturbance, dt: float) -> PlantState:
+        """The state ``dt`` seconds later, with rotor speed commands held over the step.
+
+        Commands are clamped to the rotors' range; a non-finite command raises ValueError (callers
+        must reject such setpoints before they reach the physics).
+        """
+        p = self.params
+        lo, hi = p.rotor_speed_min_rad_s, p.rotor_speed_max_rad_s
+        cmd = []
+        for w in omega_cmd_rad_s:
+            if not math.isfinite(w):
+                raise ValueError(f"rotor speed command {tuple(omega_cmd_rad_s)} is not finite")
+            cmd.append(lo if w < lo else hi if w > hi else w)
+        half = math.exp(-0.5 * dt / p.motor_time_constant_s)
+        w0 = x[12:16]
+        wh = tuple(c + (w - c) * half for c, w in zip(cmd, w0))
+        w1 = tuple(c + (w - c) * half * half for c, w in zip(cmd, w0))
+        t0, q0, r0 = mix(p, w0)
+        th, qh, rh = mix(p, wh)
+        t1, q1, r1 = mix(p, w1)
+
+        y0 = x[:12]
+        f = self.derivative
+        k1 = f(y0, t0, q0, r0, d)
+        k2 = f([a + 0.5 * dt * b for a, b in zip(y0, k1)], th, qh, rh, d)
+        k3 = f([a + 0.5 * dt * b for a, b in zip(y0, k2)], th, qh, rh, d)
+        k4 = f([a + dt * b for a, b in zip(y0, k3)], t1, q1, r1, d)
+        s = dt / 6.0
+        y = [a + s * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y0, k1, k2, k3, k4)]
+
+        if y[10] <= 0.0:
+            y[10] = 0.0
+            if y[11] < 0.0:
+                y[11] = 0.0
+            lift = f(y, t1, q1, r1, d)[11]
+            if lift <= 0.0:  # resting on the ground: it holds the vehicle level and still
+                y[0] = y[1] = y[2] = y[3] = y[5] = y[7] = y[9] = y[11] = 0.0
+                if x[10] <= 0.0 and x[11] <= 0.0:  # was resting already: no creep either
+                    y[4], y[6], y[8] = x[4], x[6], x[8]
+        return (*y, *w1)
+
+    def on_ground(self, x: PlantState) -> bool:
+        return x[10] <= 0.0 and x[11] <= 0.0
+
+    def to_vehicle_state(self, t_s: float, x: PlantState) -> VehicleState:
+        """What a perfect sensor suite would report: the controller's view of a plant state."""
+        return VehicleState(
+            t_s=t_s,
+            pos_nwu_m=(x[6], x[8], x[10]),
+            vel_nwu_m_s=(x[7], x[9], x[11]),
+            euler_rad=(x[0], x[2], x[4]),
+            euler_rate_rad_s=(x[1], x[3], x[5]),
+            rotor_residual_rad_s=x[12] - x[13] + x[14] - x[15],
+        )
