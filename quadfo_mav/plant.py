@@ -42,15 +42,21 @@ class Plant:
     def derivative(self, y: Sequence[float], thrust_n: float, torque_flu_nm: Vec3, residual_rad_s: float,
                    d: Disturbance) -> tuple[float, ...]:
         """dy/dt of the 12 rigid-body states (paper eq. 9 and 14) for a given wrench, without ground."""
+        return self._stage(y, y, 0.0, thrust_n, torque_flu_nm, residual_rad_s, d)
+
+    def _stage(self, y: Sequence[float], k: Sequence[float], h: float, thrust_n: float, torque: Vec3,
+               residual: float, d: Disturbance) -> tuple[float, ...]:
+        """dy/dt at the RK4 stage state y + h·k (positions do not enter the dynamics)."""
         lam, iixx, iiyy, iizz, im, g = self._k
-        phi, dphi, th, dth, psi, dpsi, _, vx, _, vy, _, vz = y[:12]
+        phi, dphi, th, dth = y[0] + h * k[0], y[1] + h * k[1], y[2] + h * k[2], y[3] + h * k[3]
+        psi, dpsi = y[4] + h * k[4], y[5] + h * k[5]
+        vx, vy, vz = y[7] + h * k[7], y[9] + h * k[9], y[11] + h * k[11]
         sphi, cphi, sth, cth, spsi, cpsi = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
         tm = thrust_n * im
-        tx, ty, tz = torque_flu_nm
         return (
-            dphi, lam[0] * dth * dpsi + lam[1] * residual_rad_s * dth + lam[2] * dphi * dphi + tx * iixx + d[3],
-            dth, lam[3] * dphi * dpsi + lam[4] * residual_rad_s * dphi + lam[5] * dth * dth + ty * iiyy + d[4],
-            dpsi, lam[6] * dphi * dth + lam[7] * dpsi * dpsi + tz * iizz + d[5],
+            dphi, lam[0] * dth * dpsi + lam[1] * residual * dth + lam[2] * dphi * dphi + torque[0] * iixx + d[3],
+            dth, lam[3] * dphi * dpsi + lam[4] * residual * dphi + lam[5] * dth * dth + torque[1] * iiyy + d[4],
+            dpsi, lam[6] * dphi * dth + lam[7] * dpsi * dpsi + torque[2] * iizz + d[5],
             vx, lam[8] * vx + tm * (cphi * sth * cpsi + sphi * spsi) + d[0],
             vy, lam[9] * vy + tm * (cphi * sth * spsi - sphi * cpsi) + d[1],
             vz, lam[10] * vz + tm * cphi * cth - g + d[2],
@@ -64,33 +70,35 @@ class Plant:
         """
         p = self.params
         lo, hi = p.rotor_speed_min_rad_s, p.rotor_speed_max_rad_s
-        cmd = []
-        for w in omega_cmd_rad_s:
-            if not math.isfinite(w):
-                raise ValueError(f"rotor speed command {tuple(omega_cmd_rad_s)} is not finite")
-            cmd.append(lo if w < lo else hi if w > hi else w)
-        half = math.exp(-0.5 * dt / p.motor_time_constant_s)
-        w0 = x[12:16]
-        wh = tuple(c + (w - c) * half for c, w in zip(cmd, w0))
-        w1 = tuple(c + (w - c) * half * half for c, w in zip(cmd, w0))
+        c1, c2, c3, c4 = omega_cmd_rad_s
+        if not (math.isfinite(c1) and math.isfinite(c2) and math.isfinite(c3) and math.isfinite(c4)):
+            raise ValueError(f"rotor speed command {tuple(omega_cmd_rad_s)} is not finite")
+        c1 = lo if c1 < lo else hi if c1 > hi else c1
+        c2 = lo if c2 < lo else hi if c2 > hi else c2
+        c3 = lo if c3 < lo else hi if c3 > hi else c3
+        c4 = lo if c4 < lo else hi if c4 > hi else c4
+        a = math.exp(-0.5 * dt / p.motor_time_constant_s)
+        aa = a * a
+        w0 = (x[12], x[13], x[14], x[15])
+        wh = (c1 + (w0[0] - c1) * a, c2 + (w0[1] - c2) * a, c3 + (w0[2] - c3) * a, c4 + (w0[3] - c4) * a)
+        w1 = (c1 + (w0[0] - c1) * aa, c2 + (w0[1] - c2) * aa, c3 + (w0[2] - c3) * aa, c4 + (w0[3] - c4) * aa)
         t0, q0, r0 = mix(p, w0)
         th, qh, rh = mix(p, wh)
         t1, q1, r1 = mix(p, w1)
 
-        y0 = x[:12]
-        f = self.derivative
-        k1 = f(y0, t0, q0, r0, d)
-        k2 = f([a + 0.5 * dt * b for a, b in zip(y0, k1)], th, qh, rh, d)
-        k3 = f([a + 0.5 * dt * b for a, b in zip(y0, k2)], th, qh, rh, d)
-        k4 = f([a + dt * b for a, b in zip(y0, k3)], t1, q1, r1, d)
+        f = self._stage
+        k1 = f(x, x, 0.0, t0, q0, r0, d)
+        k2 = f(x, k1, 0.5 * dt, th, qh, rh, d)
+        k3 = f(x, k2, 0.5 * dt, th, qh, rh, d)
+        k4 = f(x, k3, dt, t1, q1, r1, d)
         s = dt / 6.0
-        y = [a + s * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y0, k1, k2, k3, k4)]
+        y = [x[i] + s * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(12)]
 
         if y[10] <= 0.0:
             y[10] = 0.0
             if y[11] < 0.0:
                 y[11] = 0.0
-            lift = f(y, t1, q1, r1, d)[11]
+            lift = f(y, y, 0.0, t1, q1, r1, d)[11]
             if lift <= 0.0:  # resting on the ground: it holds the vehicle level and still
                 y[0] = y[1] = y[2] = y[3] = y[5] = y[7] = y[9] = y[11] = 0.0
                 if x[10] <= 0.0 and x[11] <= 0.0:  # was resting already: no creep either
