@@ -1,0 +1,378 @@
+"""MAVLink 2 codec: pymavlink's ``common`` dialect with explicit ids, counters and signing.
+
+API (shared by the SITL and the offboard client)::
+
+    from quadfo_mav.mavlink.codec import Codec, mavlink2
+    c = Codec(source_system=1, source_component=1)
+    frame = c.encode(c.mav.heartbeat_encode(...))      # or c.encode(mavlink2.MAVLink_..._message(...))
+    msgs = c.decode(datagram)                          # one UDP datagram -> list of messages, never raises
+    msgs = c.feed(chunk)                               # byte stream (TCP, serial): keeps a partial frame
+    c.counters                                         # Counter of what was received / dropped, by kind
+    c.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
+    c.signing_counters()                               # {'goodsig', 'badsig', 'unsigned', 'reject'}
+
+Framing is done here, one frame at a time, then each frame is decoded by pymavlink's
+``MAVLink.decode``. Every frame that is not handed back is counted in ``counters`` under one kind:
+
+=====================  ===========================================================================
+``garbage``            a run of bytes that does not start a frame (counted once per run;
+                       ``garbage_bytes`` counts the bytes)
+``truncated``          a frame cut short by the end of a datagram (stream mode waits instead)
+``bad_crc``            checksum mismatch (includes frames corrupted anywhere, also MAVLink 1)
+``bad_incompat_flags`` MAVLink 2 incompatibility flags other than "signed"
+``unknown_id``         a message id the common dialect does not know (CRC cannot be checked)
+``mavlink1``           a valid MAVLink 1 frame while ``accept_mavlink1`` is False (the default)
+``malformed``          anything pymavlink refuses for another reason (never raised to the caller)
+``sig_bad``            signing on, signature does not match the key
+``sig_replayed``       signing on, timestamp not newer than the last accepted one of its stream
+                       (link id, sysid, compid), or a new stream more than 60 s behind our clock
+``sig_unsigned_rejected`` signing on, an unsigned frame the unsigned-callback did not allow
+=====================  ===========================================================================
+
+Accepted frames are counted in ``rx_frames``; sent frames in ``tx_frames`` / ``tx_bytes``.
+
+MAVLink 1 policy: **dropped by default** (``accept_mavlink1=False``). The vehicle and the client
+speak MAVLink 2 only (signing, 24-bit ids and extension fields need it); MAVProxy/pymavlink start
+in MAVLink 1 and switch to 2 as soon as they hear a MAVLink 2 frame, so their first frames are
+counted as ``mavlink1`` and nothing is lost. Pass ``accept_mavlink1=True`` to take them; MAVLink 1
+frames can never be signed, so with signing on they go through the unsigned callback.
+
+Signing (MAVLink 2, ``incompat_flags`` bit 0, 13-byte trailer): outgoing frames are signed by
+pymavlink's ``sign_packet``; incoming signatures are checked here, *before* the timestamp is
+recorded (pymavlink's own check records the timestamp of a frame before verifying it, so one forged
+frame with a huge timestamp would lock out the real sender). Bad signatures are always rejected;
+``allow_unsigned_callback(codec, msgid) -> bool`` decides only about unsigned frames.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+import time
+from collections import Counter
+from typing import Callable, Optional
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+__all__ = ["Codec", "mavlink2", "MAVError", "signing_timestamp_now", "DROP_KINDS"]
+
+MAVError = mavlink2.MAVError
+
+_STX2 = 0xFD
+_STX1 = 0xFE
+_HDR2 = 10
+_HDR1 = 6
+_SIG_LEN = 13
+_IFLAG_SIGNED = 0x01
+_MAP = mavlink2.mavlink_map
+
+# MAVLink signing epoch: 2015-01-01T00:00:00Z, unit 10 microseconds.
+_SIGNING_EPOCH_S = 1420070400
+# A new signed stream may start at most this far (10 us units) behind our own timestamp: 60 s.
+_NEW_STREAM_WINDOW = 6_000_000
+
+DROP_KINDS = (
+    "garbage",
+    "truncated",
+    "bad_crc",
+    "bad_incompat_flags",
+    "unknown_id",
+    "mavlink1",
+    "malformed",
+    "sig_bad",
+    "sig_replayed",
+    "sig_unsigned_rejected",
+)
+
+
+def signing_timestamp_now(wall_s: Optional[float] = None) -> int:
+    """MAVLink signing timestamp (10 us units since 2015-01-01 UTC) for a wall time (default now)."""
+    if wall_s is None:
+        wall_s = time.time()
+    return max(0, int((wall_s - _SIGNING_EPOCH_S) * 100_000))
+
+
+class _Sink:
+    """pymavlink wants a file to send to; we never use MAVLink.send, only pack."""
+
+    def write(self, _b: bytes) -> None:  # pragma: no cover - never called
+        pass
+
+
+class Codec:
+    """MAVLink 2 encoder/decoder with explicit source ids, drop counters and optional signing.
+
+    ``mav`` is a pymavlink ``MAVLink`` object carrying our source ids; use its ``*_encode``
+    helpers to build messages and pass them to :meth:`encode`. One Codec per link: the sequence
+    number, the signing link id and the stream state of a partial frame belong to one link.
+    """
+
+    def __init__(
+        self,
+        source_system: int,
+        source_component: int,
+        *,
+        accept_mavlink1: bool = False,
+    ) -> None:
+        if not (0 <= source_system <= 255 and 0 <= source_component <= 255):
+            raise ValueError(f"bad MAVLink source ids {source_system}/{source_component}: expected 0..255")
+        self.mav = mavlink2.MAVLink(_Sink(), srcSystem=source_system, srcComponent=source_component)
+        # decoding object: never given the key, so pymavlink does not check signatures itself
+        self._rx = mavlink2.MAVLink(_Sink(), srcSystem=source_system, srcComponent=source_component)
+        self.accept_mavlink1 = accept_mavlink1
+        self.counters: Counter = Counter()
+        self._stream_buf = bytearray()
+        # signing
+        self._key: Optional[bytes] = None
+        self._allow_unsigned: Optional[Callable[["Codec", int], bool]] = None
+        self._stream_ts: dict[tuple[int, int, int], int] = {}
+        self._sign_wall = True
+
+    # ------------------------------------------------------------------ ids
+    @property
+    def source_system(self) -> int:
+        return self.mav.srcSystem
+
+    @property
+    def source_component(self) -> int:
+        return self.mav.srcComponent
+
+    # ------------------------------------------------------------------ signing
+    def setup_signing(
+        self,
+        key: bytes,
+        sign_outgoing: bool = True,
+        allow_unsigned_callback: Optional[Callable[["Codec", int], bool]] = None,
+        *,
+        link_id: int = 0,
+        initial_timestamp: Optional[int] = None,
+    ) -> None:
+        """Turn on MAVLink 2 signing with a 32-byte secret.
+
+        ``sign_outgoing``: sign every frame we encode. Incoming frames are then verified:
+        badly signed or replayed frames are dropped; unsigned frames are dropped unless
+        ``allow_unsigned_callback(codec, msgid)`` returns True. ``initial_timestamp`` (10 us units
+        since 2015-01-01) defaults to the wall clock; pass a fixed value for reproducible bytes.
+        """
+        key = bytes(key)
+        if len(key) != 32:
+            raise ValueError(f"MAVLink signing key must be 32 bytes, got {len(key)}")
+        if not 0 <= link_id <= 255:
+            raise ValueError(f"MAVLink signing link id must be 0..255, got {link_id}")
+        self._key = key
+        self._allow_unsigned = allow_unsigned_callback
+        s = self.mav.signing
+        s.secret_key = key
+        s.link_id = link_id
+        s.sign_outgoing = bool(sign_outgoing)
+        self._sign_wall = initial_timestamp is None
+        s.timestamp = signing_timestamp_now() if initial_timestamp is None else int(initial_timestamp)
+        self._stream_ts.clear()
+
+    def disable_signing(self) -> None:
+        self._key = None
+        self._allow_unsigned = None
+        self.mav.signing.secret_key = None
+        self.mav.signing.sign_outgoing = False
+
+    @property
+    def signing_enabled(self) -> bool:
+        return self._key is not None
+
+    def signing_counters(self) -> dict[str, int]:
+        """pymavlink-style signing counters: goodsig, badsig, unsigned (accepted), reject (total)."""
+        c = self.counters
+        return {
+            "goodsig": c["goodsig"],
+            "badsig": c["sig_bad"],
+            "unsigned": c["unsigned_accepted"],
+            "reject": c["sig_bad"] + c["sig_replayed"] + c["sig_unsigned_rejected"],
+        }
+
+    # ------------------------------------------------------------------ encode
+    def encode(self, msg: mavlink2.MAVLink_message) -> bytes:
+        """Pack one message with our ids and the next sequence number (signed if signing is on)."""
+        mav = self.mav
+        if mav.signing.sign_outgoing and self._sign_wall:
+            # keep our timestamp ahead of the wall clock as the spec asks (never backwards)
+            now = signing_timestamp_now()
+            if now > mav.signing.timestamp:
+                mav.signing.timestamp = now
+        buf = msg.pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF
+        c = self.counters
+        c["tx_frames"] += 1
+        c["tx_bytes"] += len(buf)
+        return buf
+
+    # ------------------------------------------------------------------ decode
+    def decode(self, datagram: bytes) -> list:
+        """Decode all frames in one datagram. Never raises; every drop is counted by kind."""
+        try:
+            out: list = []
+            self._parse(datagram, 0, out, stream=False)
+            return out
+        except Exception:  # pragma: no cover - defensive: the parser itself must never escape
+            self.counters["malformed"] += 1
+            return []
+
+    def feed(self, chunk: bytes, buf: Optional[bytearray] = None) -> list:
+        """Stream mode (TCP, serial): decode what is complete, keep a partial trailing frame.
+
+        ``buf`` is the reassembly buffer of one byte stream (default: the codec's own); a server
+        with several TCP clients passes one bytearray per connection.
+        """
+        if buf is None:
+            buf = self._stream_buf
+        try:
+            buf += chunk
+            out: list = []
+            used = self._parse(buf, 0, out, stream=True)
+            del buf[:used]
+            return out
+        except Exception:  # pragma: no cover - defensive
+            self.counters["malformed"] += 1
+            del buf[:]
+            return []
+
+    def reset_stream(self) -> None:
+        del self._stream_buf[:]
+
+    def _parse(self, data, i: int, out: list, *, stream: bool) -> int:
+        """Parse frames from data[i:]; return the index of the first unconsumed byte."""
+        n = len(data)
+        c = self.counters
+        while i < n:
+            b = data[i]
+            if b != _STX2 and b != _STX1:
+                j = i + 1
+                while j < n and data[j] != _STX2 and data[j] != _STX1:
+                    j += 1
+                c["garbage"] += 1
+                c["garbage_bytes"] += j - i
+                i = j
+                continue
+            if b == _STX2:
+                if n - i < 3:
+                    if stream:
+                        return i
+                    c["truncated"] += 1
+                    return n
+                flen = _HDR2 + data[i + 1] + 2
+                signed = data[i + 2] & _IFLAG_SIGNED
+                if signed:
+                    flen += _SIG_LEN
+            else:
+                if n - i < 2:
+                    if stream:
+                        return i
+                    c["truncated"] += 1
+                    return n
+                flen = _HDR1 + data[i + 1] + 2
+                signed = 0
+            if n - i < flen:
+                if stream:
+                    return i
+                c["truncated"] += 1
+                return n
+            frame = bytearray(data[i : i + flen])
+            m = self._decode_frame(frame, b, signed)
+            if m is not None:
+                out.append(m)
+                c["rx_frames"] += 1
+            i += flen
+        return i
+
+    def _decode_frame(self, frame: bytearray, magic: int, signed: int):
+        c = self.counters
+        if magic == _STX2:
+            iflags = frame[2]
+            if iflags & ~_IFLAG_SIGNED:
+                c["bad_incompat_flags"] += 1
+                return None
+            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+            if msgid not in _MAP:
+                c["unknown_id"] += 1
+                return None
+            if not self._crc_ok(frame, _HDR2, frame[1], msgid):
+                c["bad_crc"] += 1
+                return None
+            if self._key is not None:
+                if signed:
+                    verdict = self._check_signature(frame)
+                    if verdict is not None:
+                        c[verdict] += 1
+                        return None
+                    c["goodsig"] += 1
+                else:
+                    if self._allow_unsigned is not None and self._safe_allow(msgid):
+                        c["unsigned_accepted"] += 1
+                    else:
+                        c["sig_unsigned_rejected"] += 1
+                        return None
+        else:
+            msgid = frame[5]
+            if msgid not in _MAP:
+                c["unknown_id"] += 1
+                return None
+            if not self._crc_ok(frame, _HDR1, frame[1], msgid):
+                c["bad_crc"] += 1
+                return None
+            if not self.accept_mavlink1:
+                c["mavlink1"] += 1
+                return None
+            if self._key is not None:
+                if self._allow_unsigned is not None and self._safe_allow(msgid):
+                    c["unsigned_accepted"] += 1
+                else:
+                    c["sig_unsigned_rejected"] += 1
+                    return None
+        try:
+            m = self._rx.decode(frame)
+        except Exception:
+            c["malformed"] += 1
+            return None
+        if signed and self._key is not None:
+            m._signed = True
+            m._link_id = frame[-13]
+        return m
+
+    @staticmethod
+    def _crc_ok(frame: bytearray, hdr: int, plen: int, msgid: int) -> bool:
+        crc = mavlink2.x25crc(frame[1 : hdr + plen])
+        crc.accumulate(bytes((_MAP[msgid].crc_extra,)))
+        return crc.crc == (frame[hdr + plen] | (frame[hdr + plen + 1] << 8))
+
+    def _safe_allow(self, msgid: int) -> bool:
+        try:
+            return bool(self._allow_unsigned(self, msgid))  # type: ignore[misc]
+        except Exception:
+            return False
+
+    def _check_signature(self, frame: bytearray) -> Optional[str]:
+        """None if good (and the stream timestamp advanced), else the drop kind."""
+        key = self._key
+        assert key is not None
+        h = hashlib.sha256()
+        h.update(key)
+        h.update(frame[:-6])
+        if h.digest()[:6] != bytes(frame[-6:]):
+            return "sig_bad"
+        link_id = frame[-13]
+        tlow, thigh = struct.unpack_from("<IH", frame, len(frame) - 12)
+        ts = tlow | (thigh << 32)
+        stream_key = (link_id, frame[5], frame[6])
+        last = self._stream_ts.get(stream_key)
+        if last is not None:
+            if ts <= last:
+                return "sig_replayed"
+        else:
+            ours = self.mav.signing.timestamp
+            if self._sign_wall:
+                ours = max(ours, signing_timestamp_now())
+            if ts + _NEW_STREAM_WINDOW < ours:
+                return "sig_replayed"
+        self._stream_ts[stream_key] = ts
+        if ts > self.mav.signing.timestamp:
+            self.mav.signing.timestamp = ts
+        return None

@@ -1,0 +1,168 @@
+"""Codec: round trips, every drop kind counted, never raises, signing."""
+
+import struct
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from quadfo_mav.mavlink.codec import Codec, mavlink2, signing_timestamp_now
+
+KEY = bytes(range(32))
+
+
+def hb(c: Codec):
+    return c.mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 1, 0x00060000, 3)
+
+
+def att(c: Codec, t=1234):
+    return c.mav.attitude_encode(t, 0.1, -0.2, 0.3, 0.01, 0.02, 0.03)
+
+
+def test_round_trip_ids_and_seq():
+    tx, rx = Codec(1, 1), Codec(255, 190)
+    frames = [tx.encode(hb(tx)), tx.encode(att(tx))]
+    assert frames[0][0] == 0xFD
+    msgs = rx.decode(b"".join(frames))
+    assert [m.get_type() for m in msgs] == ["HEARTBEAT", "ATTITUDE"]
+    assert all(m.get_srcSystem() == 1 and m.get_srcComponent() == 1 for m in msgs)
+    assert [m.get_seq() for m in msgs] == [0, 1]
+    assert msgs[1].time_boot_ms == 1234 and msgs[1].roll == pytest.approx(0.1)
+    assert rx.counters["rx_frames"] == 2 and tx.counters["tx_frames"] == 2
+
+
+def test_drop_kinds_counted():
+    tx, rx = Codec(1, 1), Codec(255, 190)
+    good = tx.encode(att(tx))
+    bad_crc = bytearray(good)
+    bad_crc[12] ^= 0xFF
+    assert rx.decode(bytes(bad_crc)) == []
+    assert rx.counters["bad_crc"] == 1
+    assert rx.decode(good[:-3]) == []
+    assert rx.counters["truncated"] == 1
+    assert rx.decode(b"\x00\x01garbage") == []
+    assert rx.counters["garbage"] == 1 and rx.counters["garbage_bytes"] == 9
+    unk = bytearray(good)
+    unk[7:10] = (0xEE, 0xEE, 0x0E)  # msgid 0x0EEEEE unknown
+    assert rx.decode(bytes(unk)) == []
+    assert rx.counters["unknown_id"] == 1
+    flags = bytearray(good)
+    flags[2] = 0x02
+    assert rx.decode(bytes(flags)) == []
+    assert rx.counters["bad_incompat_flags"] == 1
+    v1 = att(tx).pack(tx.mav, force_mavlink1=True)
+    assert v1[0] == 0xFE
+    assert rx.decode(v1) == []
+    assert rx.counters["mavlink1"] == 1
+    # a good frame after garbage in the same datagram is still found
+    msgs = rx.decode(b"\x55\x55" + bytes(bad_crc) + good)
+    assert [m.get_type() for m in msgs] == ["ATTITUDE"]
+
+
+def test_mavlink1_accepted_when_asked():
+    tx, rx = Codec(1, 1), Codec(255, 190, accept_mavlink1=True)
+    v1 = att(tx).pack(tx.mav, force_mavlink1=True)
+    (m,) = rx.decode(v1)
+    assert m.get_type() == "ATTITUDE"
+
+
+def test_stream_feed_reassembles_byte_by_byte():
+    tx, rx = Codec(1, 1), Codec(255, 190)
+    data = b"".join(tx.encode(att(tx, t)) for t in range(5))
+    got = []
+    for i in range(len(data)):
+        got += rx.feed(data[i : i + 1])
+    assert [m.time_boot_ms for m in got] == list(range(5))
+    assert rx.counters["truncated"] == 0
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=600))
+def test_decode_never_raises_on_random_bytes(data):
+    rx = Codec(255, 190)
+    rx.decode(data)
+    rx.feed(data)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(0, 39), st.integers(0, 7), st.integers(1, 39))
+def test_bitflip_or_cut_frames_are_dropped_and_counted(pos, bit, cut):
+    tx, rx = Codec(1, 1), Codec(255, 190)
+    good = bytearray(tx.encode(att(tx)))
+    flipped = bytearray(good)
+    flipped[pos % len(good)] ^= 1 << bit
+    msgs = rx.decode(bytes(flipped)) + rx.decode(bytes(good[:cut]))
+    dropped = sum(rx.counters[k] for k in ("bad_crc", "truncated", "garbage", "unknown_id", "bad_incompat_flags", "mavlink1"))
+    # a bit flip in a MAVLink frame can never survive the CRC undetected
+    assert all(m.get_type() == "ATTITUDE" and m.get_payload() == good[10:-2] for m in msgs) or not msgs
+    assert len(msgs) + dropped >= 2
+
+
+def _signed_pair(**kw):
+    tx, rx = Codec(1, 1), Codec(255, 190)
+    tx.setup_signing(KEY, sign_outgoing=True, **kw)
+    rx.setup_signing(KEY, sign_outgoing=False)
+    return tx, rx
+
+
+def test_signing_good_bad_replay_unsigned():
+    tx, rx = _signed_pair()
+    f1 = tx.encode(att(tx))
+    assert f1[2] & 1 and len(f1) == 10 + f1[1] + 2 + 13
+    (m,) = rx.decode(f1)
+    assert m.get_signed()
+    # replay of the same frame: old timestamp
+    assert rx.decode(f1) == []
+    assert rx.counters["sig_replayed"] == 1
+    # bad signature (wrong key)
+    evil = Codec(1, 1)
+    evil.setup_signing(bytes(32), sign_outgoing=True)
+    assert rx.decode(evil.encode(att(evil))) == []
+    assert rx.counters["sig_bad"] == 1
+    # unsigned when signing is required
+    plain = Codec(1, 1)
+    assert rx.decode(plain.encode(att(plain))) == []
+    assert rx.counters["sig_unsigned_rejected"] == 1
+    # the real sender is still accepted afterwards
+    assert len(rx.decode(tx.encode(att(tx)))) == 1
+    assert rx.signing_counters() == {"goodsig": 2, "badsig": 1, "unsigned": 0, "reject": 3}
+
+
+def test_forged_future_timestamp_does_not_lock_out_sender():
+    tx, rx = _signed_pair()
+    good = bytearray(tx.encode(att(tx)))
+    forged = bytearray(good)
+    struct.pack_into("<IH", forged, len(forged) - 12, 0xFFFFFFFF, 0xFFFF)  # far future, signature now wrong
+    assert rx.decode(bytes(forged)) == []
+    assert rx.counters["sig_bad"] == 1
+    assert len(rx.decode(bytes(good))) == 1
+
+
+def test_unsigned_callback_allows_listed_ids():
+    from quadfo_mav.mavlink.signing import allow_unsigned_ids
+
+    rx = Codec(255, 190)
+    rx.setup_signing(KEY, sign_outgoing=False, allow_unsigned_callback=allow_unsigned_ids(mavlink2.MAVLINK_MSG_ID_HEARTBEAT))
+    plain = Codec(1, 1)
+    assert len(rx.decode(plain.encode(hb(plain)))) == 1
+    assert rx.decode(plain.encode(att(plain))) == []
+    assert rx.signing_counters()["unsigned"] == 1 and rx.signing_counters()["reject"] == 1
+
+
+def test_old_new_stream_rejected_and_fixed_timestamp_reproducible():
+    rx = Codec(255, 190)
+    rx.setup_signing(KEY, sign_outgoing=False)
+    old = Codec(1, 1)
+    old.setup_signing(KEY, initial_timestamp=signing_timestamp_now() - 100 * 100_000)
+    assert rx.decode(old.encode(att(old))) == []
+    assert rx.counters["sig_replayed"] == 1
+    a, b = Codec(1, 1), Codec(1, 1)
+    a.setup_signing(KEY, initial_timestamp=42)
+    b.setup_signing(KEY, initial_timestamp=42)
+    assert a.encode(att(a)) == b.encode(att(b))
+
+
+def test_bad_key_and_ids():
+    with pytest.raises(ValueError):
+        Codec(1, 1).setup_signing(b"short")
+    with pytest.raises(ValueError):
+        Codec(256, 1)
