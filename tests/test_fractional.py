@@ -1,0 +1,211 @@
+"""Fractional operators (SPEC §4): accuracy against analytic values, streaming protocol, argument checks."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scipy.special import erfcx
+
+from quadfo_mav import fractional as fr
+from quadfo_mav.fractional import grunwald, reference
+from quadfo_mav.fractional.sumexp import soe_kernel
+
+DT = 1e-3
+N = 80_001  # 0..80 s
+T = DT * np.arange(N)
+ORDERS = (0.2, 0.4, 0.6, 0.8)
+LAM = 1.0
+ML_START_S = 1.0  # Mittag-Leffler window start, see test_sumexp_mittag_leffler
+BOUND = {"D": 2e-3, "I": 1e-4}
+
+
+def rel_err(y, ref):
+    return float(np.max(np.abs(y - ref)) / np.max(np.abs(ref)))
+
+
+@pytest.fixture(scope="module")
+def cases():
+    """(kind, a) -> (signals (N, 4), references (N, 4)) for t, t^2, sin t, 1 - exp(-t)."""
+    out = {}
+    signals = np.column_stack([T, T**2, np.sin(T), -np.expm1(-T)])
+    for a in ORDERS:
+        for kind in "DI":
+            refs = np.column_stack(
+                [
+                    reference.power_law(kind, a, 1, T),
+                    reference.power_law(kind, a, 2, T),
+                    reference.sine(kind, a, DT, N),
+                    reference.one_minus_exp(kind, a, DT, N),
+                ]
+            )
+            out[kind, a] = signals, refs
+    return out
+
+
+@pytest.mark.parametrize("kind", "DI")
+@pytest.mark.parametrize("a", ORDERS)
+def test_sumexp_analytic(cases, kind, a):
+    x, refs = cases[kind, a]
+    y = fr.apply(kind, a, x, DT)
+    for j in range(refs.shape[1]):
+        assert rel_err(y[:, j], refs[:, j]) <= BOUND[kind], j
+    # and it is full-memory product integration up to the kernel tolerance
+    for j in range(refs.shape[1]):
+        full = reference.product_integration(kind, a, x[:, j], DT)
+        assert np.max(np.abs(y[:, j] - full)) <= 1e-8 * np.max(np.abs(full))
+
+
+@pytest.mark.parametrize("a", ORDERS)
+def test_sumexp_mittag_leffler(a):
+    """y = E_a(-lam t^a) solves D^a y = -lam y, i.e. y = 1 - lam I^a y.
+
+    y ~ 1 - lam t^a/Gamma(1+a) is singular at t = 0 and D^a y(0+) = -lam, which no sampled scheme resolves
+    in its first steps (the L1 value at t_0 is 0, at t_1 off by the factor 1/(Gamma(2-a) Gamma(1+a))); full
+    memory product integration fails there identically (checked below), so the window starts at 1 s.
+    """
+    y = reference.mittag_leffler_neg(a, LAM * T**a)
+    w = T >= ML_START_S
+    d = fr.apply("D", a, y, DT)
+    i = fr.apply("I", a, y, DT)
+    assert rel_err(d[w], -LAM * y[w]) <= BOUND["D"]
+    assert rel_err(i[w], (1.0 - y[w]) / LAM) <= BOUND["I"]
+    full_d = reference.product_integration("D", a, y, DT)
+    assert np.max(np.abs(d - full_d)) <= 1e-8
+
+
+def test_mittag_leffler_reference():
+    x = np.array([0.0, 1e-3, 0.3, 1.0])  # where the series converges in double precision
+    for a in ORDERS:
+        np.testing.assert_allclose(reference.mittag_leffler_neg(a, x), reference.mittag_leffler_series(a, -x), rtol=1e-12)
+    big = np.linspace(0, 40, 2001)
+    np.testing.assert_allclose(reference.mittag_leffler_neg(0.5, big), erfcx(big), rtol=1e-12)  # E_1/2(-x)
+
+
+def test_analytic_references_against_quad():
+    """sin and 1 - exp(-t) references against adaptive quadrature with the algebraic weight."""
+    for a in (0.2, 0.7):
+        for kind in "DI":
+            b = 1.0 - a if kind == "D" else a
+            sine, ome = reference.sine(kind, a, DT, N), reference.one_minus_exp(kind, a, DT, N)
+            for j in (1, 5, 999, 54_321, N - 1):
+                t = j * DT
+                g_sine = math.cos if kind == "D" else math.sin
+                g_ome = (lambda s: math.exp(-s)) if kind == "D" else (lambda s: -math.expm1(-s))
+                q_sine = quad(g_sine, 0, t, weight="alg", wvar=(0, b - 1), limit=400)[0] / math.gamma(b)
+                q_ome = quad(g_ome, 0, t, weight="alg", wvar=(0, b - 1), limit=400)[0] / math.gamma(b)
+                assert abs(sine[j] - q_sine) < 1e-12 and abs(ome[j] - q_ome) < 1e-12
+
+
+def test_sumexp_one_hour_history():
+    """An hour at 1 kHz: L1 and the trapezoid are exact for f = t, so the error left is the kernel's."""
+    n = 3_600_001
+    t = DT * np.arange(n)
+    for kind, a in (("D", 0.3), ("I", 0.7)):
+        y = fr.apply(kind, a, t, DT)
+        ref = reference.power_law(kind, a, 1, t)
+        assert np.max(np.abs(y - ref) / np.maximum(ref, 1e-300)) <= 1e-9
+    for beta in (0.1, 0.5, 0.95):
+        s, w = soe_kernel(beta, DT, 3600.0, 1e-10)
+        tau = np.geomspace(DT, 3600.0, 5000)
+        assert np.max(np.abs(np.exp(-np.outer(tau, s)) @ w * tau**beta - 1.0)) <= 1e-10
+        assert len(s) < 100
+
+
+BANK_KINDS = ["I", "I", "I", "D", "D", "D"]
+BANK_ORDERS = [0.4, 0.4, 0.4, 0.6, 0.6, 0.6]
+METHOD_OPTIONS = [("sumexp", {}), ("oustaloup", {}), ("gl", {}), ("gl", {"memory_s": 0.4})]
+
+
+def _signal(n=2000, channels=6, seed=1):
+    rng = np.random.default_rng(seed)
+    return np.cumsum(rng.standard_normal((n, channels)), axis=0) * 0.05 + 0.3
+
+
+@pytest.mark.parametrize("method,opts", METHOD_OPTIONS)
+def test_step_equals_apply_and_bank_equals_scalar(method, opts):
+    x = _signal()
+    op = fr.make_operator(BANK_KINDS, BANK_ORDERS, DT, method=method, **opts)
+    assert isinstance(op, fr.FractionalOperator) and op.channels == 6
+    streamed = np.array([op.step(row) for row in x])
+    whole = fr.apply(BANK_KINDS, BANK_ORDERS, x, DT, method=method, **opts)
+    scale = np.max(np.abs(whole), axis=0)
+    assert np.all(np.max(np.abs(streamed - whole), axis=0) <= 1e-12 * scale)
+    for j, (k, a) in enumerate(zip(BANK_KINDS, BANK_ORDERS)):
+        single = fr.make_operator(k, a, DT, method=method, **opts)
+        col = np.array([single.step([v])[0] for v in x[:, j]])
+        assert np.max(np.abs(col - streamed[:, j])) <= 1e-12 * scale[j]
+        np.testing.assert_allclose(fr.apply(k, a, x[:, j], DT, method=method, **opts), whole[:, j], rtol=0, atol=1e-12 * scale[j])
+    op.reset()
+    again = np.array([op.step(row) for row in x])
+    np.testing.assert_array_equal(again, streamed)
+
+
+@pytest.mark.parametrize("method,opts", METHOD_OPTIONS)
+def test_step_contract(method, opts):
+    op = fr.make_operator("D", 0.5, DT, method=method, channels=3, **opts)
+    x = np.array([1.0, 2.0, 3.0])
+    y = op.step(x)
+    assert y.dtype == np.float64 and y.shape == (3,)
+    y2 = op.step((1.5, 2.0, 3.0))  # any sequence
+    assert y2 is not y and y2.shape == (3,)
+    y_copy = y2.copy()
+    op.step(x)
+    np.testing.assert_array_equal(y2, y_copy)  # returned arrays are not views of the state
+
+
+@pytest.mark.parametrize("method,opts", METHOD_OPTIONS)
+def test_constant_input_gives_zero_derivative(method, opts):
+    op = fr.make_operator(["D", "D", "I"], [0.3, 0.8, 0.5], DT, method=method, **opts)
+    c = np.array([2.5, -7.0, 1.0])
+    ys = np.array([op.step(c) for _ in range(500)])
+    assert np.all(np.abs(ys[:, :2]) <= 1e-12)  # Caputo: no t^-a start-up spike, from the first sample
+    if method != "oustaloup" and opts.get("memory_s") is None:  # I of a constant grows as t^a / Gamma(1 + a)
+        t = DT * np.arange(500)
+        assert rel_err(ys[:, 2], t**0.5 / math.gamma(1.5)) < 0.05
+
+
+def test_gl_integral_uses_negated_order_weights():
+    for a in ORDERS:
+        j = np.arange(50)
+        expected = np.exp(np.array([math.lgamma(k + a) - math.lgamma(a) - math.lgamma(k + 1) for k in j]))
+        np.testing.assert_allclose(grunwald.weights("I", a, 50), expected, rtol=1e-12)
+        # GL I^a 1 = dt^a sum_{j<=n} g_j(-a) = dt^a Gamma(n+1+a)/(Gamma(1+a) n!) -> t^a/Gamma(1+a); with the
+        # derivative's weights the sum would be dt^a Gamma(n+1-a)/(Gamma(1-a) n!) -> 0 instead.
+        y = fr.apply("I", a, np.ones(N), DT, method="gl")
+        n = np.arange(N)
+        closed = DT**a * np.exp([math.lgamma(k + 1 + a) - math.lgamma(1 + a) - math.lgamma(k + 1) for k in n])
+        np.testing.assert_allclose(y, closed, rtol=1e-9)
+        assert rel_err(y[T >= 1.0], T[T >= 1.0] ** a / math.gamma(1 + a)) < 1e-3
+
+
+def test_compositions_sumexp():
+    """SPEC §4 identities with zero initial history: D^a I^a f = f, D^a D^(1-a) f = f', D^(1-a) I^(1-a) f = f."""
+    t = T[:20_001]
+    f = np.sin(t) * t  # f(0) = 0
+    df = np.sin(t) + t * np.cos(t)
+    for a in ORDERS:
+        assert rel_err(fr.apply("D", a, fr.apply("I", a, f, DT), DT), f) < 1e-4
+        assert rel_err(fr.apply("D", 1 - a, fr.apply("I", 1 - a, f, DT), DT), f) < 1e-4
+        assert rel_err(fr.apply("D", a, fr.apply("D", 1 - a, f, DT), DT), df) < 2e-3
+
+
+def test_validation_messages():
+    with pytest.raises(ValueError, match=r"order=1\.2 is outside \(0, 1\)"):
+        fr.make_operator("D", 1.2, DT)
+    with pytest.raises(ValueError, match=r"method='crone' is unknown; allowed: sumexp, oustaloup, gl"):
+        fr.make_operator("D", 0.5, DT, method="crone")
+    with pytest.raises(ValueError, match=r"kind='P' is unknown"):
+        fr.make_operator(["D", "P"], 0.5, DT)
+    with pytest.raises(ValueError, match=r"dt=0"):
+        fr.make_operator("I", 0.5, 0)
+    with pytest.raises(ValueError, match=r"order has 2 entries but 3 channels"):
+        fr.make_operator(["D", "I", "I"], [0.5, 0.5], DT)
+    with pytest.raises(ValueError, match=r"memory_s"):
+        fr.make_operator("D", 0.5, DT, method="gl", memory_s=-1)
+    with pytest.raises(ValueError, match=r"option\(s\) memory_s not accepted by method='sumexp'; allowed: tol, horizon_s"):
+        fr.make_operator("D", 0.5, DT, memory_s=1.0)
+    with pytest.raises(ValueError, match=r"channels=0"):
+        fr.make_operator("D", 0.5, DT, channels=0)
+    with pytest.raises(ValueError, match=r"kind has 3 entries but 2 channels are implied"):
+        fr.apply(["D", "I", "I"], 0.5, np.zeros((10, 2)), DT)
