@@ -1,14 +1,62 @@
-"""`quadfo-mav bench`: not built yet (see the tracker)."""
+"""`quadfo-mav bench`: measure the speed of the fractional operators, controllers, plant and whole loops.
+
+See :mod:`quadfo_mav.bench` and docs/performance.md for what each figure means.
+"""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+
+from quadfo_mav.bench import SECTIONS, format_table, run_bench
+
+
+def _sections(value: str) -> list[str]:
+    out = [v.strip() for v in value.split(",") if v.strip()]
+    bad = [v for v in out if v not in SECTIONS]
+    if bad or not out:
+        raise argparse.ArgumentTypeError(f"unknown section {', '.join(bad) or repr(value)}; choose from {', '.join(SECTIONS)}")
+    return out
+
+
+def _positive(value: str) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"--repeats must be a whole number >= 1, got {value!r}")
+    return n
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    parser.add_argument("--quick", action="store_true",
+                        help="short runs (5 s of operator history, 1-4 s flights, fewer repeats): real measurements, "
+                             "for tests and CI")
+    parser.add_argument("--only", action="append", type=_sections, metavar="SECTION",
+                        help=f"run only these sections (repeatable or comma-separated): {', '.join(SECTIONS)}")
+    parser.add_argument("--repeats", type=_positive, metavar="N",
+                        help="repeats of each micro-benchmark (default 15, quick 5); whole loops use at most 5 (quick 3)")
 
 
 def run(args: argparse.Namespace) -> int:
-    print("quadfo-mav: 'bench' is not available yet", file=sys.stderr)
-    return 2
+    only = None if not args.only else tuple(s for group in args.only for s in group)
+
+    def progress(section: str) -> None:
+        print(f"bench: {section} ...", file=sys.stderr, flush=True)
+
+    result = run_bench(only=only, quick=args.quick, repeats=args.repeats, progress=progress)
+    if args.json:
+        print(json.dumps(result, indent=1, default=_jsonable))
+    else:
+        print(format_table(result))
+    return 0
+
+
+def _jsonable(o):
+    if isinstance(o, tuple):
+        return list(o)
+    if hasattr(o, "item"):
+        return o.item()
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")

@@ -1,0 +1,249 @@
+"""``quadfo-mav bench``: speed as a measured, visible property (issue 5).
+
+One module per measured concern: :mod:`.timing` (repeats, medians, spread, RSS), :mod:`.fractional`,
+:mod:`.baselines` (differint, fotf), :mod:`.control` (controller and plant steps), :mod:`.loops` (whole
+loops in-process and over MAVLink), :mod:`.memory`. :func:`run_bench` runs the selected sections in one
+process and one run and returns one JSON-ready dict; :func:`format_table` renders it for people.
+
+Every figure is a median over repeats and carries its spread and sample count under ``details``. A figure
+that could not be measured is ``None`` and ``not_measured`` says why; nothing is estimated or hard-coded.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import time
+
+from . import timing
+
+SECTIONS = ("fractional", "baselines", "controller", "plant", "inprocess", "lockstep", "latency", "memory")
+"""What ``--only`` accepts, in the order they run."""
+
+SECTION_KEYS = {
+    "fractional": ("fractional_us_per_sample",),
+    "baselines": ("baselines",),
+    "controller": ("controller_step_us",),
+    "plant": ("plant_step_us",),
+    "inprocess": ("rtf_inprocess",),
+    "lockstep": ("rtf_mavlink_lockstep",),
+    "latency": ("latency_us_p50", "latency_us_p99"),
+    "memory": ("peak_rss_mb",),
+}
+REQUIRED_KEYS = tuple(k for ks in SECTION_KEYS.values() for k in ks)
+
+DEFAULT_REPEATS = {False: 15, True: 5}
+"""Repeats of each micro-benchmark (full, quick); whole-loop runs use at most 5 (see :mod:`.loops`)."""
+
+
+def histories(quick: bool) -> tuple[float, ...]:
+    """History lengths (s) at which the fractional operators are measured: 1 s and 80 s (5 s when quick)."""
+    return (1.0, 5.0) if quick else (1.0, 80.0)
+
+
+def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats: int | None = None,
+              progress=None) -> dict:
+    """Run the sections ``only`` (default all) and return the result object (see module doc)."""
+    selected = tuple(s for s in SECTIONS if only is None or s in only)
+    reps = DEFAULT_REPEATS[quick] if repeats is None else int(repeats)
+    loop_reps = max(1, min(reps, 3 if quick else 5))
+    out: dict = {
+        "bench": "quadfo-mav bench",
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "mode": "quick" if quick else "full",
+        "repeats": reps,
+        "loop_repeats": loop_reps,
+        "sections": list(selected),
+        "machine": timing.machine(),
+        "load_average_start": timing.load_average(),
+        "timer_overhead_ns": timing.timer_overhead_ns(),
+    }
+    for k in REQUIRED_KEYS:
+        out[k] = {} if k in ("fractional_us_per_sample", "controller_step_us", "baselines") else None
+    not_measured: dict = {}
+    details: dict = {}
+    elapsed: dict = {}
+    ctx: dict = {}
+    hs = histories(quick)
+    for s in SECTIONS:
+        if s not in selected:
+            for k in SECTION_KEYS[s]:
+                not_measured[k] = f"not requested (--only {','.join(selected)})"
+            continue
+        if progress:
+            progress(s)
+        t0 = time.perf_counter()
+        try:
+            res = _run_section(s, ctx, hs, reps, loop_reps, quick)
+        except Exception as e:  # a section that breaks says so; the others still run
+            res = {k: None for k in SECTION_KEYS[s]}
+            res["not_measured"] = {k: f"section '{s}' failed: {type(e).__name__}: {e}" for k in SECTION_KEYS[s]}
+        elapsed[s] = round(time.perf_counter() - t0, 2)
+        for k, v in res.items():
+            if k == "details":
+                details[s] = v
+            elif k == "not_measured":
+                not_measured.update(v)
+            else:
+                out[k] = v
+    out["not_measured"] = not_measured
+    out["load_average_end"] = timing.load_average()
+    out["elapsed_s"] = elapsed
+    out["details"] = details
+    return out
+
+
+def _run_section(s: str, ctx: dict, hs, reps: int, loop_reps: int, quick: bool) -> dict:
+    if s == "fractional":
+        from . import fractional
+
+        return fractional.run(ctx, hs, reps)
+    if s == "baselines":
+        from . import baselines
+
+        return baselines.run(ctx, hs, reps, quick)
+    if s == "controller":
+        from . import control
+
+        r = control.run(ctx, reps, quick, want_plant=False, want_controllers=True)
+        return {"controller_step_us": r["controller_step_us"], "details": r["details"],
+                "not_measured": r["not_measured"]}
+    if s == "plant":
+        from . import control
+
+        r = control.run(ctx, reps, quick, want_plant=True, want_controllers=False)
+        return {"plant_step_us": r["plant_step_us"], "details": r["details"], "not_measured": r["not_measured"]}
+    if s == "inprocess":
+        from . import loops
+
+        return loops.inprocess(ctx, loop_reps, quick)
+    if s == "lockstep":
+        from . import loops
+
+        return loops.mavlink_lockstep(ctx, loop_reps, quick)
+    if s == "latency":
+        from . import loops
+
+        return loops.mavlink_latency(ctx, loop_reps, quick)
+    if s == "memory":
+        from . import memory
+
+        return memory.run(ctx, quick)
+    raise ValueError(f"unknown section {s!r}")
+
+
+# --- the human table -------------------------------------------------------------------------------------
+
+def _fmt(x) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        if not math.isfinite(x):
+            return str(x)
+        a = abs(x)
+        if a != 0 and (a >= 1e5 or a < 1e-3):
+            return f"{x:.3g}"
+        return f"{x:.4g}"
+    return str(x)
+
+
+def _spread(rec: dict | None, key: str = "wall") -> tuple[str, str]:
+    if not rec or key not in rec or not rec[key]:
+        return "", ""
+    w = rec[key]
+    n = f"{rec.get('repeats', w.get('n'))}x{rec['items_per_repeat']}" if "items_per_repeat" in rec else f"{w['n']}"
+    return f"{_fmt(w['q1'])}-{_fmt(w['q3'])} [{_fmt(w['min'])}-{_fmt(w['max'])}]", n
+
+
+def format_table(r: dict) -> str:
+    rows: list[tuple[str, str, str, str, str]] = []
+    nm = r.get("not_measured", {})
+    det = r.get("details", {})
+
+    def missing(key: str, label: str):
+        reason = nm.get(key)
+        if reason is None or reason.startswith("not requested"):
+            return
+        rows.append((label, "-", "", "", f"not measured: {reason}"))
+
+    fd = det.get("fractional", {}).get("methods", {})
+    if fd:
+        for m, info in fd.items():
+            for h, rec in info["by_history"].items():
+                acc = rec.get("accuracy") or {}
+                note = "rel. err at t: " + ", ".join(f"{k} {_fmt(v['rel_err_at_t'])}" for k, v in acc.items())
+                sp, n = _spread(rec)
+                rows.append((f"fractional {m} @{h} history [us/sample/channel]", _fmt(rec["wall"]["median"]), sp,
+                             n, note))
+    else:
+        missing("fractional_us_per_sample", "fractional operators [us/sample/channel]")
+    bd = det.get("baselines", {}).get("packages", {})
+    for name, b in (r.get("baselines") or {}).items():
+        if "not_measured" in b:
+            rows.append((f"baseline {name}", "-", "", "", f"not measured: {b['not_measured']}"))
+            continue
+        for h, rec in bd.get(name, {}).get("by_history", {}).items():
+            sp, n = _spread(rec)
+            rows.append((f"baseline {name} @{h} history [us/sample]", _fmt(rec["wall"]["median"]), sp, n,
+                         f"{_fmt(rec['ratio_vs_24ch'])}x ours (sumexp 24-ch), {_fmt(rec['ratio_vs_1ch'])}x ours 1-ch; "
+                         f"rel. err {_fmt(rec['rel_err_at_t'])}"))
+    if "baselines" in nm:
+        missing("baselines", "baselines")
+    cd = det.get("controller", {}).get("controller_step_us", {})
+    for name, v in (r.get("controller_step_us") or {}).items():
+        if v is None:
+            missing(f"controller_step_us.{name}", f"controller {name} step [us]")
+        else:
+            sp, n = _spread(cd.get(name))
+            rows.append((f"controller {name} step [us]", _fmt(v), sp, n, "update(state, ref), replayed flight"))
+    if not r.get("controller_step_us"):
+        missing("controller_step_us", "controller steps [us]")
+    pd = det.get("plant", {}).get("plant_step_us")
+    if r.get("plant_step_us") is not None:
+        sp, n = _spread(pd)
+        rows.append(("plant step [us]", _fmt(r["plant_step_us"]), sp, n, "RK4, 1 ms"))
+    else:
+        missing("plant_step_us", "plant step [us]")
+    ip = det.get("inprocess", {})
+    for name, rec in ip.items():
+        if rec.get("rtf") is None:
+            continue
+        w = rec["rtf"]
+        rows.append((f"in-process {rec['simulated_s_per_repeat']:g} s scenario, {name} [x real time]",
+                     _fmt(w["median"]), f"{_fmt(w['q1'])}-{_fmt(w['q3'])} [{_fmt(w['min'])}-{_fmt(w['max'])}]",
+                     str(w["n"]), "headline" if name == "ptfsmc" else ""))
+    for k, label in (("rtf_inprocess", "in-process scenario [x real time]"),):
+        if r.get(k) is None:
+            missing(k, label)
+    for k, label in (("rtf_mavlink_lockstep", "MAVLink lockstep scenario [x real time]"),
+                     ("latency_us_p50", "loop latency p50 [us]"), ("latency_us_p99", "loop latency p99 [us]")):
+        if r.get(k) is None:
+            missing(k, label)
+        else:
+            rec = det.get("lockstep" if k.startswith("rtf") else "latency", {})
+            rows.append((label, _fmt(r[k]), rec.get("spread_text", ""), str(rec.get("samples", "")), rec.get("note", "")))
+    md = det.get("memory", {})
+    if r.get("peak_rss_mb") is not None:
+        lp = md["loop"]
+        rows.append(("peak RSS, long run [MiB]", _fmt(r["peak_rss_mb"]), "", f"{len(lp['rss_samples_mb'])} samples",
+                     f"{lp['simulated_s']:g} s simulated; growth after warm-up {_fmt(lp['growth_after_warmup_mb'])} MiB"))
+        if "simulate" in md:
+            sm = md["simulate"]
+            rows.append(("simulate() holds [MiB per simulated s]", _fmt(sm["held_mb_per_sim_s"]), "", "1",
+                         f"records the whole series by design; peak {_fmt(sm['peak_rss_mb'])} MiB"))
+    else:
+        missing("peak_rss_mb", "peak RSS [MiB]")
+
+    head = ("figure", "median", "q1-q3 [min-max]", "n", "notes")
+    widths = [max(len(x[i]) for x in rows + [head]) for i in range(4)]
+    lines = [
+        f"quadfo-mav bench ({r['mode']}, {r['repeats']} repeats, loops {r['loop_repeats']}) {r['date']}",
+        f"machine: {r['machine'].get('processor')}, {r['machine'].get('cpus')} cpus, Python {r['machine'].get('python')}, "
+        f"numpy {r['machine'].get('numpy')}; load average {r.get('load_average_start')} -> {r.get('load_average_end')}",
+        "times are wall-clock medians over repeats; n = repeats x items per repeat",
+        "",
+        "  ".join(h.ljust(widths[i]) if i < 4 else h for i, h in enumerate(head)),
+        "  ".join("-" * widths[i] for i in range(4)) + "  -----",
+    ]
+    for row in rows:
+        lines.append("  ".join(c.ljust(widths[i]) if i < 4 else c for i, c in enumerate(row)))
+    return "\n".join(lines)
