@@ -1,0 +1,64 @@
+# The offboard client: quadfo_mav/offboard, `quadfo-mav fly` / `quadfo-mav --connect URL` (issue 4).
+# Units in the key names; provenance in the comments. A --config file's `offboard:` section overrides any
+# key; the whole file is validated (quadfo_mav/offboard/settings.py) before anything connects.
+
+identity:
+  source_system: 1          # the companion shares the vehicle's system id (PX4 companion convention)
+  source_component: 191     # MAV_COMP_ID_ONBOARD_COMPUTER
+  target_system: 1          # MAVLINK.md: the vehicle is system 1 ...
+  target_component: 1       # ... component 1 (MAV_COMP_ID_AUTOPILOT1)
+  heartbeat_hz: 1.0         # companion HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER); PX4 >= 1.13 waits for one
+
+control:
+  rate_hz: 250.0            # --rate default (issue 4): controller step and setpoint rate
+  output_connect: attitude  # --output default with --connect: SET_ATTITUDE_TARGET, what autopilots accept
+  output_embedded: torque   # --output default against the bundled SITL: the paper's full cascade
+  tilt_max_deg: 35.0        # last limit on the attitude setpoint sent (SPEC §3 default 35 deg)
+
+telemetry:
+  attitude_source: ATTITUDE            # ATTITUDE | ATTITUDE_QUATERNION | ODOMETRY
+  position_source: LOCAL_POSITION_NED  # LOCAL_POSITION_NED | ODOMETRY
+  tick_on: attitude         # attitude: a controller step per new attitude sample (with the latest position);
+                            # attitude_and_position: per stamp once both samples of it are in (lockstep)
+  position_rate_hz: 0.0     # rate asked for the position message; 0: the control rate
+  extended_sys_state_hz: 5.0   # landed state; PX4's onboard default (MAVLINK.md)
+  stale_timeout_s: 0.5      # no new attitude/position sample for this long (wall clock) -> failsafe (issue 4)
+  position_max_age_s: 0.5   # position older than the attitude by this much (vehicle time) -> failsafe
+  max_time_jump_s: 1.0      # a stamp further ahead than this of the previous one is dropped as corrupt
+
+sequence:
+  allowed_vehicle_types: [2]  # MAV_TYPE_QUADROTOR; the model and the torque allocation are a quad's
+  allow_takeover: false     # accept a vehicle already armed in another mode (--takeover)
+  prestream_s: 1.0          # vehicle-time length of the setpoint stream before OFFBOARD (PX4 >= 1.14: 1 s)
+  prestream_min_rate_hz: 2.0   # PX4 leaves/refuses OFFBOARD below 2 Hz of setpoints (MAVLINK.md)
+
+timeouts:                   # wall clock; each step fails with a clear message when it runs out
+  heartbeat_s: 10.0
+  precheck_s: 5.0
+  rates_s: 5.0
+  prestream_s: 10.0
+  offboard_s: 5.0
+  arm_s: 5.0
+  fly_margin_s: 60.0        # the scenario may take this much longer than its duration (slow vehicle clock)
+  land_s: 60.0
+  disarm_s: 5.0
+  failsafe_command_s: 2.0
+  ack_s: 0.5                # MAVSDK: commands time out after 0.5 s ...
+  command_retries: 3        # ... with 3 retries (MAVLINK.md)
+
+failsafe:
+  action: land              # land | hold | rtl | none, on lost/stale telemetry or a bad setpoint (issue 4)
+
+thrust_model:               # normalised SET_ATTITUDE_TARGET thrust (quadfo_mav/offboard/thrust_model.py)
+  hover_thrust: 0.5         # PX4 MPC_THR_HOVER on its simulated quad (about 0.5, MAVLINK.md); equals
+                            # weight / thrust_max of config/vehicle.yaml (thrust_to_weight 2), the bundled
+                            # SITL's mapping (quadfo_mav/mavlink/actuator_scaling.py)
+  thrust_min: 0.0
+  thrust_max: 1.0
+  adapt: false              # online hover-thrust estimate from the measured vertical acceleration
+  adapt_time_constant_s: 2.0
+  hover_min: 0.1
+  hover_max: 0.9
+
+signing:
+  require_signed: false     # with --signing-key: drop unsigned vehicle traffic (true) or accept it (false)

@@ -1,0 +1,597 @@
+"""The flight sequence of the offboard client, as a small explicit and pure state machine.
+
+    WAIT_HEARTBEAT → PRECHECK → REQUEST_RATES → PRESTREAM → OFFBOARD → ARM → FLY → LAND → DISARM → DONE
+                                                   any failure on the way → FAILSAFE (or straight to the exit)
+
+No sockets, no clock, no controller: the caller feeds events (``on_heartbeat``, ``on_ack``, ``on_tick``,
+``on_timer``, ...) with the wall time ``now`` (monotonic seconds) and the vehicle time of state samples, and
+gets back :class:`SendCommand`, :class:`Log` and :class:`Finish` actions; :attr:`FlightSequence.stream` says
+what to answer a state sample with (nothing, an idle setpoint, or the controller's setpoint).
+
+Which clock decides what:
+
+- *Vehicle time* (the ``t_s`` of state samples) decides everything that shapes a setpoint: how long the
+  setpoint stream has lasted before OFFBOARD is asked, when the scenario starts (the first sample after
+  arming) and ends. Transitions are otherwise triggered by messages (COMMAND_ACK, HEARTBEAT), so a replay
+  that feeds the same messages in the same order reaches the same phase at the same message.
+- *Wall time* (``now``) only decides failures: each phase has a timeout, each command is retried after
+  ``ack_timeout_s`` at most ``command_retries`` times (MAVSDK: 0.5 s, 3 retries), and nothing waits forever.
+
+Heartbeats can lag an acknowledged command (they come at 1 Hz), so a phase that needs OFFBOARD or the armed bit
+accepts the COMMAND_ACK as confirmation; the vehicle is then said to have *left* OFFBOARD (or disarmed) only
+when a heartbeat contradicts a state a heartbeat had already shown, or when two heartbeats in a row after the
+ACK contradict it.
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+from ..mavlink import px4
+from .autopilot import MULTIROTOR_TYPES, Autopilot, autopilot_of
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+"""A step failed or timed out (nothing was left flying by us)."""
+EXIT_FAILSAFE = 3
+"""A failsafe fired in flight (telemetry lost or stale, a non-finite setpoint, a controller error)."""
+EXIT_LEFT_OFFBOARD = 4
+"""The vehicle left OFFBOARD or disarmed while we commanded it (pilot takeover, vehicle failsafe)."""
+EXIT_INTERRUPTED = 130
+
+
+class Phase(enum.Enum):
+    WAIT_HEARTBEAT = "wait for heartbeat"
+    PRECHECK = "pre-flight checks"
+    REQUEST_RATES = "request telemetry rates"
+    PRESTREAM = "stream setpoints before OFFBOARD"
+    OFFBOARD = "switch to OFFBOARD"
+    ARM = "arm"
+    FLY = "fly the scenario"
+    LAND = "land"
+    DISARM = "disarm"
+    FAILSAFE = "failsafe"
+    DONE = "done"
+
+
+class Stream(enum.Enum):
+    NONE = 0
+    """Send nothing in answer to a state sample."""
+    IDLE = 1
+    """A safe setpoint that keeps the vehicle where it is on the ground (level, idle thrust)."""
+    CONTROL = 2
+    """The controller's setpoint."""
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleStatus:
+    """The parts of a vehicle HEARTBEAT the sequence needs."""
+
+    mav_type: int
+    autopilot: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+
+    @property
+    def armed(self) -> bool:
+        return px4.is_armed(self.base_mode)
+
+
+@dataclass(frozen=True, slots=True)
+class SendCommand:
+    """Send COMMAND_LONG ``command`` with ``params`` (7 floats); ``attempt`` 0 first, then retries."""
+
+    command: int
+    params: tuple[float, float, float, float, float, float, float]
+    label: str
+    attempt: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Log:
+    level: str
+    """'info', 'warning' or 'error'."""
+    text: str
+
+
+@dataclass(frozen=True, slots=True)
+class Finish:
+    code: int
+    reason: str
+
+
+Action = SendCommand | Log | Finish
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    """Timeouts and choices of the sequence (``config/offboard.yaml``, sections ``timeouts``, ``sequence``)."""
+
+    heartbeat_timeout_s: float = 10.0
+    precheck_timeout_s: float = 5.0
+    rates_timeout_s: float = 5.0
+    prestream_s: float = 1.0
+    prestream_min_rate_hz: float = 2.0
+    prestream_timeout_s: float = 10.0
+    offboard_timeout_s: float = 5.0
+    arm_timeout_s: float = 5.0
+    fly_margin_s: float = 60.0
+    """FLY times out (wall clock) this long after the scenario's duration."""
+    land_timeout_s: float = 60.0
+    disarm_timeout_s: float = 5.0
+    failsafe_command_timeout_s: float = 2.0
+    ack_timeout_s: float = 0.5
+    command_retries: int = 3
+    allowed_types: tuple[int, ...] = (px4.MAV_TYPE_QUADROTOR,)
+    allow_takeover: bool = False
+    """Accept a vehicle that is already armed (flying) in another mode."""
+    failsafe_action: str = "land"
+    """'land' (MAV_CMD_NAV_LAND), 'hold', 'rtl' or 'none'."""
+    rate_requests: tuple[tuple[int, float], ...] = ()
+    """(message id, interval µs) pairs sent with MAV_CMD_SET_MESSAGE_INTERVAL, in order."""
+    duration_s: float = 80.0
+    """Scenario length (vehicle time from the first sample after arming)."""
+    dry_run: bool = False
+
+
+_NO_PARAMS = (0.0,) * 7
+
+
+def _params(*p: float) -> tuple[float, float, float, float, float, float, float]:
+    vals = tuple(float(x) for x in p) + (0.0,) * (7 - len(p))
+    return vals  # type: ignore[return-value]
+
+
+@dataclass
+class _Pending:
+    cmd: SendCommand
+    sent_at: float
+    attempts: int = 1
+    acked: int | None = None
+
+
+@dataclass
+class _Expect:
+    """A vehicle state we expect heartbeats to show (OFFBOARD, armed) once a command was accepted."""
+
+    active: bool = False
+    seen: bool = False
+    misses: int = 0
+
+
+@dataclass
+class FlightSequence:
+    cfg: SequenceConfig
+    phase: Phase = Phase.WAIT_HEARTBEAT
+    stream: Stream = Stream.NONE
+    autopilot: Autopilot | None = None
+    status: VehicleStatus | None = None
+    fly_t0_s: float | None = None
+    finished: Finish | None = None
+    landed_state: int = px4.MAV_LANDED_STATE_UNDEFINED
+    interrupted: bool = False
+    history: list[tuple[float, str]] = field(default_factory=list)
+    """(wall time, phase name) of every phase entered."""
+    _out: list = field(default_factory=list)
+    _entered: float | None = None
+    _pending: _Pending | None = None
+    _last_text: str = ""
+    _precheck_position: bool = False
+    _rate_index: int = 0
+    _prestream_first: float | None = None
+    _prestream_count: int = 0
+    _offboard: _Expect = field(default_factory=_Expect)
+    _armed: _Expect = field(default_factory=_Expect)
+    _armed_by_us: bool = False
+    _fail_code: int = EXIT_FAILED
+    _fail_reason: str = ""
+
+    # ------------------------------------------------------------------ helpers
+    def _emit(self, a: Action) -> None:
+        self._out.append(a)
+
+    def _drain(self) -> list:
+        out, self._out = self._out, []
+        return out
+
+    def _log(self, text: str, level: str = "info") -> None:
+        self._emit(Log(level, text))
+
+    def _enter(self, phase: Phase, now: float) -> None:
+        self.phase = phase
+        self._entered = now
+        self._pending = None
+        self.history.append((now, phase.name))
+        self._log(f"phase: {phase.value}")
+
+    def _send(self, now: float, command: int, params: tuple, label: str) -> None:
+        c = SendCommand(command, params, label, 0)
+        self._pending = _Pending(c, now)
+        self._emit(c)
+
+    def _finish(self, code: int, reason: str) -> None:
+        if self.finished is None:
+            self.finished = Finish(code, reason)
+            self.stream = Stream.NONE
+            self.phase = Phase.DONE
+            self._emit(self.finished)
+
+    def _why(self) -> str:
+        return f" (vehicle said: {self._last_text})" if self._last_text else ""
+
+    def _mode(self) -> str:
+        if self.status is None or self.autopilot is None:
+            return "unknown"
+        return self.autopilot.mode_name(self.status.custom_mode)
+
+    @property
+    def active(self) -> bool:
+        return self.finished is None
+
+    @property
+    def commanding(self) -> bool:
+        """True while we may be in control of an armed vehicle (a failsafe must then act)."""
+        return self.phase in (Phase.ARM, Phase.FLY) or (self.phase == Phase.LAND and self.stream != Stream.NONE) \
+            or (self.phase == Phase.OFFBOARD and self._armed_by_us)
+
+    # ------------------------------------------------------------------ failures
+    def _fail(self, now: float, code: int, reason: str) -> None:
+        """A step failed: land (or the configured action) if we may be flying the vehicle, then exit."""
+        if self.finished is not None:
+            return
+        self._log(reason, "error")
+        flying = self.phase in (Phase.FLY, Phase.LAND) or self._armed_by_us or (
+            self.status is not None and self.status.armed and self.phase in (Phase.OFFBOARD, Phase.ARM))
+        action = self.cfg.failsafe_action
+        self.stream = Stream.NONE
+        if not flying or action == "none" or code == EXIT_LEFT_OFFBOARD or self.autopilot is None:
+            self._finish(code, reason)
+            return
+        self._fail_code, self._fail_reason = code, reason
+        self._enter(Phase.FAILSAFE, now)
+        self._send(now, *self._failsafe_command())
+
+    def _failsafe_command(self) -> tuple[int, tuple, str]:
+        action = self.cfg.failsafe_action
+        if action == "hold":
+            assert self.autopilot is not None
+            return px4.MAV_CMD_DO_SET_MODE, _params(*self.autopilot.hold_mode_params), "failsafe: hold"
+        if action == "rtl":
+            return px4.MAV_CMD_NAV_RETURN_TO_LAUNCH, _NO_PARAMS, "failsafe: return to launch"
+        return px4.MAV_CMD_NAV_LAND, _params(0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan")), \
+            "failsafe: land"
+
+    def on_fault(self, reason: str, now: float) -> list:
+        """Telemetry lost or stale, a non-finite setpoint, a controller error: failsafe."""
+        if self.finished is None and self.phase != Phase.FAILSAFE:
+            self._fail(now, EXIT_FAILSAFE, f"failsafe: {reason}")
+        return self._drain()
+
+    def on_interrupt(self, now: float) -> list:
+        """Ctrl-C: land if we fly the vehicle (then exit 130), else exit at once."""
+        if self.finished is not None:
+            return self._drain()
+        if not self.interrupted:
+            self.interrupted = True
+            self._log("interrupted: landing before exit" if self.commanding else "interrupted", "warning")
+        if self.phase == Phase.FLY or (self.phase in (Phase.OFFBOARD, Phase.ARM) and self.status is not None
+                                       and self.status.armed):
+            self._start_land(now)
+        elif self.phase == Phase.ARM:
+            # the arm command may still be on its way: take it back, then leave
+            self._emit(SendCommand(px4.MAV_CMD_COMPONENT_ARM_DISARM, _params(0), "disarm", 0))
+            self._finish(EXIT_INTERRUPTED, "interrupted before the flight")
+        elif self.phase not in (Phase.LAND, Phase.DISARM, Phase.FAILSAFE):
+            self._finish(EXIT_INTERRUPTED, "interrupted before the flight")
+        return self._drain()
+
+    # ------------------------------------------------------------------ events
+    def start(self, now: float) -> list:
+        self._enter(Phase.WAIT_HEARTBEAT, now)
+        return self._drain()
+
+    def on_statustext(self, severity: int, text: str, now: float) -> list:
+        if severity <= px4.MAV_SEVERITY_WARNING:
+            self._last_text = text
+        return self._drain()
+
+    def on_landed_state(self, state: int, now: float) -> list:
+        self.landed_state = int(state)
+        if self.phase == Phase.LAND and self.stream == Stream.NONE and state == px4.MAV_LANDED_STATE_ON_GROUND:
+            self._landed(now)
+        return self._drain()
+
+    def on_heartbeat(self, hb: VehicleStatus, now: float) -> list:
+        self.status = hb
+        if self.finished is not None:
+            return self._drain()
+        if self.phase == Phase.WAIT_HEARTBEAT:
+            self._enter(Phase.PRECHECK, now)
+        if self.phase == Phase.PRECHECK:
+            self._precheck(now)
+            return self._drain()
+        ap = self.autopilot
+        assert ap is not None
+        offboard = ap.is_offboard(hb.custom_mode)
+        # OFFBOARD expectation
+        e = self._offboard
+        if e.active:
+            if offboard:
+                e.seen, e.misses = True, 0
+            else:
+                e.misses += 1
+                if e.seen or e.misses >= 2:
+                    what = "left OFFBOARD" if e.seen else "did not enter OFFBOARD though it accepted the command"
+                    self._left(now, f"vehicle {what}: now in {self._mode()} (pilot takeover or vehicle failsafe)")
+                    return self._drain()
+        elif self.phase == Phase.OFFBOARD and offboard:
+            self._offboard_ok(now)
+        # armed expectation
+        a = self._armed
+        if a.active:
+            if hb.armed:
+                a.seen, a.misses = True, 0
+            else:
+                a.misses += 1
+                if self.landed_state == px4.MAV_LANDED_STATE_ON_GROUND and (a.seen or a.misses >= 2):
+                    # PX4 disarms by itself a few seconds after it detects a landing (COM_DISARM_LAND)
+                    self._log("vehicle disarmed itself on the ground (auto-disarm after landing)", "warning")
+                    self._offboard.active = a.active = False
+                    self.stream = Stream.NONE
+                    self._finish_flight()
+                    return self._drain()
+                if a.seen or a.misses >= 2:
+                    self._left(now, f"vehicle disarmed while commanded (mode {self._mode()})")
+                    return self._drain()
+        elif self.phase == Phase.ARM and hb.armed:
+            self._armed_ok(now)
+        if self.phase == Phase.LAND and not hb.armed:
+            self._landed(now)
+        elif self.phase == Phase.DISARM and not hb.armed:
+            self._finish_flight()
+        return self._drain()
+
+    def on_ack(self, command: int, result: int, now: float) -> list:
+        p = self._pending
+        if self.finished is not None or p is None or p.cmd.command != command:
+            return self._drain()
+        p.acked = result
+        label = p.cmd.label
+        if result == px4.MAV_RESULT_IN_PROGRESS:
+            return self._drain()
+        if result == px4.MAV_RESULT_TEMPORARILY_REJECTED:
+            self._log(f"{label}: temporarily rejected{self._why()}; retrying", "warning")
+            p.sent_at = now  # retried by on_timer after ack_timeout_s, within the phase timeout
+            return self._drain()
+        accepted = result == px4.MAV_RESULT_ACCEPTED
+        self._pending = None
+        ph = self.phase
+        if ph == Phase.REQUEST_RATES:
+            if not accepted:
+                self._log(f"{label}: refused (result {result}); continuing, the rate check will tell", "warning")
+            self._next_rate(now)
+        elif ph == Phase.OFFBOARD:
+            if accepted:
+                self._offboard_ok(now)
+            else:
+                self._fail(now, EXIT_FAILED, f"vehicle refused OFFBOARD (result {result}){self._why()}")
+        elif ph == Phase.ARM:
+            if accepted:
+                self._armed_ok(now)
+            else:
+                self._fail(now, EXIT_FAILED, f"vehicle refused to arm (result {result}){self._why()}")
+        elif ph == Phase.LAND:
+            if accepted:
+                self._land_accepted(now)
+            else:
+                self._fail(now, EXIT_FAILED, f"vehicle refused to land (result {result}){self._why()}")
+        elif ph == Phase.DISARM:
+            if accepted:
+                self._finish_flight()
+            else:
+                self._finish(EXIT_FAILED, f"landed but the vehicle refused to disarm (result {result}){self._why()}")
+        elif ph == Phase.FAILSAFE:
+            word = "accepted" if accepted else f"refused (result {result})"
+            self._finish(self._fail_code, f"{self._fail_reason}; {label} {word}")
+        return self._drain()
+
+    def on_tick(self, t_s: float, now: float) -> Stream:
+        """A new state sample at vehicle time ``t_s``: what to answer it with (its actions: :meth:`take`)."""
+        if self.finished is not None:
+            return Stream.NONE
+        ph = self.phase
+        if not self._precheck_position:
+            self._precheck_position = True  # a complete, finite state sample: the position is valid
+            if ph == Phase.PRECHECK:
+                self._precheck(now)
+        elif ph == Phase.PRESTREAM:
+            if self._prestream_first is None:
+                self._prestream_first = t_s
+            self._prestream_count += 1
+            span = t_s - self._prestream_first
+            if span >= self.cfg.prestream_s:
+                rate = (self._prestream_count - 1) / span
+                if rate <= self.cfg.prestream_min_rate_hz:
+                    self._fail(now, EXIT_FAILED, f"setpoint stream only {rate:.2f} Hz (telemetry too slow); "
+                                                 f"OFFBOARD needs more than {self.cfg.prestream_min_rate_hz:g} Hz")
+                else:
+                    self._log(f"streamed setpoints for {span:.2f} s of vehicle time at {rate:.1f} Hz")
+                    self._enter(Phase.OFFBOARD, now)
+                    assert self.autopilot is not None
+                    self._send(now, px4.MAV_CMD_DO_SET_MODE, _params(*self.autopilot.offboard_mode_params),
+                               "set mode OFFBOARD")
+        elif ph == Phase.FLY:
+            if self.fly_t0_s is None:
+                self.fly_t0_s = t_s
+                self._log(f"scenario starts at vehicle time {t_s:.3f} s")
+            elif t_s - self.fly_t0_s >= self.cfg.duration_s:
+                self._log(f"scenario complete at vehicle time {t_s:.3f} s")
+                self._start_land(now)
+        return self.stream
+
+    def take(self) -> list:
+        """Actions produced by :meth:`on_tick` (which returns the stream instead)."""
+        return self._drain()
+
+    def on_timer(self, now: float) -> list:
+        """Wall-clock housekeeping: command retries and phase timeouts."""
+        if self.finished is not None or self._entered is None:
+            return self._drain()
+        p = self._pending
+        cfg = self.cfg
+        if p is not None and now - p.sent_at >= cfg.ack_timeout_s and p.acked in (None, px4.MAV_RESULT_TEMPORARILY_REJECTED):
+            if p.acked is None and p.attempts > cfg.command_retries:
+                self._timeout(now, f"{p.cmd.label}: no COMMAND_ACK after {p.attempts} attempts")
+                return self._drain()
+            c = SendCommand(p.cmd.command, p.cmd.params, p.cmd.label, p.attempts)
+            p.attempts += 1
+            p.sent_at = now
+            self._emit(c)
+        limit = self._phase_timeout()
+        if limit is not None and now - self._entered >= limit:
+            self._timeout(now, f"{self.phase.value}: timed out after {limit:g} s{self._timeout_detail()}{self._why()}")
+        return self._drain()
+
+    # ------------------------------------------------------------------ phases
+    def _phase_timeout(self) -> float | None:
+        c = self.cfg
+        return {
+            Phase.WAIT_HEARTBEAT: c.heartbeat_timeout_s,
+            Phase.PRECHECK: c.precheck_timeout_s,
+            Phase.REQUEST_RATES: c.rates_timeout_s,
+            Phase.PRESTREAM: c.prestream_timeout_s,
+            Phase.OFFBOARD: c.offboard_timeout_s,
+            Phase.ARM: c.arm_timeout_s,
+            Phase.FLY: c.duration_s + c.fly_margin_s,
+            Phase.LAND: c.land_timeout_s,
+            Phase.DISARM: c.disarm_timeout_s,
+            Phase.FAILSAFE: c.failsafe_command_timeout_s,
+        }.get(self.phase)
+
+    def _timeout_detail(self) -> str:
+        if self.phase == Phase.WAIT_HEARTBEAT:
+            return ": no HEARTBEAT from the vehicle (wrong URL or port, or it is not running?)"
+        if self.phase == Phase.PRECHECK:
+            return ": no attitude and position telemetry from the vehicle (position not valid?)"
+        if self.phase == Phase.PRESTREAM:
+            return f": telemetry advanced only {self._prestream_count} samples"
+        if self.phase == Phase.LAND:
+            return f" (landed state {self.landed_state})"
+        return ""
+
+    def _timeout(self, now: float, reason: str) -> None:
+        if self.phase == Phase.FAILSAFE:
+            self._finish(self._fail_code, f"{self._fail_reason}; {reason}")
+        elif self.phase == Phase.DISARM:
+            self._finish(EXIT_FAILED, f"landed but not disarmed: {reason}")
+        elif self.phase == Phase.LAND and self.stream == Stream.NONE:
+            self._finish(EXIT_FAILED, reason)  # the vehicle is landing on its own; nothing more to do
+        else:
+            self._fail(now, EXIT_FAILED, reason)
+
+    def _precheck(self, now: float) -> None:
+        hb = self.status
+        if hb is None:
+            return
+        ap = autopilot_of(hb.autopilot)
+        if ap is None:
+            self._fail(now, EXIT_FAILED, f"pre-check: autopilot type {hb.autopilot} is not supported (PX4 or ArduPilot)")
+            return
+        self.autopilot = ap
+        if hb.mav_type not in self.cfg.allowed_types:
+            allowed = ", ".join(MULTIROTOR_TYPES.get(t, str(t)) for t in self.cfg.allowed_types)
+            self._fail(now, EXIT_FAILED, f"pre-check: vehicle type {MULTIROTOR_TYPES.get(hb.mav_type, hb.mav_type)} "
+                                         f"is not one this controller flies ({allowed})")
+            return
+        if hb.armed and not self.cfg.allow_takeover:
+            self._fail(now, EXIT_FAILED, f"pre-check: vehicle is already armed in mode {self._mode()}; refusing to "
+                                         f"take over a flying vehicle (allow it with --takeover)")
+            return
+        if not self._precheck_position:
+            return
+        self._log(f"pre-checks passed: {ap.name} {MULTIROTOR_TYPES.get(hb.mav_type)}, mode {self._mode()}, "
+                  f"{'armed' if hb.armed else 'disarmed'}, position valid")
+        self._enter(Phase.REQUEST_RATES, now)
+        self._rate_index = 0
+        self._next_rate(now)
+
+    def _next_rate(self, now: float) -> None:
+        reqs = self.cfg.rate_requests
+        if self._rate_index < len(reqs):
+            msgid, interval_us = reqs[self._rate_index]
+            self._rate_index += 1
+            self._send(now, px4.MAV_CMD_SET_MESSAGE_INTERVAL, _params(msgid, interval_us),
+                       f"set interval of message {msgid} to {interval_us:g} us")
+            return
+        if self.cfg.dry_run:
+            self._finish(EXIT_OK, "dry run: checks passed, not arming")
+            return
+        self._enter(Phase.PRESTREAM, now)
+        self.stream = Stream.IDLE
+        self._prestream_first = None
+        self._prestream_count = 0
+
+    def _offboard_ok(self, now: float) -> None:
+        self._offboard.active = True
+        if self.status is not None and self.autopilot is not None and self.autopilot.is_offboard(self.status.custom_mode):
+            self._offboard.seen = True
+        self._log("vehicle in OFFBOARD")
+        if self.status is not None and self.status.armed:
+            self._log("vehicle already armed (takeover)", "warning")
+            self._armed.active = self._armed.seen = True
+            self._enter(Phase.FLY, now)
+            self.stream = Stream.CONTROL
+            return
+        self._enter(Phase.ARM, now)
+        self._send(now, px4.MAV_CMD_COMPONENT_ARM_DISARM, _params(1), "arm")
+
+    def _armed_ok(self, now: float) -> None:
+        self._armed.active = True
+        self._armed_by_us = True
+        if self.status is not None and self.status.armed:
+            self._armed.seen = True
+        self._log("vehicle armed")
+        self._enter(Phase.FLY, now)
+        self.stream = Stream.CONTROL
+
+    def _start_land(self, now: float) -> None:
+        flying = self._armed.active
+        self._enter(Phase.LAND, now)
+        # keep streaming the controller's setpoint (holding the last reference) until the vehicle takes over;
+        # from here on, leaving OFFBOARD (for AUTO.LAND) and disarming (landed) are what we asked for
+        self.stream = Stream.CONTROL if flying else Stream.NONE
+        self._offboard.active = self._armed.active = False
+        self._send(now, px4.MAV_CMD_NAV_LAND,
+                   _params(0, 0, 0, float("nan"), float("nan"), float("nan"), float("nan")), "land")
+
+    def _land_accepted(self, now: float) -> None:
+        self.stream = Stream.NONE
+        self._offboard.active = False
+        self._armed.active = False
+        self._log("vehicle landing on its own; setpoints stopped")
+        self._entered = now
+        if self.status is not None and not self.status.armed:
+            self._landed(now)
+        elif self.landed_state == px4.MAV_LANDED_STATE_ON_GROUND:
+            pass  # the landed state may be stale from before the descent; wait for a fresh one or the disarm
+
+    def _landed(self, now: float) -> None:
+        if self.status is not None and not self.status.armed:
+            self._log("landed and disarmed")
+            self._finish_flight()
+            return
+        self._log("landed")
+        self._enter(Phase.DISARM, now)
+        self._send(now, px4.MAV_CMD_COMPONENT_ARM_DISARM, _params(0), "disarm")
+
+    def _finish_flight(self) -> None:
+        if self.interrupted:
+            self._finish(EXIT_INTERRUPTED, "interrupted: landed and disarmed")
+        else:
+            self._finish(EXIT_OK, "flight complete: landed and disarmed")
+
+    def _left(self, now: float, reason: str) -> None:
+        self._offboard.active = self._armed.active = False
+        self.stream = Stream.NONE
+        self._fail(now, EXIT_LEFT_OFFBOARD, reason)

@@ -1,0 +1,230 @@
+"""State assembly: the controller's :class:`~quadfo_mav.state.VehicleState` from vehicle telemetry.
+
+Sources (chosen in ``config/offboard.yaml``, ``telemetry``):
+
+- attitude: ``ATTITUDE`` (Euler angles + body rates, NED/FRD) or ``ATTITUDE_QUATERNION`` or ``ODOMETRY``;
+- position: ``LOCAL_POSITION_NED`` or ``ODOMETRY`` (velocity in the body frame when ``child_frame_id`` is
+  ``MAV_FRAME_BODY_FRD``, PX4's choice, else in the local frame).
+
+Each sample is stamped with the vehicle's own clock (``time_boot_ms``, or ``time_usec`` for ODOMETRY), kept
+as integer microseconds so that the setpoint answering it can carry the same stamp exactly (the bundled SITL's
+lockstep waits for a setpoint whose ``time_boot_ms`` equals the state's). Conversion to the paper's NWU/FLU
+frame happens here only, through :func:`quadfo_mav.frames.state_from_ned`.
+
+A *tick* (one controller update) is due when a new attitude sample arrives (``tick_on: attitude``, the
+default: the attitude stream is the fast one on every autopilot; the latest position is used with it), or when
+the attitude and position samples of one stamp are both in (``tick_on: attitude_and_position``: the SITL's
+lockstep publishes both per period, whatever their order). Ticks closer than the control period (less
+``_PERIOD_SLACK_US``) to the previous one are skipped, so a vehicle streaming faster than ``--rate`` is
+decimated on its own clock.
+
+Safety: per stream, a sample whose stamp is not newer than the last accepted one (duplicate or out of order)
+is dropped, so the controller's time never goes backwards; so is one that jumps more than ``max_jump_s``
+ahead (a corrupt stamp must not lock out every later sample), one with a non-finite or implausible field, and
+one from a vehicle reboot (time going back). Every drop is counted by kind in :attr:`counters`. Staleness
+against the *wall* clock (telemetry stopped) is the watchdog's business (:attr:`last_accept_mono`); staleness
+of the position against the attitude, in vehicle time, is reported with each tick (:attr:`position_age_s`).
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+
+from ..frames import quat_to_euler, state_from_ned
+from ..state import VehicleState
+
+MAV_FRAME_BODY_FRD = 12
+
+_PERIOD_SLACK_US = 250
+"""A tick is due when its stamp is at least one control period minus this much after the previous tick."""
+
+# Plausibility bounds for telemetry fields (beyond them a sample is dropped as 'implausible'): far above
+# anything a multicopter does, tight enough to keep a corrupt-but-valid frame out of the controller.
+_MAX_POS_M = 1.0e5
+_MAX_VEL_M_S = 200.0
+_MAX_RATE_RAD_S = 100.0
+_MAX_ANGLE_RAD = 2.0 * math.pi + 1e-3
+
+ATTITUDE_SOURCES = ("ATTITUDE", "ATTITUDE_QUATERNION", "ODOMETRY")
+POSITION_SOURCES = ("LOCAL_POSITION_NED", "ODOMETRY")
+TICK_RULES = ("attitude", "attitude_and_position")
+
+
+def _finite(*vals: float) -> bool:
+    for v in vals:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def _rotate(q: tuple[float, float, float, float], v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """``v`` rotated by the unit quaternion ``q`` (w, x, y, z): a body vector expressed in the world frame.
+
+    Only for ODOMETRY velocities given in the body frame; a pure rotation, no frame convention involved
+    (both vectors stay NED/FRD; conversion to NWU/FLU is :func:`state_from_ned`'s)."""
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    vx, vy, vz = v
+    # t = 2 q_vec × v ; v' = v + w t + q_vec × t
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
+class TelemetryAssembler:
+    """Turns vehicle messages into controller states; :meth:`feed` returns a state when a tick is due."""
+
+    def __init__(self, *, attitude_source: str = "ATTITUDE", position_source: str = "LOCAL_POSITION_NED",
+                 tick_on: str = "attitude", control_period_s: float = 0.004, max_position_age_s: float = 0.5,
+                 max_jump_s: float = 1.0):
+        if attitude_source not in ATTITUDE_SOURCES:
+            raise ValueError(f"attitude source {attitude_source!r}: expected one of {ATTITUDE_SOURCES}")
+        if position_source not in POSITION_SOURCES:
+            raise ValueError(f"position source {position_source!r}: expected one of {POSITION_SOURCES}")
+        if tick_on not in TICK_RULES:
+            raise ValueError(f"tick rule {tick_on!r}: expected one of {TICK_RULES}")
+        self.attitude_source = attitude_source
+        self.position_source = position_source
+        self.pair = tick_on == "attitude_and_position"
+        self.period_us = int(round(control_period_s * 1e6))
+        self.max_position_age_us = int(round(max_position_age_s * 1e6))
+        self.max_jump_us = int(round(max_jump_s * 1e6))
+        self.counters: Counter = Counter()
+        self.att: tuple | None = None
+        """(stamp_us, euler_ned, rates_frd) of the latest accepted attitude sample."""
+        self.pos: tuple | None = None
+        """(stamp_us, pos_ned, vel_ned) of the latest accepted position sample."""
+        self.last_tick_us: int | None = None
+        self.last_accept_mono: float | None = None
+        """Wall (monotonic) time of the last accepted attitude or position sample, set by the caller's clock."""
+        self.position_age_s = 0.0
+        """Vehicle-time age of the position used in the last tick, relative to its attitude."""
+        self.tick_stamp_us = 0
+
+    # ------------------------------------------------------------------ per stream
+    def _admit(self, last: tuple | None, stamp_us: int, kind: str) -> bool:
+        c = self.counters
+        if last is not None:
+            prev = last[0]
+            if stamp_us == prev:
+                c[f"{kind}_duplicate"] += 1
+                return False
+            if stamp_us < prev:
+                c[f"{kind}_out_of_order"] += 1
+                return False
+            if stamp_us - prev > self.max_jump_us:
+                c[f"{kind}_time_jump"] += 1
+                return False
+        return True
+
+    def _attitude(self, stamp_us: int, euler: tuple, rates: tuple) -> bool:
+        c = self.counters
+        if not _finite(*euler, *rates):
+            c["attitude_nonfinite"] += 1
+            return False
+        if max(abs(euler[0]), abs(euler[1]), abs(euler[2])) > _MAX_ANGLE_RAD or \
+                max(abs(rates[0]), abs(rates[1]), abs(rates[2])) > _MAX_RATE_RAD_S:
+            c["attitude_implausible"] += 1
+            return False
+        if not self._admit(self.att, stamp_us, "attitude"):
+            return False
+        self.att = (stamp_us, euler, rates)
+        c["attitude_accepted"] += 1
+        return True
+
+    def _position(self, stamp_us: int, pos: tuple, vel: tuple) -> bool:
+        c = self.counters
+        if not _finite(*pos, *vel):
+            c["position_nonfinite"] += 1
+            return False
+        if max(abs(pos[0]), abs(pos[1]), abs(pos[2])) > _MAX_POS_M or \
+                max(abs(vel[0]), abs(vel[1]), abs(vel[2])) > _MAX_VEL_M_S:
+            c["position_implausible"] += 1
+            return False
+        if not self._admit(self.pos, stamp_us, "position"):
+            return False
+        self.pos = (stamp_us, pos, vel)
+        c["position_accepted"] += 1
+        return True
+
+    # ------------------------------------------------------------------ messages
+    def feed(self, msg, mono_s: float | None = None) -> VehicleState | None:
+        """Take one vehicle message; return the state to run the controller on, if a tick is due now."""
+        name = msg.get_type() if hasattr(msg, "get_type") else msg.name
+        att_new = pos_new = False
+        try:
+            if name == "ATTITUDE" and self.attitude_source == "ATTITUDE":
+                att_new = self._attitude(msg.time_boot_ms * 1000, (msg.roll, msg.pitch, msg.yaw),
+                                         (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+            elif name == "LOCAL_POSITION_NED" and self.position_source == "LOCAL_POSITION_NED":
+                pos_new = self._position(msg.time_boot_ms * 1000, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+            elif name == "ATTITUDE_QUATERNION" and self.attitude_source == "ATTITUDE_QUATERNION":
+                q = (msg.q1, msg.q2, msg.q3, msg.q4)
+                if not self._quat_ok(q):
+                    return None
+                att_new = self._attitude(msg.time_boot_ms * 1000, quat_to_euler(q),
+                                         (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+            elif name == "ODOMETRY":
+                att_new, pos_new = self._odometry(msg)
+            else:
+                return None
+        except (AttributeError, TypeError, ValueError, OverflowError):
+            self.counters[f"{name.lower()}_malformed"] += 1
+            return None
+        if (att_new or pos_new) and mono_s is not None:
+            self.last_accept_mono = mono_s
+        return self._tick(att_new, pos_new)
+
+    def _quat_ok(self, q) -> bool:
+        if not _finite(*q):
+            self.counters["attitude_nonfinite"] += 1
+            return False
+        n = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]
+        if not 0.25 <= n <= 4.0:
+            self.counters["attitude_implausible"] += 1
+            return False
+        return True
+
+    def _odometry(self, msg) -> tuple[bool, bool]:
+        stamp = int(msg.time_usec)
+        q = tuple(msg.q)
+        att_new = pos_new = False
+        if self.attitude_source == "ODOMETRY":
+            if self._quat_ok(q):
+                att_new = self._attitude(stamp, quat_to_euler(q), (msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+        if self.position_source == "ODOMETRY":
+            vel = (msg.vx, msg.vy, msg.vz)
+            if msg.child_frame_id == MAV_FRAME_BODY_FRD:
+                if not self._quat_ok(q):
+                    return att_new, False
+                vel = _rotate(q, vel)
+            pos_new = self._position(stamp, (msg.x, msg.y, msg.z), vel)
+        return att_new, pos_new
+
+    # ------------------------------------------------------------------ ticks
+    def _tick(self, att_new: bool, pos_new: bool) -> VehicleState | None:
+        att, pos = self.att, self.pos
+        if att is None or pos is None:
+            return None
+        if self.pair:
+            if att[0] != pos[0] or not (att_new or pos_new):
+                return None
+        elif not att_new:
+            return None
+        stamp = att[0]
+        last = self.last_tick_us
+        if last is not None and stamp - last < self.period_us - _PERIOD_SLACK_US:
+            self.counters["ticks_decimated"] += 1
+            return None
+        self.last_tick_us = stamp
+        self.tick_stamp_us = stamp
+        self.position_age_s = (stamp - pos[0]) * 1e-6
+        self.counters["ticks"] += 1
+        return state_from_ned(stamp * 1e-6, pos[1], pos[2], att[1], att[2])
+
+    @property
+    def position_stale(self) -> bool:
+        """The position used in the last tick is older than the allowed age (vehicle time)."""
+        return self.position_age_s * 1e6 > self.max_position_age_us
