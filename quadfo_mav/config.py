@@ -111,7 +111,7 @@ def validate(data: Any, schema: Mapping[str, Any], source: str, prefix: str = ""
     if not isinstance(data, Mapping):
         where = f"key '{prefix.rstrip('.')}'" if prefix else "the top level"
         raise ConfigError(f"{source}: {where} must be a mapping of keys to values, got {data!r}")
-    unknown = sorted(set(data) - set(schema))
+    unknown = sorted(str(k) for k in set(data) - set(schema))
     if unknown:
         raise ConfigError(f"{source}: unknown key '{prefix}{unknown[0]}'; allowed keys: {', '.join(prefix + k for k in schema)}")
     out: dict[str, Any] = {}
@@ -136,6 +136,24 @@ def _describe(spec: Any) -> str:
     return "a mapping" if isinstance(spec, Mapping) else spec.describe()
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, except that a key given twice is an error instead of last-one-wins."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                duplicate = key in seen
+            except TypeError:  # unhashable key: the base class reports it
+                break
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key '{key}' is given twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
 def load_yaml(path: Path | str) -> dict[str, Any]:
     """The mapping in a YAML file, or a ConfigError saying why there is none."""
     p = Path(path)
@@ -143,14 +161,19 @@ def load_yaml(path: Path | str) -> dict[str, Any]:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{p}: no such configuration file") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: not UTF-8 text (byte {e.start})") from None
     except OSError as e:
         raise ConfigError(f"{p}: cannot read: {e.strerror}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(f"{p}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+        problem = " ".join(str(getattr(e, "problem", None) or e).split())
+        raise ConfigError(f"{p}: not valid YAML{where}: {problem}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: not usable YAML: nested too deeply") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: expected a mapping of keys to values at the top level")
     return data

@@ -351,33 +351,23 @@ def test_non_string_keys_are_named(tmp_path):
     assert "unknown key '1'" in _vehicle_text_error(tmp_path, VEHICLE.read_bytes() + b"\n1: 2\n")
 
 
-@pytest.mark.xfail(strict=True, reason="config.validate: sorted() of unknown keys of mixed types (int and str) "
-                                       "raises TypeError instead of ConfigError")
 def test_unknown_keys_of_mixed_types(tmp_path):
     msg = _vehicle_text_error(tmp_path, VEHICLE.read_bytes() + b"\n1: 2\nfoo: 3\n")
     assert "unknown key" in msg
 
 
-@pytest.mark.xfail(strict=True, reason="config.load_yaml: a file that is not UTF-8 raises UnicodeDecodeError "
-                                       "(a ValueError, not caught with OSError) instead of ConfigError")
 def test_not_utf8(tmp_path):
     _vehicle_text_error(tmp_path, b"\xff\xfe" + VEHICLE.read_bytes())
 
 
-@pytest.mark.xfail(strict=True, reason="config.load_yaml: a control character (NUL) gives a yaml ReaderError "
-                                       "whose text (no .problem attribute) spans two lines in the ConfigError")
 def test_control_character_one_line(tmp_path):
     _vehicle_text_error(tmp_path, b"mass_kg: 2\x00\n")
 
 
-@pytest.mark.xfail(strict=True, reason="config.load_yaml: deeply nested YAML ('[' * 100000) raises RecursionError "
-                                       "from yaml.safe_load instead of ConfigError")
 def test_deep_nesting(tmp_path):
     _vehicle_text_error(tmp_path, b"[" * 100_000)
 
 
-@pytest.mark.xfail(strict=True, reason="config.load_yaml: a key given twice is silently resolved to the last "
-                                       "value (PyYAML default); a typo'd duplicate overrides a tuned value unnoticed")
 def test_duplicate_key_is_named(tmp_path):
     text = VEHICLE.read_text().replace("mass_kg: 2.0", "mass_kg: 2.0\nmass_kg: 3.0")
     msg = _vehicle_text_error(tmp_path, text.encode())
