@@ -4,11 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from scipy import signal
 from scipy.integrate import quad
 from scipy.special import erfcx
 
 from quadfo_mav import fractional as fr
-from quadfo_mav.fractional import grunwald, reference
+from quadfo_mav.fractional import grunwald, oustaloup, reference
 from quadfo_mav.fractional.sumexp import soe_kernel
 
 DT = 1e-3
@@ -26,52 +27,90 @@ def rel_err(y, ref):
 
 @pytest.fixture(scope="module")
 def cases():
-    """(kind, a) -> (signals (N, 4), references (N, 4)) for t, t^2, sin t, 1 - exp(-t)."""
+    """(kind, a) -> [(name, signal, reference, window)] for t, t^2, sin t, 1 - exp(-t), ML on [1 s, 80 s]."""
     out = {}
-    signals = np.column_stack([T, T**2, np.sin(T), -np.expm1(-T)])
     for a in ORDERS:
+        ml = reference.mittag_leffler_neg(a, LAM * T**a)
         for kind in "DI":
-            refs = np.column_stack(
-                [
-                    reference.power_law(kind, a, 1, T),
-                    reference.power_law(kind, a, 2, T),
-                    reference.sine(kind, a, DT, N),
-                    reference.one_minus_exp(kind, a, DT, N),
-                ]
-            )
-            out[kind, a] = signals, refs
+            out[kind, a] = [
+                ("t", T, reference.power_law(kind, a, 1, T), slice(None)),
+                ("t^2", T**2, reference.power_law(kind, a, 2, T), slice(None)),
+                ("sin", np.sin(T), reference.sine(kind, a, DT, N), slice(None)),
+                ("1-exp", -np.expm1(-T), reference.one_minus_exp(kind, a, DT, N), slice(None)),
+                ("ML", ml, -LAM * ml if kind == "D" else (1.0 - ml) / LAM, T >= ML_START_S),
+            ]
     return out
+
+
+def errors(cases, kind, a, method, **opts):
+    x = np.column_stack([c[1] for c in cases[kind, a]])
+    y = fr.apply(kind, a, x, DT, method=method, **opts)
+    return {name: rel_err(y[w, j], ref[w]) for j, (name, _, ref, w) in enumerate(cases[kind, a])}, y
 
 
 @pytest.mark.parametrize("kind", "DI")
 @pytest.mark.parametrize("a", ORDERS)
 def test_sumexp_analytic(cases, kind, a):
-    x, refs = cases[kind, a]
-    y = fr.apply(kind, a, x, DT)
-    for j in range(refs.shape[1]):
-        assert rel_err(y[:, j], refs[:, j]) <= BOUND[kind], j
+    errs, y = errors(cases, kind, a, "sumexp")
+    assert max(errs.values()) <= BOUND[kind], errs
     # and it is full-memory product integration up to the kernel tolerance
-    for j in range(refs.shape[1]):
-        full = reference.product_integration(kind, a, x[:, j], DT)
+    for j, (_, x, _, _) in enumerate(cases[kind, a]):
+        full = reference.product_integration(kind, a, x, DT)
         assert np.max(np.abs(y[:, j] - full)) <= 1e-8 * np.max(np.abs(full))
 
 
 @pytest.mark.parametrize("a", ORDERS)
-def test_sumexp_mittag_leffler(a):
-    """y = E_a(-lam t^a) solves D^a y = -lam y, i.e. y = 1 - lam I^a y.
+def test_mittag_leffler_startup(cases, a):
+    """y = E_a(-lam t^a) solves D^a y = -lam y, i.e. y = 1 - lam I^a y; the ML cases above start at 1 s.
 
     y ~ 1 - lam t^a/Gamma(1+a) is singular at t = 0 and D^a y(0+) = -lam, which no sampled scheme resolves
-    in its first steps (the L1 value at t_0 is 0, at t_1 off by the factor 1/(Gamma(2-a) Gamma(1+a))); full
-    memory product integration fails there identically (checked below), so the window starts at 1 s.
+    in its first steps: the L1 value at t_0 is 0 (relative error 1 on [0, 80] s), the trapezoid's at t_1 is
+    off by up to 1e-2 (a = 0.2). Full-memory product integration fails there identically, so this is the
+    discretisation, not the kernel compression.
     """
-    y = reference.mittag_leffler_neg(a, LAM * T**a)
-    w = T >= ML_START_S
-    d = fr.apply("D", a, y, DT)
-    i = fr.apply("I", a, y, DT)
-    assert rel_err(d[w], -LAM * y[w]) <= BOUND["D"]
-    assert rel_err(i[w], (1.0 - y[w]) / LAM) <= BOUND["I"]
-    full_d = reference.product_integration("D", a, y, DT)
-    assert np.max(np.abs(d - full_d)) <= 1e-8
+    y = cases["D", a][4][1]
+    d, i = fr.apply("D", a, y, DT), fr.apply("I", a, y, DT)
+    assert d[0] == 0.0 and rel_err(d, -LAM * y) == pytest.approx(1.0)
+    np.testing.assert_allclose(d, reference.product_integration("D", a, y, DT), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(i, reference.product_integration("I", a, y, DT), rtol=0, atol=1e-8)
+    late = T >= 0.1
+    assert rel_err(d[late], -LAM * y[late]) <= BOUND["D"]
+
+
+# Measured maxima over the five cases (docs/fractional.md) times 1.25, so a broken filter or weight fails.
+OUSTALOUP_BOUND = {"D": {0.2: 0.048, 0.4: 0.10, 0.6: 0.20, 0.8: 0.34}, "I": {0.2: 0.39, 0.4: 0.27, 0.6: 0.17, 0.8: 0.072}}
+GL_BOUND = {"D": {0.2: 5e-4, 0.4: 3.8e-3, 0.6: 1.7e-2, 0.8: 4.2e-2}, "I": {0.2: 2.3e-4, 0.4: 3.7e-4, 0.6: 5e-4, 0.8: 6.8e-4}}
+
+
+@pytest.mark.parametrize("kind", "DI")
+@pytest.mark.parametrize("a", ORDERS)
+def test_oustaloup_and_gl_measured_accuracy(cases, kind, a):
+    """The paper's filter is off by percents over 80 s (it stops being fractional below 0.02 rad/s and has
+    the (d/b)^a = 0.9^a mid-band gain of Xue's formula); GL is first order in dt."""
+    errs, _ = errors(cases, kind, a, "oustaloup")
+    assert max(errs.values()) <= OUSTALOUP_BOUND[kind][a], errs
+    errs, _ = errors(cases, kind, a, "gl")
+    assert max(errs.values()) <= GL_BOUND[kind][a], errs
+
+
+def test_oustaloup_filter_and_discretisation():
+    """Frequency response of Xue's modified filter in band, and the FOH recursion against scipy's."""
+    w = np.geomspace(0.2, 10.0, 30)  # a decade inside each band edge
+    for a in ORDERS:
+        for kind in "DI":
+            z, p, k = oustaloup.filter_zpk(kind, a, 2, (0.02, 100.0))
+            _, h = signal.freqs_zpk(z, p, k, w)
+            if kind == "D":  # Xue's formula carries the mid-band gain (d/b)^a = 0.9^a
+                target = 0.9**a * (1j * w) ** a
+            else:  # (1/s) times the s^(1-a) filter
+                target = 0.9 ** (1 - a) * (1j * w) ** -a
+            ratio = h / target
+            assert np.all(np.abs(np.abs(ratio) - 1) < 0.03) and np.all(np.abs(np.angle(ratio)) < np.radians(3))
+            x = np.sin(3 * T[:5001]) + 0.5 * T[:5001]  # x(0) = 0: scipy's FOH state is offset by u(0)
+            ad, bd, cd, dd, _ = signal.cont2discrete(signal.zpk2ss(z, p, k), DT, method="foh")
+            _, ref = signal.dlsim((ad, bd, cd, dd, DT), x)[:2]
+            y = fr.apply(kind, a, x, DT, method="oustaloup")
+            assert np.max(np.abs(y - ref.ravel())) <= 1e-9 * np.max(np.abs(y))
 
 
 def test_mittag_leffler_reference():
@@ -97,19 +136,28 @@ def test_analytic_references_against_quad():
                 assert abs(sine[j] - q_sine) < 1e-12 and abs(ome[j] - q_ome) < 1e-12
 
 
-def test_sumexp_one_hour_history():
-    """An hour at 1 kHz: L1 and the trapezoid are exact for f = t, so the error left is the kernel's."""
-    n = 3_600_001
-    t = DT * np.arange(n)
+def _long_history(seconds):
+    """L1 and the trapezoid are exact for f = t, so the error left after a long history is the kernel's."""
+    t = DT * np.arange(int(round(seconds / DT)) + 1)
     for kind, a in (("D", 0.3), ("I", 0.7)):
         y = fr.apply(kind, a, t, DT)
         ref = reference.power_law(kind, a, 1, t)
-        assert np.max(np.abs(y - ref) / np.maximum(ref, 1e-300)) <= 1e-9
-    for beta in (0.1, 0.5, 0.95):
-        s, w = soe_kernel(beta, DT, 3600.0, 1e-10)
-        tau = np.geomspace(DT, 3600.0, 5000)
-        assert np.max(np.abs(np.exp(-np.outer(tau, s)) @ w * tau**beta - 1.0)) <= 1e-10
-        assert len(s) < 100
+        assert np.max(np.abs(y[1:] - ref[1:]) / ref[1:]) <= 1e-9
+
+
+def test_sumexp_long_history():
+    _long_history(600.0)
+    for beta in (0.1, 0.5, 0.95):  # the kernel itself over an hour at 1 kHz, and a day
+        for horizon in (3600.0, 86400.0):
+            s, w = soe_kernel(beta, DT, horizon, 1e-10)
+            tau = np.geomspace(DT, horizon, 5000)
+            assert np.max(np.abs(np.exp(-np.outer(tau, s)) @ w * tau**beta - 1.0)) <= 1e-10
+            assert len(s) < 100
+
+
+@pytest.mark.slow
+def test_sumexp_one_hour_history():
+    _long_history(3600.0)
 
 
 BANK_KINDS = ["I", "I", "I", "D", "D", "D"]

@@ -130,7 +130,7 @@ def sumexp_channel(kind: str, order: float, dt: float, tol: float, horizon_s: fl
 class ExpBank:
     """Streaming bank of independent channels, each a sum of one-pole recursions (see :class:`Channel`).
 
-    All channels' exponentials live in one flat state vector, so a step is six small numpy calls whatever the
+    All channels' exponentials live in one flat state vector, so a step is five small numpy calls whatever the
     mix of kinds and orders: two mat-vecs with precomputed (channel x state) and (state x 2 channel) matrices.
     """
 
@@ -139,56 +139,62 @@ class ExpBank:
         self.channels = nc = len(channels)
         sizes = [len(c.decay) for c in channels]
         m = sum(sizes)
-        self._m = m
         owner = np.repeat(np.arange(nc), sizes)
         rows = np.arange(m)
         self._decay = np.concatenate([c.decay for c in channels])
-        self._state = np.zeros(m + 2 * nc)  # [u, f_{n-1}, f_n]
+        self._state = np.zeros(m + 2 * nc)  # [u, slot 0, slot 1]; f_n and f_{n-1} alternate between the slots
         self._u = self._state[:m]
-        self._prev = self._state[m : m + nc]
-        self._cur = self._state[m + nc :]
         self._z = self._state[m:]
+        self._slots = (self._state[m : m + nc], self._state[m + nc :])
         self._tmp = np.empty(m)
-        out = np.zeros((nc, m + 2 * nc))
-        out[owner, rows] = np.concatenate([c.w for c in channels])
-        out[np.arange(nc), m + np.arange(nc)] = [c.c_old for c in channels]
-        out[np.arange(nc), m + nc + np.arange(nc)] = [c.c_new for c in channels]
-        self._out = out
-        upd = np.zeros((m, 2 * nc))
-        upd[rows, owner] = np.concatenate([c.p for c in channels])
-        upd[rows, nc + owner] = np.concatenate([c.q for c in channels])
-        self._upd = upd
+        ch = np.arange(nc)
+        w = np.concatenate([c.w for c in channels])
+        c_old, c_new = [c.c_old for c in channels], [c.c_new for c in channels]
+        p, q = np.concatenate([c.p for c in channels]), np.concatenate([c.q for c in channels])
+        self._out, self._upd = [], []
+        for cur in (0, 1):  # matrices for "f_n in slot `cur`"
+            out = np.zeros((nc, m + 2 * nc))
+            out[owner, rows] = w
+            out[ch, m + (1 - cur) * nc + ch] = c_old
+            out[ch, m + cur * nc + ch] = c_new
+            upd = np.zeros((m, 2 * nc))
+            upd[rows, (1 - cur) * nc + owner] = p
+            upd[rows, cur * nc + owner] = q
+            self._out.append(out)
+            self._upd.append(upd)
         self._first = np.array([c.first for c in channels])
         self._caputo = np.array([c.caputo for c in channels])
         self._any_caputo = bool(self._caputo.any())
         self._x0 = np.zeros(nc)
         self._started = False
+        self._parity = 0
 
     def reset(self) -> None:
         """Forget all history (zero initial state)."""
         self._state[:] = 0.0
         self._x0[:] = 0.0
         self._started = False
+        self._parity = 0
 
     def step(self, x) -> np.ndarray:
         """Feed x(t_n) (shape (channels,)); return the operator at t_n as a new array."""
-        cur = self._cur
+        p = self._parity
+        cur = self._slots[p]
+        self._parity = 1 - p
         if not self._started:
             if self._any_caputo:
                 np.multiply(x, self._caputo, out=self._x0)
             np.subtract(x, self._x0, out=cur)
-            self._prev[:] = cur
             self._started = True
             return self._first * cur
         if self._any_caputo:
             np.subtract(x, self._x0, out=cur)
         else:
             cur[:] = x
-        y = self._out @ self._state
+        y = self._out[p] @ self._state
         np.multiply(self._decay, self._u, out=self._u)
-        np.dot(self._upd, self._z, out=self._tmp)
+        np.dot(self._upd[p], self._z, out=self._tmp)
         self._u += self._tmp
-        self._prev[:] = cur
         return y
 
     def run(self, x: np.ndarray) -> np.ndarray:
