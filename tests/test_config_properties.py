@@ -61,8 +61,7 @@ LOADERS: dict[str, list[tuple[str, str, Callable]]] = {
     "vehicle": [("quadfo_mav.config", "load_vehicle", _by_path)],
     "scenarios": [("quadfo_mav.scenario", "load_scenario", _by_path)],
     "controllers": [("quadfo_mav.controllers", "load_gains", _by_overrides)],
-    "offboard": [("quadfo_mav.offboard", "load_offboard", _by_path), ("quadfo_mav.offboard.config", "load_offboard", _by_path),
-                 ("quadfo_mav.config", "load_offboard", _by_path)],
+    "offboard": [("quadfo_mav.offboard.settings", "load_offboard", _by_path)],
 }
 
 
@@ -501,3 +500,25 @@ def test_controller_times_and_exponents_out_of_range(path, data):
     msg = outcome(load, bad, path.name, path)
     assert msg is not None, f"{loop}.{key} = {value!r} was accepted"
     assert key in msg, msg
+
+
+OFFBOARD_FILES = [p for p in BUNDLED if kind_of(p) == "offboard"]
+
+
+@pytest.mark.skipif(not OFFBOARD_FILES, reason="no bundled offboard.yaml")
+@SETTINGS
+@given(lo=st.floats(0.0, 1.0), hi=st.floats(0.0, 1.0), hover=st.floats(0.001, 0.999), hmin=st.floats(0.001, 0.999),
+       hmax=st.floats(0.001, 0.999))
+def test_offboard_thrust_model_combinations(lo, hi, hover, hmin, hmax):
+    """thrust_min < thrust_max and hover_min <= hover_thrust <= hover_max, else a ConfigError naming the key."""
+    path = OFFBOARD_FILES[0]
+    load = _load_fn(path)
+    bad = load_yaml(path)
+    bad["thrust_model"].update(thrust_min=lo, thrust_max=hi, hover_thrust=hover, hover_min=hmin, hover_max=hmax)
+    msg = outcome(load, bad, path.name, path)
+    ok = lo < hi and hmin <= hover <= hmax
+    if ok:
+        assert msg is None, msg
+    else:
+        assert msg is not None
+        assert ("thrust_min" in msg) if lo >= hi else ("hover_thrust" in msg), msg
