@@ -124,6 +124,15 @@ class TimeSeries:
               for f in fields(self) if f.name != "meta"}
         return TimeSeries(**kw, meta=dict(self.meta))
 
+    def thin(self, every: int) -> "TimeSeries":
+        """Every ``every``-th sample (the last one always kept), e.g. to store a long run compactly."""
+        if every <= 1:
+            return self
+        idx = np.unique(np.r_[np.arange(0, len(self), every), len(self) - 1]) if len(self) else np.arange(0)
+        kw = {f.name: (getattr(self, f.name)[idx] if getattr(self, f.name) is not None else None)
+              for f in fields(self) if f.name != "meta"}
+        return TimeSeries(**kw, meta={**self.meta, "thinned_every": every})
+
     def save_npz(self, path: Path | str, compress: bool = True) -> None:
         arrays = {f.name: getattr(self, f.name) for f in fields(self)
                   if f.name != "meta" and getattr(self, f.name) is not None}

@@ -1,0 +1,200 @@
+"""The in-process closed loop: scenario → controller → allocation → plant, recorded into a TimeSeries.
+
+Pure (no I/O, no wall clock in the results). One call of :func:`simulate` runs one controller through one
+scenario:
+
+- the plant (:class:`~quadfo_mav.plant.Plant`, RK4) advances every ``dt_s`` (default 1 ms) with the
+  scenario's disturbance evaluated at the start of the step and held over it;
+- the controller runs every ``control_dt_s`` (an integer multiple of ``dt_s``; default: every plant step)
+  on the plant state at that instant, optionally with seeded white sensor noise (the scenario's
+  ``sensor_noise``); its Command goes through :func:`~quadfo_mav.model.allocate` (with the controller's
+  own idea of the vehicle, ``alloc_params``) to four rotor speed commands, held until its next tick;
+- every plant sample ``t_k = k dt`` (k = 0..N−1, ``t_{N−1} = duration``) is recorded: the state at t_k and
+  the command in force over [t_k, t_k + dt).
+
+The loop is written for speed (plain floats, one preallocated numpy row per sample, references and
+disturbances evaluated for the whole grid up front); the 80 s paper scenario at 1 ms is a few seconds.
+
+A run that blows up (non-finite state or command, or the vehicle more than ``escape_m`` from the origin)
+stops there; the series is truncated and ``SimResult.diverged_at_s`` says when.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from .model import VehicleParams, allocate
+from .plant import Plant
+from .scenario import Scenario
+from .state import Reference, VehicleState
+from .timeseries import SAT_ROTOR, TimeSeries
+
+
+class Controller(Protocol):
+    def reset(self) -> None: ...
+    def update(self, state: VehicleState, ref: Reference): ...  # -> ControlOutput
+
+
+@dataclass
+class SimResult:
+    series: TimeSeries
+    diverged_at_s: float | None
+    """Time of the first sample that was not finite or escaped; None for a complete run."""
+    reason: str
+    """Why the run stopped early ("" for a complete run)."""
+    wall_s: float
+    """Wall-clock time of the run (not part of any deterministic output)."""
+    steps: int
+    """Plant steps taken."""
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.series.t_s[-1] / self.wall_s if self.wall_s > 0 and len(self.series) else math.inf
+
+
+# Column layout of the per-sample row written by the loop.
+_X = slice(0, 16)          # plant state: y1..y12 then rotor speeds Ω1..Ω4
+_C0 = 16                   # controller part starts here:
+_EULER_SP = slice(16, 19)
+_THRUST = 19
+_TORQUE = slice(20, 23)
+_SAT = 23
+_OMEGA_CMD = slice(24, 28)
+_ERR = slice(28, 34)
+_SIGMA = slice(34, 40)
+_NCOL = 40
+_CHUNK = 1024
+
+
+def _held_tuples(a: np.ndarray) -> list[tuple[float, ...]]:
+    """The rows of ``a`` as tuples, one shared tuple per run of equal rows (references hold for long)."""
+    change = np.ones(a.shape[0], dtype=bool)
+    change[1:] = np.any(a[1:] != a[:-1], axis=1)
+    uniq = [tuple(r) for r in a[change].tolist()]
+    return [uniq[k] for k in (np.cumsum(change) - 1).tolist()]
+
+
+def check_steps(dt_s: float, control_dt_s: float | None, duration_s: float) -> tuple[int, int]:
+    """(number of samples, plant steps per control tick); ValueError for steps that do not fit."""
+    if not (dt_s > 0.0 and math.isfinite(dt_s)):
+        raise ValueError(f"plant step dt = {dt_s!r} s must be a positive number")
+    if not (duration_s > 0.0 and math.isfinite(duration_s)):
+        raise ValueError(f"duration = {duration_s!r} s must be a positive number")
+    ratio = 1 if control_dt_s is None else control_dt_s / dt_s
+    every = int(round(ratio))
+    if every < 1 or abs(ratio - every) > 1e-9 * max(1.0, ratio):
+        raise ValueError(f"control period {control_dt_s!r} s must be a whole multiple of the plant step {dt_s!r} s")
+    n = int(round(duration_s / dt_s)) + 1
+    return n, every
+
+
+def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: float = 1e-3,
+             control_dt_s: float | None = None, duration_s: float | None = None, seed: int = 0,
+             alloc_params: VehicleParams | None = None, escape_m: float = 1e3,
+             progress: Callable[[int, int], None] | None = None, progress_every: int = 2000,
+             meta: dict | None = None) -> SimResult:
+    """Fly ``controller`` on ``plant`` through ``scenario``; see the module docstring.
+
+    ``duration_s`` defaults to the scenario's; ``seed`` seeds the sensor noise (unused when the scenario
+    has none); ``progress(k, N)`` is called every ``progress_every`` samples and at the end; ``meta`` is
+    merged into the series' meta.
+    """
+    wall0 = time.perf_counter()
+    duration = scenario.duration_s if duration_s is None else duration_s
+    n, every = check_steps(dt_s, control_dt_s, duration)
+    ap = plant.params if alloc_params is None else alloc_params
+
+    t = np.arange(n) * dt_s
+    tl = t.tolist()
+    ref = scenario.reference_arrays(t)
+    dist = scenario.disturbance_array(t)
+    dl = dist.tolist()
+    ctl_idx = np.arange(0, n, every)
+    rp, rv, ra = (_held_tuples(ref[k][ctl_idx]) for k in ("pos", "vel", "acc"))
+    ry, ryr, rya = (ref[k][ctl_idx].tolist() for k in ("yaw", "yaw_rate", "yaw_acc"))
+
+    sn = scenario.sensor_noise
+    noisy = any(v > 0.0 for v in sn.values())
+    if noisy:
+        rng = np.random.default_rng(seed)
+        scale = np.repeat([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], 3)
+        noise = (rng.standard_normal((len(ctl_idx), 12)) * scale).tolist()
+
+    rec = np.empty((n, _NCOL))
+    rows: list[tuple] = []  # the last < _CHUNK rows, copied into rec a block at a time (cheaper than by row)
+    x = plant.initial_state(scenario.start_pos_nwu_m, scenario.start_yaw_rad)
+    controller.reset()
+    update, step, VS, REF = controller.update, plant.step, VehicleState, Reference
+    isfinite = math.isfinite
+    diverged_at, reason = None, ""
+    omega: tuple = ()
+    ctrl: tuple = ()
+    j = 0
+    next_progress = 0 if progress is not None else n + 1
+    i = 0
+    try:
+        for i in range(n):
+            ti = tl[i]
+            if i % every == 0:
+                if noisy:
+                    w = noise[j]
+                    vs = VS(ti, (x[6] + w[0], x[8] + w[1], x[10] + w[2]), (x[7] + w[3], x[9] + w[4], x[11] + w[5]),
+                            (x[0] + w[6], x[2] + w[7], x[4] + w[8]), (x[1] + w[9], x[3] + w[10], x[5] + w[11]),
+                            x[12] - x[13] + x[14] - x[15])
+                else:
+                    vs = VS(ti, (x[6], x[8], x[10]), (x[7], x[9], x[11]), (x[0], x[2], x[4]), (x[1], x[3], x[5]),
+                            x[12] - x[13] + x[14] - x[15])
+                out = update(vs, REF(ti, rp[j], rv[j], ra[j], ry[j], ryr[j], rya[j]))
+                cmd = out.command
+                omega, clamped = allocate(ap, cmd.thrust_n, cmd.torque_flu_nm)
+                ctrl = (*cmd.euler_sp_rad, cmd.thrust_n, *cmd.torque_flu_nm,
+                        cmd.saturation | SAT_ROTOR if clamped else cmd.saturation,
+                        *omega, *out.error, *out.sigma)
+                j += 1
+            if i % 100 == 0 and not (isfinite(sum(x)) and -escape_m < x[6] < escape_m
+                                     and -escape_m < x[8] < escape_m and x[10] < escape_m):
+                diverged_at, reason = ti, "state not finite or vehicle escaped"
+                break
+            rows.append(x + ctrl)
+            if len(rows) == _CHUNK:
+                rec[i + 1 - _CHUNK:i + 1] = rows
+                rows = []
+            if i == next_progress:
+                progress(i, n)
+                next_progress += progress_every
+            if i + 1 < n:
+                x = step(x, omega, dl[i], dt_s)
+    except (ValueError, ArithmeticError) as e:  # non-finite command or state, from the physics or the controller
+        diverged_at, reason = tl[i], f"{type(e).__name__}: {e}"
+    # On a failure at sample i, keep samples 0..i-1 (sample i holds the bad state or command).
+    m = n if diverged_at is None else i
+    if diverged_at is not None and len(rows) > m % _CHUNK:
+        rows = rows[:m % _CHUNK]
+    if rows:
+        rec[m - len(rows):m] = rows
+    if progress is not None:
+        progress(m, n)
+
+    r = rec[:m]
+    info = {"dt_s": dt_s, "control_dt_s": dt_s * every, "duration_s": duration, "seed": seed,
+            "scenario": scenario.name, "step_times_s": [s for s in scenario.step_times_s if s < duration],
+            "diverged_at_s": diverged_at, "diverged_reason": reason}
+    info.update(meta or {})
+    series = TimeSeries(
+        t_s=t[:m],
+        pos_nwu_m=r[:, [6, 8, 10]], vel_nwu_m_s=r[:, [7, 9, 11]],
+        euler_rad=r[:, [0, 2, 4]], euler_rate_rad_s=r[:, [1, 3, 5]],
+        ref_pos_nwu_m=ref["pos"][:m], ref_vel_nwu_m_s=ref["vel"][:m], ref_acc_nwu_m_s2=ref["acc"][:m],
+        ref_yaw_rad=ref["yaw"][:m],
+        euler_sp_rad=r[:, _EULER_SP], thrust_n=r[:, _THRUST], torque_flu_nm=r[:, _TORQUE],
+        saturation=r[:, _SAT].astype(np.int64),
+        ctrl_error=r[:, _ERR], sigma=r[:, _SIGMA],
+        rotor_speed_rad_s=r[:, 12:16], rotor_cmd_rad_s=r[:, _OMEGA_CMD],
+        disturbance=dist[:m], meta=info,
+    )
+    return SimResult(series=series, diverged_at_s=diverged_at, reason=reason,
+                     wall_s=time.perf_counter() - wall0, steps=max(m - 1, 0))

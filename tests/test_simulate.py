@@ -1,0 +1,151 @@
+"""The in-process closed loop (quadfo_mav.simulate): mechanics with a small test controller, then the paper
+scenario with the project's controllers."""
+import math
+
+import numpy as np
+import pytest
+
+from quadfo_mav.config import load_vehicle
+from quadfo_mav.model import allocate
+from quadfo_mav.plant import Plant
+from quadfo_mav.scenario import load_scenario
+from quadfo_mav.simulate import check_steps, simulate
+from quadfo_mav.state import Command, ControlOutput
+from quadfo_mav.timeseries import SAT_ROTOR
+
+VEHICLE = load_vehicle()
+
+
+class PD:
+    """A minimal cascaded PD (position → tilt → torque) used only to exercise the loop."""
+
+    def __init__(self, p=VEHICLE, fail_at=None, fail="nan"):
+        self.p, self.fail_at, self.fail = p, fail_at, fail
+        self.states, self.calls = [], 0
+
+    def reset(self):
+        self.states, self.calls = [], 0
+
+    def update(self, s, r):
+        self.calls += 1
+        self.states.append(s)
+        p = self.p
+        m, g = p.mass_kg, p.gravity_m_s2
+        if self.fail_at is not None and s.t_s >= self.fail_at:
+            if self.fail == "raise":
+                raise ArithmeticError("controller blew up")
+            return ControlOutput(Command(s.t_s, math.nan, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), (0.0,) * 6, (0.0,) * 6)
+        e = [s.pos_nwu_m[i] - r.pos_nwu_m[i] for i in range(3)]
+        ev = [s.vel_nwu_m_s[i] - r.vel_nwu_m_s[i] for i in range(3)]
+        ua = r.acc_nwu_m_s2[0] - 2 * e[0] - 2.5 * ev[0]
+        ub = r.acc_nwu_m_s2[1] - 2 * e[1] - 2.5 * ev[1]
+        uc = g + r.acc_nwu_m_s2[2] - 4 * e[2] - 4 * ev[2]
+        thrust = m * math.sqrt(ua * ua + ub * ub + uc * uc)
+        psi = r.yaw_rad
+        phid = math.asin(max(-0.5, min(0.5, m * (ua * math.sin(psi) - ub * math.cos(psi)) / thrust)))
+        thd = math.atan2(ua * math.cos(psi) + ub * math.sin(psi), uc)
+        (phi, th, ps), (dphi, dth, dps) = s.euler_rad, s.euler_rate_rad_s
+        ixx, iyy, izz = p.inertia_kg_m2
+        tq = (ixx * (-100 * (phi - phid) - 20 * dphi), iyy * (-100 * (th - thd) - 20 * dth),
+              izz * (-50 * (ps - psi) - 14 * dps))
+        return ControlOutput(Command(s.t_s, thrust, tq, (phid, thd, psi), saturation=0),
+                             (*e, phi - phid, th - thd, ps - psi), (e[0], 0.0, 0.0, 0.0, 0.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_scenario("paper")
+
+
+def test_records_every_plant_sample(paper):
+    res = simulate(PD(), Plant(VEHICLE), paper, duration_s=3.0)
+    s = res.series
+    assert res.diverged_at_s is None and res.steps == 3000 and len(s) == 3001
+    assert s.t_s[-1] == pytest.approx(3.0) and np.all(np.diff(s.t_s) > 0)
+    for name in ("pos_nwu_m", "euler_rad", "thrust_n", "torque_flu_nm", "sigma", "rotor_speed_rad_s"):
+        assert np.isfinite(getattr(s, name)).all(), name
+    ref = paper.reference_arrays(s.t_s)
+    assert np.array_equal(s.ref_pos_nwu_m, ref["pos"]) and np.array_equal(s.ref_yaw_rad, ref["yaw"])
+    assert np.array_equal(s.disturbance, paper.disturbance_array(s.t_s))
+    assert s.pos_nwu_m[0] == pytest.approx((0, 0, 0)) and s.pos_nwu_m[-1, 2] > 0.3  # it took off
+    for k in (0, 777, 3000):  # the recorded rotor commands are the allocation of the recorded command
+        omega, clamped = allocate(VEHICLE, s.thrust_n[k], tuple(s.torque_flu_nm[k]))
+        assert s.rotor_cmd_rad_s[k] == pytest.approx(omega)
+        assert bool(s.saturation[k] & SAT_ROTOR) == clamped
+    assert s.sigma[:, 0] == pytest.approx(s.ctrl_error[:, 0])  # controller internals pass through
+    assert s.meta["step_times_s"] == [0.0] and s.meta["dt_s"] == 1e-3
+
+
+def test_controller_period_holds_commands(paper):
+    ctl = PD()
+    res = simulate(ctl, Plant(VEHICLE), paper, dt_s=1e-3, control_dt_s=4e-3, duration_s=1.0)
+    s = res.series
+    assert ctl.calls == 251 and len(s) == 1001
+    thrust = s.thrust_n[:1000].reshape(-1, 4)
+    assert np.all(thrust == thrust[:, :1])               # held over each 4 ms period ...
+    assert np.any(np.diff(thrust[:, 0]) != 0)            # ... and updated at each tick
+    assert [st.t_s for st in ctl.states[:3]] == pytest.approx([0.0, 0.004, 0.008])
+    assert s.meta["control_dt_s"] == pytest.approx(4e-3)
+
+
+def test_sensor_noise_is_seeded(paper):
+    noisy = paper.replace(sensor_noise={"pos_m": 0.01, "vel_m_s": 0.0, "euler_rad": 0.001, "euler_rate_rad_s": 0.0})
+
+    def seen(scenario, seed):
+        ctl = PD()
+        res = simulate(ctl, Plant(VEHICLE), scenario, duration_s=0.5, seed=seed)
+        got = np.array([st.pos_nwu_m + st.euler_rad + st.vel_nwu_m_s for st in ctl.states])
+        true = np.column_stack([res.series.pos_nwu_m, res.series.euler_rad, res.series.vel_nwu_m_s])
+        return got - true, res.series
+
+    clean, _ = seen(paper, 0)
+    assert np.all(clean == 0.0)                            # no noise configured: exact state
+    a, sa = seen(noisy, 1)
+    b, sb = seen(noisy, 1)
+    c, _ = seen(noisy, 2)
+    assert np.array_equal(a, b) and np.array_equal(sa.pos_nwu_m, sb.pos_nwu_m)
+    assert not np.array_equal(a, c)
+    assert np.std(a[:, 0]) == pytest.approx(0.01, rel=0.15) and np.std(a[:, 3]) == pytest.approx(0.001, rel=0.15)
+    assert np.all(a[:, 6:] == 0.0)                         # velocity noise is 0 here
+
+
+@pytest.mark.parametrize("fail", ["nan", "raise"])
+def test_divergence_truncates_the_series(paper, fail):
+    res = simulate(PD(fail_at=0.5, fail=fail), Plant(VEHICLE), paper, duration_s=2.0)
+    assert res.diverged_at_s == pytest.approx(0.5)
+    assert ("ArithmeticError" if fail == "raise" else "ValueError") in res.reason
+    s = res.series
+    assert len(s) == 500 and s.t_s[-1] == pytest.approx(0.499)
+    assert np.isfinite(s.thrust_n).all() and np.isfinite(s.pos_nwu_m).all()
+    assert s.meta["diverged_at_s"] == pytest.approx(0.5)
+
+
+def test_escape_is_divergence(paper):
+    res = simulate(PD(), Plant(VEHICLE), paper, duration_s=3.0, escape_m=0.3)
+    assert res.diverged_at_s is not None and 0.0 < res.diverged_at_s < 3.0
+    assert np.abs(res.series.pos_nwu_m).max() < 0.3 + 0.05
+
+
+def test_bad_steps_are_rejected():
+    assert check_steps(1e-3, None, 80.0) == (80001, 1)
+    assert check_steps(1e-3, 5e-3, 1.0) == (1001, 5)
+    for dt, cdt, dur in ((0.0, None, 1.0), (-1e-3, None, 1.0), (math.nan, None, 1.0), (1e-3, 2.5e-3, 1.0),
+                         (1e-3, 1e-4, 1.0), (1e-3, None, 0.0)):
+        with pytest.raises(ValueError):
+            check_steps(dt, cdt, dur)
+
+
+def test_runs_are_repeatable(paper):
+    a = simulate(PD(), Plant(VEHICLE), paper, duration_s=1.0).series
+    b = simulate(PD(), Plant(VEHICLE), paper, duration_s=1.0).series
+    for name in ("pos_nwu_m", "euler_rad", "thrust_n", "torque_flu_nm", "rotor_speed_rad_s"):
+        assert np.array_equal(getattr(a, name), getattr(b, name))
+
+
+def test_nominal_allocation_with_a_different_plant(paper):
+    """Batch runs vary the true vehicle; the mixer keeps the controller's (nominal) vehicle."""
+    heavy = VEHICLE.replace(mass_kg=2.4)
+    s = simulate(PD(), Plant(heavy), paper, duration_s=2.0, alloc_params=VEHICLE).series
+    omega, _ = allocate(VEHICLE, s.thrust_n[1500], tuple(s.torque_flu_nm[1500]))
+    assert s.rotor_cmd_rad_s[1500] == pytest.approx(omega)
+    assert s.pos_nwu_m[-1, 2] < simulate(PD(), Plant(VEHICLE), paper, duration_s=2.0).series.pos_nwu_m[-1, 2]
