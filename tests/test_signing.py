@@ -137,7 +137,8 @@ def test_our_signed_frames_verify_in_pymavlink_and_back():
     wrong = _pymav(bytes(32), ts=ts + 10)
     buf2 = m.pack(wrong)
     assert ours.decode(buf2) == [] and ours.counters["sig_bad"] == 1
-    rx.parse_buffer(buf2)
+    with pytest.raises(mavlink2.MAVError, match="Invalid signature"):  # pymavlink raises; our codec never does
+        rx.parse_buffer(buf2)
     assert rx.signing.badsig_count == 1
 
 
