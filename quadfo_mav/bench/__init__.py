@@ -229,7 +229,8 @@ def format_table(r: dict) -> str:
         if "simulate" in md:
             sm = md["simulate"]
             rows.append(("simulate() holds [MiB per simulated s]", _fmt(sm["held_mb_per_sim_s"]), "", "1",
-                         f"records the whole series by design; peak {_fmt(sm['peak_rss_mb'])} MiB"))
+                         f"records the whole series by design; allocation peak {_fmt(sm['traced_peak_mb_per_sim_s'])} "
+                         f"MiB per simulated s ({sm['simulated_s']:g} s run)"))
     else:
         missing("peak_rss_mb", "peak RSS [MiB]")
 

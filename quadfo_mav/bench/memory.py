@@ -10,7 +10,8 @@ sample: ``plant.to_vehicle_state`` → ``controller.update(state, scenario.refer
 Reported: the peak RSS of the child (VmHWM) at the end of the flight, RSS at each sample, and the growth
 from the end of the first tenth of the flight (after start-up allocations) to the end. Then, in the same
 child and separately, the RSS that :func:`quadfo_mav.simulate.simulate` adds for the 80 s scenario, since it
-keeps the whole time series in memory by design (per simulated second, so a reader can size long runs).
+keeps the whole time series in memory by design: the bytes it holds and its allocation peak, per simulated
+second (tracemalloc), so a reader can size long runs.
 """
 from __future__ import annotations
 
@@ -79,22 +80,26 @@ def child(duration_s: float, every_s: float, simulate_s: float) -> dict:
         }
     }
     if simulate_s > 0:
+        import tracemalloc
+
         from quadfo_mav.simulate import simulate
 
-        before, hwm_before = rss_mb(), peak_rss_mb()
-        res = simulate(build("ptfsmc", vehicle, scenario), Plant(vehicle), scenario, dt_s=dt,
-                       duration_s=min(simulate_s, scenario.duration_s))
-        after, hwm_after = rss_mb(), peak_rss_mb()
+        ctl2, plant2 = build("ptfsmc", vehicle, scenario), Plant(vehicle)
+        tracemalloc.start()
+        res = simulate(ctl2, plant2, scenario, dt_s=dt, duration_s=min(simulate_s, scenario.duration_s))
+        held, peak_traced = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
         sim_s = float(res.series.t_s[-1]) if len(res.series) else 0.0
         out["simulate"] = {
-            "what": "quadfo_mav.simulate.simulate keeps the whole time series: RSS it adds while the result is held",
+            "what": "quadfo_mav.simulate.simulate keeps the whole time series: bytes it allocated that are still "
+                    "held with its result, and its allocation peak (tracemalloc, Python and numpy allocations)",
             "simulated_s": sim_s,
-            "rss_before_mb": round(before, 2),
-            "rss_after_mb": round(after, 2),
-            "peak_rss_mb": round(hwm_after, 2),
-            "held_mb_per_sim_s": _sig((after - before) / sim_s) if sim_s > 0 else None,
-            "peak_increase_mb": round(max(hwm_after - hwm_before, 0.0), 2),
+            "held_mb": round(held / 2**20, 3),
+            "traced_peak_mb": round(peak_traced / 2**20, 3),
+            "held_mb_per_sim_s": _sig(held / 2**20 / sim_s) if sim_s > 0 else None,
+            "traced_peak_mb_per_sim_s": _sig(peak_traced / 2**20 / sim_s) if sim_s > 0 else None,
         }
+        del res
     return out
 
 
