@@ -112,10 +112,12 @@ def run(ctx: dict, repeats: int, quick: bool, want_plant: bool = True, want_cont
     details: dict = {}
     not_measured: dict = {}
     missing = _missing(("quadfo_mav.controllers", "quadfo_mav.simulate", "quadfo_mav.scenario"))
-    recorded: dict = {}
-    per_ctl: dict = {}
+    recorded: dict = ctx.setdefault("recorded_flights", {})  # shared by the controller and plant sections
+    per_ctl: dict = ctx.setdefault("recorded_flights_failed", {})
     if want_controllers or want_plant:
         for name in CONTROLLERS if want_controllers else ("ptfsmc",):
+            if name in recorded or name in per_ctl:
+                continue
             if missing:
                 per_ctl[name] = f"not measured: {missing}"
                 continue

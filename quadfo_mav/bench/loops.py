@@ -33,12 +33,12 @@ def inprocess(ctx: dict, repeats: int, quick: bool) -> dict:
 
     vehicle = load_vehicle()
     scenario = load_scenario("paper")
-    duration = min(4.0, scenario.duration_s) if quick else scenario.duration_s
+    duration = min(2.0, scenario.duration_s) if quick else scenario.duration_s
     details: dict = {}
     not_measured: dict = {}
     headline = None
     for name in CONTROLLERS:
-        reps = repeats if name == "ptfsmc" else max(1, min(repeats, 3))
+        reps = repeats if name == "ptfsmc" else (1 if quick else max(1, min(repeats, 3)))
         walls, cpus, rtfs = [], [], []
         res = None
         try:
