@@ -23,6 +23,7 @@ from scipy.signal import lfilter
 
 DEFAULT_TOL = 1e-10
 DEFAULT_HORIZON_S = 86400.0
+_FLUSH_BELOW = 1e-280  # far below any physical contribution, above the subnormal range (2.2e-308)
 
 
 def soe_kernel(beta: float, dt: float, horizon: float, tol: float) -> tuple[np.ndarray, np.ndarray]:
@@ -168,6 +169,7 @@ class ExpBank:
         self._x0 = np.zeros(nc)
         self._started = False
         self._parity = 0
+        self._count = 0
 
     def reset(self) -> None:
         """Forget all history (zero initial state)."""
@@ -175,6 +177,7 @@ class ExpBank:
         self._x0[:] = 0.0
         self._started = False
         self._parity = 0
+        self._count = 0
 
     def step(self, x) -> np.ndarray:
         """Feed x(t_n) (shape (channels,)); return the operator at t_n as a new array."""
@@ -195,6 +198,9 @@ class ExpBank:
         np.multiply(self._decay, self._u, out=self._u)
         np.dot(self._upd[p], self._z, out=self._tmp)
         self._u += self._tmp
+        self._count += 1
+        if not self._count & 255:  # states decaying under a constant input would turn subnormal (slow)
+            np.copyto(self._u, 0.0, where=np.abs(self._u) < _FLUSH_BELOW)
         return y
 
     def run(self, x: np.ndarray) -> np.ndarray:
