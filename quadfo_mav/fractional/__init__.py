@@ -87,7 +87,7 @@ def _validate(kind, order, dt, method, channels, options) -> tuple[list[str], li
     allowed = _OPTIONS[method]
     unknown = sorted(set(options) - set(allowed))
     if unknown:
-        names = ", ".join(allowed) or "none"
+        names = ", ".join(allowed)
         raise ValueError(f"option(s) {', '.join(unknown)} not accepted by method={method!r}; allowed: {names}")
     opts = {**allowed, **options}
     if method == "sumexp":
@@ -124,13 +124,15 @@ def make_operator(kind, order, dt, method="sumexp", channels=1, **options) -> Fr
     ``band_rad_s`` (default (0.02, 100)); gl: ``memory_s`` (None = full memory, growing cost).
     """
     kinds, orders, dt, opts = _validate(kind, order, dt, method, channels, options)
-    if method == "sumexp":
-        chans = [sumexp.sumexp_channel(k, a, dt, opts["tol"], opts["horizon_s"]) for k, a in zip(kinds, orders)]
-        return sumexp.ExpBank(chans)
-    if method == "oustaloup":
-        chans = [oustaloup.oustaloup_channel(k, a, dt, opts["n"], opts["band_rad_s"]) for k, a in zip(kinds, orders)]
-        return sumexp.ExpBank(chans)
-    return grunwald.GLBank(kinds, orders, dt, opts["memory_s"])
+    if method == "gl":
+        return grunwald.GLBank(kinds, orders, dt, opts["memory_s"])
+    unique = {}  # one design per distinct (kind, order)
+    for k, a in dict.fromkeys(zip(kinds, orders)):
+        if method == "sumexp":
+            unique[k, a] = sumexp.sumexp_channel(k, a, dt, opts["tol"], opts["horizon_s"])
+        else:
+            unique[k, a] = oustaloup.oustaloup_channel(k, a, dt, opts["n"], opts["band_rad_s"])
+    return sumexp.ExpBank([unique[key] for key in zip(kinds, orders)])
 
 
 def apply(kind, order, signal, dt, method="sumexp", **options) -> np.ndarray:
