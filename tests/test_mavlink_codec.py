@@ -166,3 +166,44 @@ def test_bad_key_and_ids():
         Codec(1, 1).setup_signing(b"short")
     with pytest.raises(ValueError):
         Codec(256, 1)
+
+
+def test_actuator_scaling_round_trip_and_hover_model():
+    from quadfo_mav.config import load_vehicle
+    from quadfo_mav.mavlink.actuator_scaling import (actuator_to_wrench, default_hover_thrust,
+                                                     normalized_from_thrust, thrust_from_normalized,
+                                                     wrench_to_actuator)
+
+    p = load_vehicle()
+    t, tq = actuator_to_wrench(p, (0.5, -0.25, 1.0, 0.5))
+    assert t == pytest.approx(0.5 * p.thrust_max_n)
+    # FRD pitch/yaw -> FLU sign flips
+    assert tq == pytest.approx((0.5 * p.torque_max_flu_nm[0], 0.25 * p.torque_max_flu_nm[1], -p.torque_max_flu_nm[2]))
+    assert wrench_to_actuator(p, t, tq) == pytest.approx((0.5, -0.25, 1.0, 0.5))
+    assert actuator_to_wrench(p, (9, -9, 9, 9))[0] == pytest.approx(p.thrust_max_n)  # clamped
+    h = default_hover_thrust(p)
+    assert h == pytest.approx(0.5)
+    assert thrust_from_normalized(p, h, h) == pytest.approx(p.weight_n)
+    assert normalized_from_thrust(p, p.weight_n, 0.4) == pytest.approx(0.4)
+    assert thrust_from_normalized(p, 1.0, 0.3) == pytest.approx(p.thrust_max_n)  # clamped to what rotors give
+
+
+def test_udp_batching_packs_frames_in_one_datagram():
+    import asyncio
+
+    from quadfo_mav.mavlink.link import open_link
+
+    async def main():
+        srv = await open_link("udpin:127.0.0.1:0", source_system=255, source_component=190)
+        cli = await open_link(f"udpout:127.0.0.1:{srv.local_address[1]}", source_system=1, source_component=1)
+        cli.batching = True
+        for t in range(50):
+            cli.send(att(cli.codec, t))
+        cli.flush()
+        got = [(await srv.recv(timeout=2)).msg.time_boot_ms for _ in range(50)]
+        assert got == list(range(50))
+        assert 2 <= cli.counters["tx_datagrams"] <= 3 and srv.counters["rx_datagrams"] == cli.counters["tx_datagrams"]
+        srv.close()
+        cli.close()
+
+    asyncio.run(main())

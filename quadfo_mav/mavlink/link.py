@@ -162,6 +162,11 @@ class Link:
     def _write(self, frame: bytes) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    batching = False
+
+    def flush(self) -> None:
+        """Send what batching held back (no-op for stream links, whose transports buffer themselves)."""
+
     # --------------------------------------------------------------- receiving
     def set_handler(self, handler: Optional[Callable[[Received], None]]) -> None:
         """Deliver each message synchronously to ``handler`` instead of the queue."""
@@ -277,24 +282,54 @@ class _UdpProto(asyncio.DatagramProtocol):
 
 
 class UdpLink(Link):
+    """UDP link. With ``batching`` on, frames are packed into one datagram (up to ``MAX_DATAGRAM``
+    bytes) until :meth:`flush`, like PX4 does; every MAVLink receiver parses several frames per datagram."""
+
+    MAX_DATAGRAM = 1400
+
     def __init__(self, url, spec, codec, tlog, queue_size) -> None:
         super().__init__(url, spec, codec, tlog, queue_size, stream=False)
         self.transport: Optional[asyncio.DatagramTransport] = None
         self._answer_last = spec.kind == "udpin"
+        self.batching = False
+        self._txbuf = bytearray()
 
     def _write(self, frame: bytes) -> None:
+        if self.batching:
+            if len(self._txbuf) + len(frame) > self.MAX_DATAGRAM:
+                self.flush()
+            self._txbuf += frame
+            return
+        self._sendto(frame)
+
+    def _sendto(self, data: bytes) -> None:
         peer = self.peer
         if peer is None:
             self.counters["tx_no_peer"] += 1
             return
         try:
-            self.transport.sendto(frame, peer)  # type: ignore[union-attr]
+            self.transport.sendto(data, peer)  # type: ignore[union-attr]
+            self.counters["tx_datagrams"] += 1
         except OSError:
             self.counters["io_errors"] += 1
 
+    def flush(self) -> None:
+        if self._txbuf:
+            data = bytes(self._txbuf)
+            self._txbuf.clear()
+            if not self.closed:
+                self._sendto(data)
+
     def _close_transport(self) -> None:
         if self.transport is not None:
+            self.flush_before_close()
             self.transport.close()
+
+    def flush_before_close(self) -> None:
+        if self._txbuf:
+            data = bytes(self._txbuf)
+            self._txbuf.clear()
+            self._sendto(data)
 
 
 async def _resolve(url: str, host: str, port: int, passive: bool):
