@@ -19,7 +19,8 @@ Per channel (``x, y, z, phi, theta, psi``):
   position steps, the largest excursion of the setpoint in the window from its value before t_k.
   A channel "steps" at t_k when |A_k| > ``step_eps`` (1e-9). ``step_amplitude`` lists the A_k.
 - ``settling_s`` (2 % band): time from t_k after which |e| stays within 0.02 |A_k| until the window ends;
-  ``null`` when the channel does not step at t_k or has not settled by the window's end.
+  ``null`` when the channel does not step at t_k or has not settled by the window's end (settled means: in
+  the band for at least the last ``settle_dwell_s`` = 0.5 s of the window; every settling time below too).
   ``settling_abs_s``: the same with the absolute band 1 cm (x, y, z) / 0.01 rad (angles), for every step
   (also when the channel's own reference did not move: then it measures recovery from the coupling).
   0 means the error never left the band.
@@ -64,6 +65,10 @@ class MetricOptions:
     """... or below this absolute floor, whichever is larger."""
     steady_window_s: float = 1.0
     step_eps: float = 1e-9
+    settle_dwell_s: float = 0.5
+    """A settling time counts only if the signal then stays in its band for at least this long before the
+    window ends (a signal that oscillates through the band is not "settled" by entering it at the last
+    samples); shorter windows need half their length."""
 
 
 def _trapz(f: np.ndarray, t: np.ndarray) -> float:
@@ -72,13 +77,17 @@ def _trapz(f: np.ndarray, t: np.ndarray) -> float:
     return float(0.5 * np.sum((f[1:] + f[:-1]) * np.diff(t)))
 
 
-def _settle(t: np.ndarray, mag: np.ndarray, band: float, t0: float) -> float | None:
-    """Time from t0 after which ``mag`` stays ≤ band until the end of the (window) arrays."""
+def _settle(t: np.ndarray, mag: np.ndarray, band: float, t0: float, dwell: float) -> float | None:
+    """Time from t0 after which ``mag`` stays ≤ band until the end of the (window) arrays, provided it
+    stays there for at least ``dwell`` (or half the window, if shorter); else None."""
     out = np.flatnonzero(mag > band)
     if out.size == 0:
         return 0.0
     last = out[-1]
     if last + 1 >= mag.shape[0]:
+        return None
+    need = min(dwell, 0.5 * float(t[-1] - t[0]))
+    if t[-1] - t[last + 1] < need:
         return None
     return float(t[last + 1] - t0)
 
@@ -152,8 +161,8 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
                 amp = float(dev[np.argmax(np.abs(dev))])
             is_step = abs(amp) > o.step_eps
             amps.append(_num(amp))
-            settling.append(_settle(tw, ew, o.band_rel * abs(amp), tk) if is_step else None)
-            settling_abs.append(_settle(tw, ew, band_abs, tk))
+            settling.append(_settle(tw, ew, o.band_rel * abs(amp), tk, o.settle_dwell_s) if is_step else None)
+            settling_abs.append(_settle(tw, ew, band_abs, tk, o.settle_dwell_s))
             if is_step and name in _STEP_REF:
                 beyond = np.sign(amp) * (y[i0:i1] - rw[-1])
                 overshoot.append(_num(max(0.0, float(beyond.max())) / abs(amp)))
@@ -165,7 +174,7 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
                 sw = np.abs(sig[i0:i1, c])
                 peak = float(sw.max())
                 s_peak.append(_num(peak))
-                s_settle.append(_settle(tw, sw, max(o.sigma_rel * peak, o.sigma_abs), tk))
+                s_settle.append(_settle(tw, sw, max(o.sigma_rel * peak, o.sigma_abs), tk, o.settle_dwell_s))
             else:
                 s_peak.append(None)
                 s_settle.append(None)
@@ -201,7 +210,8 @@ def definitions(options: MetricOptions = MetricOptions()) -> dict[str, Any]:
                      "the window from its value before the step",
         "step_amplitude": "the amplitude above, per step (|amplitude| <= step_eps: the channel did not step)",
         "settling_s": "time after the step from which |e| stays within band_rel * |amplitude| until the window "
-                      "ends; null if the channel did not step or never settled in the window",
+                      "ends, and for at least settle_dwell_s (or half the window); null if the channel did not "
+                      "step or never settled in the window",
         "settling_abs_s": "same with the absolute band band_abs_pos_m / band_abs_ang_rad, for every step",
         "overshoot": "x, y, z, psi: largest excursion past the new reference in the step's direction, fraction of "
                      "|amplitude|; null for non-steps and for phi, theta",

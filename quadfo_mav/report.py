@@ -331,8 +331,8 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
         m, g = ctl.get(n), _gains(config, n)
         if m is None or g is None:
             continue
-        s_ok = s_tot = e_ok = e_tot = 0
-        s_late, e_late = [], []
+        s_ok = s_tot = e_ok = e_tot = l_ok = l_tot = 0
+        s_late, e_late, l_late = [], [], []
         for ch in CHANNELS:
             times = _loop_times(g, ch)
             if times is None:
@@ -353,6 +353,12 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                         e_ok += 1
                     else:
                         e_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(es)} > Td + Tc = {td + tc:g} s")
+                    if es is not None and ss is not None and m[ch]["sigma_peak"][k]:
+                        l_tot += 1
+                        if es - ss <= tc:
+                            l_ok += 1
+                        else:
+                            l_late.append(f"{ch}@{metrics_step(m, k):g}s: {es - ss:.2f} s > Tc = {tc:g} s")
         if s_tot:
             out.append(Claim(
                 f"{label(n)}: σ reaches the sliding manifold within the predefined time Td after every step",
@@ -370,7 +376,43 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                 f"e entered and stayed in the 2 % band within Td + Tc in {e_ok} of {e_tot} steps"
                 + (f"; late: {', '.join(e_late[:6])}{' ...' if len(e_late) > 6 else ''}" if e_late else "")
                 + "." + note))
+        if l_tot:
+            out.append(Claim(
+                f"{label(n)}: once σ has settled, the tracking error settles within Tc (Theorem 1's manifold time)",
+                _verdict(l_ok, l_tot),
+                f"time from σ settled to e settled (2 % band) was within Tc in {l_ok} of {l_tot} steps where both "
+                "settled" + (f"; longer: {', '.join(l_late[:6])}{' ...' if len(l_late) > 6 else ''}" if l_late else "")
+                + "."))
     return out
+
+
+def caveat_table(metrics: Mapping[str, Any], config: Mapping[str, Any] | None) -> str:
+    """SPEC §5 caveat, measured: per step, σ settling vs Td and e settling vs Tc for the sliding-mode
+    controllers ('' when there is nothing to show)."""
+    ctl = metrics.get("controllers", {})
+    lines = []
+    for n in (PROPOSED, COMPARATOR):
+        m, g = ctl.get(n), _gains(config, n)
+        if m is None or g is None:
+            continue
+        for ch in CHANNELS:
+            times = _loop_times(g, ch)
+            if times is None:
+                continue
+            tc, td = times
+            for k, amp in enumerate(m[ch].get("step_amplitude", [])):
+                if amp is None or abs(amp) <= 1e-9:
+                    continue
+                ss, es = m[ch]["sigma_settling_s"][k], m[ch]["settling_s"][k]
+                lag = es - ss if es is not None and ss is not None else None
+                lines.append(f"| {label(n)} | {_SYM[ch]} | {metrics_step(m, k):g} | {_cell(ss, 3) if ss is not None else 'ns'} "
+                             f"| {td:g} | {_cell(es, 3) if es is not None else 'ns'} | "
+                             f"{_cell(lag, 3) if lag is not None else '—'} | {tc:g} |")
+    if not lines:
+        return ""
+    head = ["| controller | channel | step (s) | σ settled (s) | Td (s) | e settled, 2 % (s) | e after σ (s) | Tc (s) |",
+            "|---|---|---|---|---|---|---|---|"]
+    return "\n".join(head + lines)
 
 
 def metrics_step(m: Mapping[str, Any], k: int) -> float:
@@ -494,6 +536,13 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
     lines += ["", "Verdicts compare the metrics below; 'partly held' means the claim held on at least half of the "
               "comparisons. Settling uses the 2 % band of each step unless stated; σ 'settles' when |σ| stays "
               "below 2 % of its peak after the step (or 1e-3).", ""]
+    cav = caveat_table(metrics, config)
+    if cav:
+        lines += ["## Predefined time, measured (SPEC §5 caveat)", "",
+                  "Theorem 1 promises σ = 0 within Td and then e = 0 within Tc. On σ = 0, PTFSMC's error obeys "
+                  "ë + γė + Φ(e) = 0, a second-order equation with no predefined settling time; PTTSMM's manifold "
+                  "ė + Φ(e) = 0 is first order. The table shows, for every step of a channel, when σ and e "
+                  "actually settled ('ns': not within the step's window).", "", cav, ""]
     lines += ["## Metrics", "", metrics_tables(metrics), ""]
     if figures:
         lines += ["## Figures (the paper's figures 3–11, all controllers overlaid)", ""]

@@ -156,3 +156,14 @@ def test_npz_round_trip(tmp_path):
     back = TimeSeries.load_npz(tmp_path / "s.npz")
     assert back.meta == s.meta and back.ctrl_error is None
     assert compute_metrics(back) == compute_metrics(s)
+
+
+def test_settling_needs_a_dwell_in_the_band():
+    from quadfo_mav.metrics import _settle
+    t = np.arange(0, 10.0, DT)
+    ringing = np.abs(np.sin(3.0 * t))            # leaves the 0.1 band every period
+    quiet = np.where(t < 9.8, ringing, 0.0)      # in band only for the last 0.2 s
+    assert _settle(t, quiet, 0.1, 0.0, 0.5) is None
+    assert _settle(t, quiet, 0.1, 0.0, 0.1) == pytest.approx(9.8, abs=DT)
+    calm = np.where(t < 9.0, ringing, 0.0)       # in band for the last second: settled
+    assert _settle(t, calm, 0.1, 0.0, 0.5) == pytest.approx(9.0, abs=DT)
