@@ -22,6 +22,15 @@ telemetry:
                             # attitude_and_position: per stamp once both samples of it are in (lockstep)
   position_rate_hz: 0.0     # rate asked for the position message; 0: the control rate
   extended_sys_state_hz: 5.0   # landed state; PX4's onboard default (MAVLINK.md)
+  streams_off:              # streams the controller does not read, turned off (interval -1) to spare the link
+    - ATTITUDE_QUATERNION   # and the decoder: each costs ~10 us of pure-Python parsing (MAVLINK.md); the
+    - HIGHRES_IMU           # sources above and HEARTBEAT/EXTENDED_SYS_STATE are never turned off
+    - GLOBAL_POSITION_INT
+    - ODOMETRY
+    - ATTITUDE_TARGET
+    - POSITION_TARGET_LOCAL_NED
+    - VFR_HUD
+    - TIMESYNC
   stale_timeout_s: 0.5      # no new attitude/position sample for this long (wall clock) -> failsafe (issue 4)
   position_max_age_s: 0.5   # position older than the attitude by this much (vehicle time) -> failsafe
   max_time_jump_s: 1.0      # a stamp further ahead than this of the previous one is dropped as corrupt

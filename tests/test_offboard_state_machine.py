@@ -232,6 +232,17 @@ def test_a_late_heartbeat_right_after_the_ack_does_not_count_as_leaving():
     assert d.finish.code == EXIT_LEFT_OFFBOARD and "did not enter OFFBOARD" in d.finish.reason
 
 
+def test_a_contradicting_heartbeat_after_a_state_sample_counts_at_once():
+    d = Driver()
+    d.to_prestream()
+    d.tick(n=251)
+    d.ack(px4.MAV_CMD_DO_SET_MODE)
+    d.ack(px4.MAV_CMD_COMPONENT_ARM_DISARM)
+    d.tick()  # sent by the vehicle after it acted on the commands: a heartbeat after it is current
+    d.heartbeat(mode=POSCTL, armed=True)
+    assert d.finish.code == EXIT_LEFT_OFFBOARD and "left OFFBOARD" in d.finish.reason
+
+
 def test_disarm_in_flight_is_an_error_but_auto_disarm_after_landing_is_not():
     d = Driver()
     d.to_fly()

@@ -27,6 +27,23 @@ _HZ = Num(0.0, 10000.0, lo_open=True, unit="Hz")
 _FRAC = Num(0.0, 1.0)
 
 
+class _NameList:
+    """A list of MAVLink message names of the common dialect (may be empty)."""
+
+    def describe(self) -> str:
+        return "a list of MAVLink message names (e.g. [HIGHRES_IMU, VFR_HUD])"
+
+    def check(self, value: Any):
+        if not isinstance(value, (list, tuple)):
+            return None
+        out = []
+        for v in value:
+            if not isinstance(v, str) or not hasattr(mavlink2, f"MAVLINK_MSG_ID_{v}"):
+                return None
+            out.append(v)
+        return tuple(out)
+
+
 class _IntList:
     def __init__(self, item: Num):
         self.item = item
@@ -61,6 +78,7 @@ SCHEMA = {
         "tick_on": Choice(TICK_RULES),
         "position_rate_hz": Num(0.0, 10000.0, unit="Hz"),
         "extended_sys_state_hz": Num(0.0, 100.0, unit="Hz"),
+        "streams_off": _NameList(),
         "stale_timeout_s": Num(0.01, 60.0, unit="s"),
         "position_max_age_s": Num(0.001, 60.0, unit="s"),
         "max_time_jump_s": Num(0.01, 3600.0, unit="s"),
@@ -126,6 +144,11 @@ class OffboardConfig:
             reqs.append((position_msg, 1e6 / pos_hz))
         if r["extended_sys_state_hz"] > 0:
             reqs.append((mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1e6 / r["extended_sys_state_hz"]))
+        used = {r["attitude_source"], r["position_source"], "HEARTBEAT", "COMMAND_ACK", "STATUSTEXT",
+                "EXTENDED_SYS_STATE"}
+        for name in r["streams_off"]:
+            if name not in used:
+                reqs.append((getattr(mavlink2, f"MAVLINK_MSG_ID_{name}"), -1.0))
         return SequenceConfig(
             heartbeat_timeout_s=t["heartbeat_s"], precheck_timeout_s=t["precheck_s"], rates_timeout_s=t["rates_s"],
             prestream_s=s["prestream_s"], prestream_min_rate_hz=s["prestream_min_rate_hz"],

@@ -158,6 +158,16 @@ class _Expect:
     active: bool = False
     seen: bool = False
     misses: int = 0
+    ticks: int = 0
+    """State samples received since the command was accepted: a heartbeat after one of them was sent after the
+    vehicle acted on the command (messages from one sender arrive in order), so it cannot be a stale one."""
+
+    def activate(self) -> None:
+        self.active, self.misses, self.ticks = True, 0, 0
+
+    def contradicted(self) -> bool:
+        self.misses += 1
+        return self.seen or self.ticks > 0 or self.misses >= 2
 
 
 @dataclass
@@ -184,6 +194,8 @@ class FlightSequence:
     _offboard: _Expect = field(default_factory=_Expect)
     _armed: _Expect = field(default_factory=_Expect)
     _armed_by_us: bool = False
+    _hb_since_arm: bool = False
+    """A heartbeat arrived after the vehicle was known armed: only such a heartbeat can say it disarmed."""
     _fail_code: int = EXIT_FAILED
     _fail_reason: str = ""
 
@@ -304,6 +316,7 @@ class FlightSequence:
 
     def on_heartbeat(self, hb: VehicleStatus, now: float) -> list:
         self.status = hb
+        self._hb_since_arm = True
         if self.finished is not None:
             return self._drain()
         if self.phase == Phase.WAIT_HEARTBEAT:
@@ -320,9 +333,8 @@ class FlightSequence:
             if offboard:
                 e.seen, e.misses = True, 0
             else:
-                e.misses += 1
-                if e.seen or e.misses >= 2:
-                    what = "left OFFBOARD" if e.seen else "did not enter OFFBOARD though it accepted the command"
+                if e.contradicted():
+                    what = "left OFFBOARD" if e.seen or e.ticks > 0 else "did not enter OFFBOARD though it accepted the command"
                     self._left(now, f"vehicle {what}: now in {self._mode()} (pilot takeover or vehicle failsafe)")
                     return self._drain()
         elif self.phase == Phase.OFFBOARD and offboard:
@@ -333,15 +345,14 @@ class FlightSequence:
             if hb.armed:
                 a.seen, a.misses = True, 0
             else:
-                a.misses += 1
-                if self.landed_state == px4.MAV_LANDED_STATE_ON_GROUND and (a.seen or a.misses >= 2):
+                if a.contradicted() and self.landed_state == px4.MAV_LANDED_STATE_ON_GROUND:
                     # PX4 disarms by itself a few seconds after it detects a landing (COM_DISARM_LAND)
                     self._log("vehicle disarmed itself on the ground (auto-disarm after landing)", "warning")
                     self._offboard.active = a.active = False
                     self.stream = Stream.NONE
                     self._finish_flight()
                     return self._drain()
-                if a.seen or a.misses >= 2:
+                if a.seen or a.ticks > 0 or a.misses >= 2:
                     self._left(now, f"vehicle disarmed while commanded (mode {self._mode()})")
                     return self._drain()
         elif self.phase == Phase.ARM and hb.armed:
@@ -401,6 +412,8 @@ class FlightSequence:
         if self.finished is not None:
             return Stream.NONE
         ph = self.phase
+        self._offboard.ticks += 1
+        self._armed.ticks += 1
         if not self._precheck_position:
             self._precheck_position = True  # a complete, finite state sample: the position is valid
             if ph == Phase.PRECHECK:
@@ -533,13 +546,14 @@ class FlightSequence:
         self._prestream_count = 0
 
     def _offboard_ok(self, now: float) -> None:
-        self._offboard.active = True
+        self._offboard.activate()
         if self.status is not None and self.autopilot is not None and self.autopilot.is_offboard(self.status.custom_mode):
             self._offboard.seen = True
         self._log("vehicle in OFFBOARD")
         if self.status is not None and self.status.armed:
             self._log("vehicle already armed (takeover)", "warning")
-            self._armed.active = self._armed.seen = True
+            self._armed.activate()
+            self._armed.seen = True
             self._enter(Phase.FLY, now)
             self.stream = Stream.CONTROL
             return
@@ -547,8 +561,9 @@ class FlightSequence:
         self._send(now, px4.MAV_CMD_COMPONENT_ARM_DISARM, _params(1), "arm")
 
     def _armed_ok(self, now: float) -> None:
-        self._armed.active = True
+        self._armed.activate()
         self._armed_by_us = True
+        self._hb_since_arm = False
         if self.status is not None and self.status.armed:
             self._armed.seen = True
         self._log("vehicle armed")
@@ -571,13 +586,16 @@ class FlightSequence:
         self._armed.active = False
         self._log("vehicle landing on its own; setpoints stopped")
         self._entered = now
-        if self.status is not None and not self.status.armed:
+        if self._disarmed():
             self._landed(now)
-        elif self.landed_state == px4.MAV_LANDED_STATE_ON_GROUND:
-            pass  # the landed state may be stale from before the descent; wait for a fresh one or the disarm
+        # a landed state from before this point may be stale: wait for a fresh one or the disarm
+
+    def _disarmed(self) -> bool:
+        """The vehicle says it is disarmed, in a heartbeat sent after it was armed (not a stale one)."""
+        return self._hb_since_arm and self.status is not None and not self.status.armed
 
     def _landed(self, now: float) -> None:
-        if self.status is not None and not self.status.armed:
+        if self._disarmed():
             self._log("landed and disarmed")
             self._finish_flight()
             return
