@@ -166,7 +166,8 @@ def _case(v):
     return v.values[0] if hasattr(v, "values") else v
 
 
-CASES = {k: _case(v) for k, v in (_RAW := CASES).items()}
+_RAW = CASES
+CASES = {k: _case(v) for k, v in _RAW.items()}
 _PARAMS = [pytest.param(k, marks=v.marks) if hasattr(v, "marks") else k for k, v in _RAW.items()]
 
 
