@@ -272,3 +272,95 @@ def test_one_noise_byte_loses_at_most_one_frame():
     stream = frames[0] + b"\xfd" + b"".join(frames[1:])
     got = [m.time_boot_ms for m in Codec(255, 190).feed(stream)]
     assert len(got) >= 11, got
+
+
+# ================================================================================================ client telemetry
+def _telemetry_msg(rng: random.Random, stamp_ms: int, wild: float):
+    """One vehicle message the client's assembler reads (or another one it must ignore)."""
+    kind = rng.choice(["ATTITUDE", "ATTITUDE", "LOCAL_POSITION_NED", "LOCAL_POSITION_NED", "ATTITUDE_QUATERNION",
+                       "ODOMETRY", "other"])
+    f = lambda: fz._scalar(rng, "float", wild)  # noqa: E731
+    small = lambda s=1.0: rng.uniform(-s, s) if rng.random() > wild else f()  # noqa: E731
+    if kind == "ATTITUDE":
+        return mavlink2.MAVLink_attitude_message(stamp_ms, small(3.2), small(1.6), small(3.2), small(5), small(5), small(5))
+    if kind == "LOCAL_POSITION_NED":
+        return mavlink2.MAVLink_local_position_ned_message(stamp_ms, small(50), small(50), small(50), small(5), small(5),
+                                                          small(5))
+    if kind == "ATTITUDE_QUATERNION":
+        q = rng.choice([[1, 0, 0, 0], [0, 0, 0, 0], [f(), f(), f(), f()], [small(), small(), small(), small()],
+                        [0.7071068, 0, 0.7071068, 0]])
+        return mavlink2.MAVLink_attitude_quaternion_message(stamp_ms, *q, small(5), small(5), small(5))
+    if kind == "ODOMETRY":
+        cls = mavlink2.MAVLink_odometry_message
+        args = fz.random_message_args(rng, cls, wild)
+        args[0] = stamp_ms * 1000  # time_usec
+        if rng.random() < 0.5:
+            args[2] = 12  # child_frame_id MAV_FRAME_BODY_FRD: velocity rotated by q
+        return cls(*args)
+    cls = rng.choice(fz.MSG_CLASSES)
+    return cls(*fz.random_message_args(rng, cls, wild))
+
+
+def _stamps(rng: random.Random, n: int):
+    """Vehicle stamps (ms): mostly increasing by 4 ms, with duplicates, reordering, jumps and reboots."""
+    t, out = rng.randrange(0, 10_000), []
+    for _ in range(n):
+        r = rng.random()
+        if r < 0.08:
+            out.append(out[-1] if out else t)  # duplicate
+            continue
+        if r < 0.16 and len(out) > 3:
+            out.append(out[-rng.randint(2, 4)])  # late (out of order)
+            continue
+        if r < 0.18:
+            out.append(rng.choice([0, 2**32 - 1, t + 10**6, max(0, t - 10**5)]))  # corrupt / jump / reboot
+            continue
+        t += rng.choice([1, 2, 4, 4, 4, 8, 20])
+        out.append(t)
+    return out
+
+
+ASSEMBLER_DROP = ("duplicate", "out_of_order", "time_jump", "nonfinite", "implausible", "malformed")
+
+
+@FAST
+@given(rng=RANDOMS, cfg=st.tuples(st.sampled_from(["ATTITUDE", "ATTITUDE_QUATERNION", "ODOMETRY"]),
+                                  st.sampled_from(["LOCAL_POSITION_NED", "ODOMETRY"]),
+                                  st.sampled_from(["attitude", "attitude_and_position"])))
+def test_client_telemetry_never_nan_never_backwards(rng, cfg):
+    telemetry = pytest.importorskip("quadfo_mav.offboard.telemetry")
+    with timed("client telemetry"):
+        asm = telemetry.TelemetryAssembler(attitude_source=cfg[0], position_source=cfg[1], tick_on=cfg[2],
+                                           control_period_s=0.004)
+        wild = rng.choice([0.0, 0.05, 0.3])
+        last_t = -math.inf
+        for i, stamp in enumerate(_stamps(rng, 120)):
+            msg = _telemetry_msg(rng, stamp, wild)
+            before = sum(asm.counters.values())
+            st_ = asm.feed(msg, mono_s=float(i))
+            TALLY["client telemetry"] += 1
+            if st_ is not None:
+                vals = [st_.t_s, *st_.pos_nwu_m, *st_.vel_nwu_m_s, *st_.euler_rad, *st_.euler_rate_rad_s]
+                assert all(math.isfinite(v) for v in vals), st_
+                assert st_.t_s > last_t, f"controller time went from {last_t} to {st_.t_s}"
+                last_t = st_.t_s
+            relevant = msg.get_type() in (cfg[0], cfg[1])
+            if relevant:
+                assert sum(asm.counters.values()) > before, f"{msg.get_type()} neither accepted nor counted"
+        for k in asm.counters:
+            assert k in ("ticks", "ticks_decimated") or k.endswith("_accepted") or k.endswith(ASSEMBLER_DROP), k
+
+
+@pytest.mark.xfail(strict=True, reason="offboard/telemetry.TelemetryAssembler._admit: the max_jump guard only applies "
+                                       "once a sample was accepted, so a corrupt far-future stamp in the FIRST "
+                                       "attitude sample is accepted and every later sample is dropped as "
+                                       "out_of_order (no tick ever; the stale-telemetry failsafe is then the only exit)")
+def test_client_first_sample_with_corrupt_stamp_does_not_lock_out():
+    telemetry = pytest.importorskip("quadfo_mav.offboard.telemetry")
+    asm = telemetry.TelemetryAssembler()
+    asm.feed(mavlink2.MAVLink_attitude_message(2**32 - 1, 0, 0, 0, 0, 0, 0))
+    ticks = 0
+    for t in range(1000, 3000, 4):
+        asm.feed(mavlink2.MAVLink_local_position_ned_message(t, 0, 0, 0, 0, 0, 0))
+        ticks += asm.feed(mavlink2.MAVLink_attitude_message(t, 0, 0, 0, 0, 0, 0)) is not None
+    assert ticks > 0, dict(asm.counters)
