@@ -1,0 +1,200 @@
+"""The simulated vehicle: the core plant (``quadfo_mav.plant``) stepped at 1 kHz, with disturbances,
+seeded sensor noise on what is published, a battery, and guards so that the physics never blows up.
+
+Time is an integer number of microseconds (``t_us``) so that runs repeat bit for bit.
+
+Guards: rotor commands that are not finite never reach the plant (the previous command is held and
+``counters['nonfinite_command']`` counts it); a plant state that is not finite after a step (it should never
+happen) is replaced by the previous one at rest and counted ``physics_guard``. The plant's ground contact
+keeps the vehicle at or above z = 0.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections import Counter
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+from quadfo_mav import frames
+from quadfo_mav.model import VehicleParams, mix
+from quadfo_mav.plant import NO_DISTURBANCE, Plant
+from quadfo_mav.state import VehicleState
+
+DT_US = 1000  # physics step: 1 ms
+DT_S = DT_US * 1e-6
+
+DisturbanceFn = Callable[[float], tuple]
+
+
+@dataclass(frozen=True)
+class Noise:
+    """1-sigma noise of the published state (0: exact)."""
+
+    pos_m: float = 0.0
+    vel_m_s: float = 0.0
+    att_rad: float = 0.0
+    gyro_rad_s: float = 0.0
+
+    @property
+    def any(self) -> bool:
+        return bool(self.pos_m or self.vel_m_s or self.att_rad or self.gyro_rad_s)
+
+
+@dataclass(frozen=True, slots=True)
+class Published:
+    """What the vehicle's estimator publishes at ``t_us`` (MAVLink frames: NED/FRD), possibly noisy."""
+
+    t_us: int
+    pos_ned: tuple
+    vel_ned: tuple
+    euler_ned: tuple
+    q_ned: tuple
+    rates_frd: tuple
+    accel_frd: tuple  # specific force, m/s² (what an accelerometer reads)
+    state: VehicleState  # the same, in the paper frame (noisy too)
+
+
+class SimVehicle:
+    def __init__(self, params: VehicleParams, *, seed: int = 0, noise: Noise = Noise(),
+                 disturbance: Optional[DisturbanceFn] = None, dist_scale: float = 1.0) -> None:
+        self.params = params
+        self.plant = Plant(params)
+        self.x = self.plant.initial_state()
+        self.t_us = 0
+        self.noise = noise
+        self.rng = random.Random(seed)
+        self.disturbance = disturbance
+        self.dist_scale = dist_scale
+        self.dist_t0_us: Optional[int] = None  # disturbance time origin (None: inactive)
+        self.omega_cmd = (0.0, 0.0, 0.0, 0.0)
+        self.counters: Counter = Counter()
+        self._pub: Optional[Published] = None
+        self._accel_nwu = (0.0, 0.0, 0.0)
+        # battery (PX4 SITL model: linear drain while armed, floored at SIM_BAT_MIN_PCT)
+        self.battery_remaining = 1.0
+        self.battery_drain_s = 60.0
+        self.battery_min = 0.5
+        self.armed = False
+
+    # ------------------------------------------------------------------ configuration
+    def set_params(self, params: VehicleParams) -> None:
+        """Change the true vehicle at once, keeping the state."""
+        self.params = params
+        self.plant = Plant(params)
+        self._pub = None
+
+    def start_disturbance(self) -> None:
+        if self.dist_t0_us is None:
+            self.dist_t0_us = self.t_us
+
+    # ------------------------------------------------------------------ physics
+    @property
+    def t_s(self) -> float:
+        return self.t_us * 1e-6
+
+    def current_disturbance(self) -> tuple:
+        if self.disturbance is None or self.dist_t0_us is None or self.dist_scale == 0.0:
+            return NO_DISTURBANCE
+        try:
+            d = self.disturbance((self.t_us - self.dist_t0_us) * 1e-6)
+        except Exception:
+            self.counters["disturbance_error"] += 1
+            return NO_DISTURBANCE
+        s = self.dist_scale
+        out = tuple(float(v) * s for v in d)
+        if len(out) != 6 or not all(math.isfinite(v) for v in out):
+            self.counters["disturbance_error"] += 1
+            return NO_DISTURBANCE
+        return out
+
+    def step(self, omega_cmd: tuple) -> None:
+        """Advance one 1 ms physics step with the rotor speed commands (rad/s, rotors 1..4)."""
+        w1, w2, w3, w4 = omega_cmd
+        if math.isfinite(w1) and math.isfinite(w2) and math.isfinite(w3) and math.isfinite(w4):
+            self.omega_cmd = (w1, w2, w3, w4)
+        else:
+            self.counters["nonfinite_command"] += 1
+        d = self.current_disturbance()
+        x0 = self.x
+        try:
+            x1 = self.plant.step(x0, self.omega_cmd, d, DT_S)
+        except (ValueError, OverflowError, ZeroDivisionError):
+            x1 = None
+        if x1 is None or not all(math.isfinite(v) for v in x1):
+            self.counters["physics_guard"] += 1
+            x1 = tuple(x0[i] if i in (0, 2, 4, 6, 8, 10) else 0.0 for i in range(12)) + tuple(x0[12:16])
+        # world acceleration for the accelerometer (finite difference of velocity)
+        self._accel_nwu = ((x1[7] - x0[7]) / DT_S, (x1[9] - x0[9]) / DT_S, (x1[11] - x0[11]) / DT_S)
+        self.x = x1
+        self.t_us += DT_US
+        self._pub = None
+        if self.armed and self.battery_remaining > self.battery_min:
+            self.battery_remaining = max(self.battery_min, self.battery_remaining - DT_S / self.battery_drain_s)
+
+    # ------------------------------------------------------------------ state
+    def true_state(self) -> VehicleState:
+        return self.plant.to_vehicle_state(self.t_s, self.x)
+
+    def on_ground(self) -> bool:
+        return self.plant.on_ground(self.x)
+
+    def thrust_n(self) -> float:
+        return mix(self.params, self.x[12:16])[0]
+
+    def published(self) -> Published:
+        """The (possibly noisy) estimate at the current time; the same object until the next step."""
+        p = self._pub
+        if p is not None:
+            return p
+        x = self.x
+        pos = (x[6], x[8], x[10])
+        vel = (x[7], x[9], x[11])
+        eul = (x[0], x[2], x[4])
+        deul = (x[1], x[3], x[5])
+        rates_flu = frames.euler_rates_to_body_rates(eul, deul)
+        n = self.noise
+        if n.any:
+            g = self.rng.gauss
+            if n.pos_m:
+                pos = (pos[0] + g(0, n.pos_m), pos[1] + g(0, n.pos_m), max(0.0, pos[2] + g(0, n.pos_m)))
+            if n.vel_m_s:
+                vel = (vel[0] + g(0, n.vel_m_s), vel[1] + g(0, n.vel_m_s), vel[2] + g(0, n.vel_m_s))
+            if n.att_rad:
+                eul = (eul[0] + g(0, n.att_rad), eul[1] + g(0, n.att_rad), frames.wrap_pi(eul[2] + g(0, n.att_rad)))
+            if n.gyro_rad_s:
+                rates_flu = (rates_flu[0] + g(0, n.gyro_rad_s), rates_flu[1] + g(0, n.gyro_rad_s),
+                             rates_flu[2] + g(0, n.gyro_rad_s))
+        else:
+            eul = (eul[0], eul[1], frames.wrap_pi(eul[2]))
+        deul_pub = frames.body_rates_to_euler_rates(eul, rates_flu)
+        state = VehicleState(self.t_s, pos, vel, eul, deul_pub, x[12] - x[13] + x[14] - x[15])
+        q_nwu = frames.euler_to_quat(eul)
+        # accelerometer: specific force (a - g) in body axes
+        gz = self.params.gravity_m_s2
+        a = self._accel_nwu
+        f_world = (a[0], a[1], a[2] + gz)
+        f_body_flu = _rotate_world_to_body(q_nwu, f_world)
+        p = Published(
+            t_us=self.t_us,
+            pos_ned=frames.nwu_to_ned(pos),
+            vel_ned=frames.nwu_to_ned(vel),
+            euler_ned=frames.euler_nwu_to_ned(eul),
+            q_ned=frames.quat_nwu_to_ned(q_nwu),
+            rates_frd=frames.flu_to_frd(rates_flu),
+            accel_frd=frames.flu_to_frd(f_body_flu),
+            state=state,
+        )
+        self._pub = p
+        return p
+
+
+def _rotate_world_to_body(q, v):
+    """v expressed in body axes, for a quaternion mapping body vectors to the world."""
+    w, x, y, z = q
+    # R^T v with R from q
+    r00 = 1 - 2 * (y * y + z * z); r01 = 2 * (x * y - w * z); r02 = 2 * (x * z + w * y)
+    r10 = 2 * (x * y + w * z); r11 = 1 - 2 * (x * x + z * z); r12 = 2 * (y * z - w * x)
+    r20 = 2 * (x * z - w * y); r21 = 2 * (y * z + w * x); r22 = 1 - 2 * (x * x + y * y)
+    return (r00 * v[0] + r10 * v[1] + r20 * v[2], r01 * v[0] + r11 * v[1] + r21 * v[2], r02 * v[0] + r12 * v[1] + r22 * v[2])

@@ -1,0 +1,256 @@
+"""The vehicle without sockets: modes, arming, offboard acceptance, failsafe timing, bad setpoints, physics guards."""
+
+import math
+
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from quadfo_mav.mavlink import px4
+from sitl import autopilot as A
+from sitl.server import Sitl, SitlOptions
+
+NAN = float("nan")
+LEVEL_Q = (1.0, 0.0, 0.0, 0.0)
+
+
+def make(**params):
+    return Sitl(SitlOptions(links=(), params=params))
+
+
+def att_sp(s, thrust=0.5, mask=px4.ATT_MASK_ATTITUDE_THRUST, q=LEVEL_Q, rates=(0.0, 0.0, 0.0)):
+    return s.autopilot.attitude_setpoint(s.vehicle.t_us, mask, q, rates, thrust, (0.0, 0.0, 0.0))
+
+
+def events(s):
+    s.flush_events()
+    out = [t for _, _, t in s.statustexts]
+    s.statustexts.clear()
+    return out
+
+
+def test_boot_state():
+    s = make()
+    ap = s.autopilot
+    assert ap.mode == A.HOLD and not ap.armed
+    assert ap.custom_mode == px4.custom_mode(4, 3)
+    assert ap.system_status == px4.MAV_STATE_STANDBY
+    assert ap.landed_state == px4.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_arm_refusal_reasons_and_force():
+    s = make(QF_SIM_ARM_FAIL=1)
+    ap = s.autopilot
+    assert ap.command(px4.MAV_CMD_COMPONENT_ARM_DISARM, (1, 0, 0, 0, 0, 0, 0)) == A.TEMP_REJECTED
+    assert any("Preflight Fail" in t for t in events(s))
+    assert not ap.armed
+    assert ap.command(px4.MAV_CMD_COMPONENT_ARM_DISARM, (1, px4.ARM_FORCE_MAGIC, 0, 0, 0, 0, 0)) == A.ACCEPTED
+    assert ap.armed
+    # out-of-range param1 is DENIED, NaN too
+    assert ap.command(px4.MAV_CMD_COMPONENT_ARM_DISARM, (2, 0, 0, 0, 0, 0, 0)) == A.DENIED
+    assert ap.command(px4.MAV_CMD_COMPONENT_ARM_DISARM, (NAN, 0, 0, 0, 0, 0, 0)) == A.DENIED
+
+
+def test_arm_refused_in_offboard_without_stream_and_in_land():
+    s = make()
+    ap = s.autopilot
+    att_sp(s)
+    assert ap.set_mode(*A.OFFBOARD) == A.ACCEPTED
+    s.step(1500)  # stream dies (disarmed: no failsafe action needed)
+    assert ap.arm() == A.TEMP_REJECTED
+    assert any("offboard" in t.lower() for t in events(s))
+    ap.set_mode(*A.LAND)
+    assert ap.arm() == A.TEMP_REJECTED
+
+
+def test_offboard_rejected_without_stream_accepted_with_one():
+    s = make()
+    ap = s.autopilot
+    assert ap.set_mode(*A.OFFBOARD) == A.TEMP_REJECTED
+    assert any("Offboard denied" in t for t in events(s))
+    # a thrust-ignoring setpoint is not a live stream
+    assert att_sp(s, mask=px4.ATT_MASK_ATTITUDE_THRUST | px4.ATT_IGNORE_THRUST) == "not_live"
+    assert ap.set_mode(*A.OFFBOARD) == A.TEMP_REJECTED
+    assert att_sp(s) == "ok"
+    assert ap.set_mode(*A.OFFBOARD) == A.ACCEPTED
+    assert ap.mode == A.OFFBOARD
+
+
+def test_offboard_min_stream_duration_param():
+    s = make(QF_OFB_MIN_T=1.0)
+    ap = s.autopilot
+    att_sp(s)
+    assert ap.set_mode(*A.OFFBOARD) == A.TEMP_REJECTED
+    for _ in range(11):
+        s.step(100)
+        att_sp(s)
+    assert ap.set_mode(*A.OFFBOARD) == A.ACCEPTED
+
+
+def _hover_in_offboard(s, thrust=0.5, secs=1.0):
+    ap = s.autopilot
+    att_sp(s, thrust)
+    assert ap.arm() == A.ACCEPTED
+    assert ap.set_mode(*A.OFFBOARD) == A.ACCEPTED
+    for _ in range(int(secs * 50)):
+        att_sp(s, thrust)
+        s.step(20)
+
+
+def test_thrust_above_hover_climbs():
+    s = make()
+    _hover_in_offboard(s, 0.6, 1.0)
+    assert s.vehicle.published().pos_ned[2] < -0.3
+    assert s.vehicle.published().vel_ned[2] < 0
+
+
+@pytest.mark.parametrize("timeout_s", [1.0, 0.5])
+def test_offboard_loss_failsafe_timing(timeout_s):
+    s = make(COM_OF_LOSS_T=timeout_s)
+    _hover_in_offboard(s, 0.6, 1.0)
+    last = s.autopilot.last_live_us
+    events(s)
+    while s.autopilot.mode == A.OFFBOARD and s.vehicle.t_us < last + 5_000_000:
+        s.step(1)
+    dt = (s.autopilot.failsafe_t_us - last) * 1e-6
+    assert timeout_s <= dt <= timeout_s + 0.004  # within one 4 ms control period
+    assert s.autopilot.mode == A.LAND and s.autopilot.failsafe == "offboard_loss"
+    assert s.autopilot.system_status == px4.MAV_STATE_CRITICAL
+    assert any("Failsafe" in t for t in events(s))
+    # it lands and disarms, never keeps the stale setpoint
+    s.step(20_000)
+    assert not s.autopilot.armed and s.vehicle.on_ground()
+
+
+@pytest.mark.parametrize("action,mode", [(0, A.POSCTL), (5, A.HOLD), (1, A.ALTCTL), (3, A.RTL)])
+def test_offboard_loss_actions(action, mode):
+    s = make(COM_OBL_RC_ACT=action)
+    _hover_in_offboard(s, 0.6, 1.0)
+    s.step(1100)
+    assert s.autopilot.mode == mode
+    s.step(3000)
+    assert s.vehicle.x[10] > 0.2 or mode == A.RTL  # still flying (RTL may be landing later)
+
+
+def test_offboard_loss_disarm_and_terminate():
+    for act in (6, 7):
+        s = make(COM_OBL_RC_ACT=act)
+        _hover_in_offboard(s, 0.6, 1.0)
+        s.step(1100)
+        assert s.autopilot.terminated or not s.autopilot.armed
+        s.step(3000)
+        assert s.vehicle.on_ground() and s.vehicle.x[10] == 0.0
+
+
+@pytest.mark.parametrize("bad", [
+    dict(q=(NAN, 0, 0, 0)), dict(thrust=math.inf), dict(q=(0, 0, 0, 0)), dict(thrust=1.5),
+    dict(mask=px4.ATT_MASK_RATES_THRUST, rates=(0.0, NAN, 0.0)),
+    dict(mask=px4.ATT_IGNORE_ATTITUDE | px4.ATT_IGNORE_BODY_RATES),
+])
+def test_bad_attitude_setpoints_rejected(bad):
+    s = make()
+    before = s.autopilot.sp
+    assert att_sp(s, **bad) in ("nonfinite", "bad_quaternion", "out_of_range", "invalid")
+    assert s.autopilot.sp is before and s.autopilot.last_live_us is None
+
+
+def test_bad_position_and_actuator_setpoints_rejected():
+    s = make()
+    ap = s.autopilot
+    assert ap.position_setpoint(0, px4.MAV_FRAME_LOCAL_NED, 0, (NAN, 0, 0), (0, 0, 0), (0, 0, 0), 0, 0) == "nonfinite"
+    assert ap.position_setpoint(0, 99, 0, (0, 0, 0), (0, 0, 0), (0, 0, 0), 0, 0) == "invalid"
+    all_ignored = px4.POS_IGNORE_POSITION | px4.POS_IGNORE_VELOCITY | px4.POS_IGNORE_ACCEL
+    assert ap.position_setpoint(0, px4.MAV_FRAME_LOCAL_NED, all_ignored, (0,) * 3, (0,) * 3, (0,) * 3, 0, 0) == "not_live"
+    assert ap.actuator_setpoint(0, 1, (0, 0, 0, 0.5)) == "invalid"
+    assert ap.actuator_setpoint(0, 0, (0, math.inf, 0, 0.5)) == "nonfinite"
+    assert ap.last_live_us is None
+
+
+def test_position_setpoint_flies_there():
+    s = make()
+    ap = s.autopilot
+    ap.arm()
+    ap.command(px4.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, NAN))
+    s.step(8000)
+    assert ap.mode == A.HOLD and s.vehicle.x[10] == pytest.approx(2.5, abs=0.1)
+    mask = px4.POS_IGNORE_VELOCITY | px4.POS_IGNORE_ACCEL | px4.POS_IGNORE_YAW_RATE
+    for _ in range(200):
+        ap.position_setpoint(s.vehicle.t_us, px4.MAV_FRAME_LOCAL_NED, mask, (2.0, -1.0, -3.0), (0,) * 3, (0,) * 3, 0.0, 0)
+        if ap.mode != A.OFFBOARD:
+            assert ap.set_mode(*A.OFFBOARD) == A.ACCEPTED
+        s.step(50)
+    p = s.vehicle.published().pos_ned
+    assert p == pytest.approx((2.0, -1.0, -3.0), abs=0.15)
+
+
+def test_actuator_hover_thrust_holds_altitude_roughly():
+    s = make()
+    ap = s.autopilot
+    ap.arm()
+    ap.actuator_setpoint(0, 0, (0.0, 0.0, 0.0, 0.6))
+    ap.set_mode(*A.OFFBOARD)
+    for _ in range(50):
+        ap.actuator_setpoint(s.vehicle.t_us, 0, (0.0, 0.0, 0.0, 0.6))
+        s.step(10)
+    assert s.vehicle.x[10] > 0.1  # 0.6 of full scale = 1.2 weights: climbs
+    assert abs(s.vehicle.x[0]) < 1e-6 and abs(s.vehicle.x[2]) < 1e-6  # zero torque, no tilt
+
+
+def test_rejected_commands_and_unsupported():
+    s = make()
+    ap = s.autopilot
+    assert ap.command(12345, (0,) * 7) == A.UNSUPPORTED
+    assert ap.command(px4.MAV_CMD_DO_SET_MODE, (1, 99, 0, 0, 0, 0, 0)) == A.DENIED
+    assert ap.command(px4.MAV_CMD_DO_SET_MODE, (0, 4, 3, 0, 0, 0, 0)) == A.DENIED
+    assert ap.command(px4.MAV_CMD_DO_SET_MODE, (1, 1, 0, 0, 0, 0, 0)) == A.TEMP_REJECTED  # MANUAL: no RC
+    assert ap.command(px4.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, NAN)) == A.TEMP_REJECTED  # disarmed
+    ap.arm()
+    assert ap.command(px4.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, -50.0)) == A.DENIED  # below home
+    assert ap.command(px4.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, math.inf)) == A.DENIED
+    assert ap.command(px4.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN, NAN, NAN, 488.0 + 5.0)) == A.ACCEPTED
+    assert ap.hold_pos[2] == pytest.approx(5.0)
+
+
+def test_disarm_in_air_needs_force():
+    s = make()
+    _hover_in_offboard(s, 0.6, 1.0)
+    assert s.autopilot.disarm() == A.TEMP_REJECTED
+    assert s.autopilot.disarm(force=True) == A.ACCEPTED
+    s.step(3000)
+    assert s.vehicle.on_ground() and s.vehicle.x[10] == 0.0
+
+
+def test_param_change_acts_at_once():
+    s = make()
+    ap = s.autopilot
+    s.params.set("MPC_THR_HOVER", 0.25)
+    att_sp(s, 0.25)
+    assert ap.sp.thrust_n == pytest.approx(s.vehicle.params.weight_n)
+    s.params.set("QF_MASS", 3.0)
+    assert s.vehicle.params.mass_kg == 3.0 and ap.vehicle.mass_kg == 3.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["att", "rates", "act", "pos"]),
+                          st.lists(st.floats(allow_nan=True, allow_infinity=True, width=32), min_size=8, max_size=8),
+                          st.integers(0, 255)), min_size=1, max_size=30))
+def test_physics_never_blows_up(seq):
+    s = make()
+    ap = s.autopilot
+    ap.arm(force=True)
+    for kind, f, mask in seq:
+        t = s.vehicle.t_us
+        if kind == "att":
+            ap.attitude_setpoint(t, mask, tuple(f[:4]), tuple(f[4:7]), f[7], (0.0, 0.0, f[7]))
+        elif kind == "rates":
+            ap.attitude_setpoint(t, mask | 128, tuple(f[:4]), tuple(f[4:7]), f[7], (0.0, 0.0, 0.0))
+        elif kind == "act":
+            ap.actuator_setpoint(t, 0, tuple(f[:4]))
+        else:
+            ap.position_setpoint(t, 1, mask << 3, tuple(f[:3]), tuple(f[3:6]), (0.0, 0.0, f[6]), f[7], 0.0)
+        if ap.mode != A.OFFBOARD:
+            ap.set_mode(*A.OFFBOARD)
+        s.step(25)
+        x = s.vehicle.x
+        assert all(math.isfinite(v) for v in x)
+        assert x[10] >= 0.0
+    assert s.vehicle.counters["physics_guard"] == 0
