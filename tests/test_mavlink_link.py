@@ -204,3 +204,17 @@ def test_open_link_requires_ids():
             await open_link("udpin:127.0.0.1:0")
 
     run(main())
+
+
+def test_udpin_handler_can_answer_the_first_message_of_a_new_peer():
+    async def main():
+        srv = await open_link("udpin:127.0.0.1:0", source_system=1, source_component=1)
+        srv.set_handler(lambda rx: srv.send(att(srv, 77)))
+        cli = await open_link(f"udpout:127.0.0.1:{srv.local_address[1]}", source_system=255, source_component=190)
+        cli.send(att(cli, 1))
+        assert (await cli.recv(timeout=2)).msg.time_boot_ms == 77
+        assert srv.counters["tx_no_peer"] == 0
+        srv.close()
+        cli.close()
+
+    run(main())

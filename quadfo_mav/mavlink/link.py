@@ -163,6 +163,7 @@ class Link:
         raise NotImplementedError
 
     batching = False
+    _answer_last = False
 
     def flush(self) -> None:
         """Send what batching held back (no-op for stream links, whose transports buffer themselves)."""
@@ -185,6 +186,8 @@ class Link:
             msgs = self.codec.decode(data)
         if not msgs:
             return 0
+        if self._answer_last:
+            self.peer = peer  # before delivery, so that a handler can answer this very message
         tlog = self.tlog
         handler = self._handler
         for m in msgs:
@@ -270,9 +273,7 @@ class _UdpProto(asyncio.DatagramProtocol):
         self.link = link
 
     def datagram_received(self, data: bytes, addr) -> None:
-        link = self.link
-        if link._on_data(data, addr) and link._answer_last:
-            link.peer = addr
+        self.link._on_data(data, addr)
 
     def error_received(self, exc: Exception) -> None:
         self.link.counters["io_errors"] += 1
