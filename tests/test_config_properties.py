@@ -419,18 +419,18 @@ def _full_scenario(path: Path) -> dict:
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.name for p in SCENARIOS])
 @SETTINGS
 @given(data=st.data())
-def test_scenario_waypoint_times_must_increase_and_fit(path, data):
+def test_scenario_waypoint_times_must_increase(path, data):
     load = _load_fn(path)
     cfg = _full_scenario(path)
     wps = cfg["reference"]["waypoints"]
     assume(len(wps) >= 2)
     i = data.draw(st.integers(1, len(wps) - 1), label="waypoint")
     bad = copy.deepcopy(cfg)
-    choice = data.draw(st.sampled_from(["not_increasing", "after_end"]))
+    choice = data.draw(st.sampled_from(["not_increasing", "negative"]))
     if choice == "not_increasing":
         bad["reference"]["waypoints"][i]["t_s"] = data.draw(st.floats(0.0, wps[i - 1]["t_s"]), label="t")
-    else:
-        bad["reference"]["waypoints"][i]["t_s"] = cfg["duration_s"] + data.draw(st.floats(0.0, 1e3))
+    else:  # (a waypoint at or after duration_s is allowed: it is never reached)
+        bad["reference"]["waypoints"][i]["t_s"] = -data.draw(st.floats(1e-9, 1e3), label="t")
     msg = outcome(load, bad, path.name, path)
     assert msg is not None and "t_s" in msg, msg
 
@@ -484,7 +484,8 @@ def test_controller_times_and_exponents_out_of_range(path, data):
     load = _load_fn(path)
     cfg = load_yaml(path)
     loops = _loops(cfg)
-    assume(loops)
+    if not loops:
+        pytest.skip(f"{path.name} has no loop with a Td (not a sliding-mode controller)")
     loop = data.draw(st.sampled_from(loops), label="loop")
     section = get(cfg, loop)
     times = [k for k in ("Tc", "Td") if k in section]
@@ -510,13 +511,14 @@ OFFBOARD_FILES = [p for p in BUNDLED if kind_of(p) == "offboard"]
 @given(lo=st.floats(0.0, 1.0), hi=st.floats(0.0, 1.0), hover=st.floats(0.001, 0.999), hmin=st.floats(0.001, 0.999),
        hmax=st.floats(0.001, 0.999))
 def test_offboard_thrust_model_combinations(lo, hi, hover, hmin, hmax):
-    """thrust_min < thrust_max and hover_min <= hover_thrust <= hover_max, else a ConfigError naming the key."""
+    """thrust_min < thrust_max, hover_min <= hover_thrust <= hover_max and thrust_min < hover_thrust < thrust_max,
+    else a ConfigError naming the key."""
     path = OFFBOARD_FILES[0]
     load = _load_fn(path)
     bad = load_yaml(path)
     bad["thrust_model"].update(thrust_min=lo, thrust_max=hi, hover_thrust=hover, hover_min=hmin, hover_max=hmax)
     msg = outcome(load, bad, path.name, path)
-    ok = lo < hi and hmin <= hover <= hmax
+    ok = lo < hi and hmin <= hover <= hmax and lo < hover < hi
     if ok:
         assert msg is None, msg
     else:

@@ -364,3 +364,41 @@ def test_client_first_sample_with_corrupt_stamp_does_not_lock_out():
         asm.feed(mavlink2.MAVLink_local_position_ned_message(t, 0, 0, 0, 0, 0, 0))
         ticks += asm.feed(mavlink2.MAVLink_attitude_message(t, 0, 0, 0, 0, 0, 0)) is not None
     assert ticks > 0, dict(asm.counters)
+
+
+# ================================================================================================ SITL receive path
+def _sitl_run(seed: int, n: int, wild: float, key=None):
+    import asyncio
+
+    from quadfo_mav.testing.harness import SitlHarness, random_vehicle_input
+
+    async def go():
+        h = await SitlHarness(seed=seed, signing_key=key).start()
+        try:
+            h.take_off_in_offboard()
+            h.check()
+            rng = random.Random(seed)
+            for _ in range(n):
+                h.push(random_vehicle_input(rng, h, wild), steps=rng.choice([0, 1, 4]))
+                if rng.random() < 0.5:
+                    h.send(h.setpoint(0.6), steps=1)  # keep the offboard stream alive between fuzzed inputs
+                h.check()
+            return h
+        finally:
+            await h.close()
+
+    return asyncio.run(go())
+
+
+@settings(max_examples=6, deadline=None, database=None)
+@given(seed=st.integers(0, 2**32 - 1), wild=st.sampled_from([0.05, 0.3, 0.8]))
+def test_sitl_receive_path(seed, wild):
+    """Random datagrams (handled message kinds with wild fields, any ids, mutations, garbage) into the SITL's
+    link while it flies offboard: no handler exception, nothing non-finite in a setpoint or the physics."""
+    pytest.importorskip("sitl.server")
+    with timed("sitl receive path"):
+        h = _sitl_run(seed, 600, wild)
+        TALLY["sitl receive path"] += h.inputs
+        c = h.counters()
+        assert c["link"].get("rx_frames", 0) > 0
+        check_accounting(Counter({k: v for k, v in c["link"].items() if not k.startswith(("rx_", "tx_", "io_"))}))

@@ -157,3 +157,121 @@ def test_replay_of_an_old_stream_and_unsigned_callback():
     assert rx.decode(plain.encode(plain.mav.heartbeat_encode(18, 8, 0, 0, 4))) == []
     sc = rx.signing_counters()
     assert sc == {"goodsig": 0, "badsig": 0, "unsigned": 1, "reject": 2}
+
+
+# ============================================================================================ the SITL, signing required
+def _sitl(key):
+    pytest.importorskip("sitl.server")
+    from quadfo_mav.testing.harness import SitlHarness
+
+    return SitlHarness(signing_key=key)
+
+
+def _run(coro):
+    import asyncio
+
+    return asyncio.run(asyncio.wait_for(coro, 60))
+
+
+def test_sitl_accepts_signed_and_ignores_unsigned_bad_and_replayed_setpoints():
+    async def go():
+        h = await _sitl(KEY).start()
+        try:
+            h.take_off_in_offboard()  # all of it signed by the companion's codec
+            sc, lc = h.sitl.counters, h.link.counters
+            ok0 = sc["setpoint_ok"]
+            assert ok0 > 300 and lc["goodsig"] > 300 and h.sitl.autopilot.mode_name == "OFFBOARD"
+            assert h.sitl.autopilot.armed
+            sp_before = h.sitl.autopilot.sp
+
+            def cmd_sp(thrust):  # a setpoint the vehicle must NOT take
+                return h.setpoint(thrust, q=(0.9238795, 0.3826834, 0.0, 0.0))
+
+            # 1. unsigned
+            plain = Codec(1, 191)
+            for _ in range(5):
+                h.push(plain.encode(cmd_sp(0.9)), steps=4)
+            assert lc["sig_unsigned_rejected"] == 5
+            # 2. signed with another key
+            other = Codec(1, 191)
+            other.setup_signing(bytes(32), sign_outgoing=True)
+            for _ in range(5):
+                h.push(other.encode(cmd_sp(0.9)), steps=4)
+            assert lc["sig_bad"] == 5
+            # 3. replayed: a frame we captured, sent again; and an old timestamp on a fresh frame
+            good = h.companion.encode(h.setpoint(0.6))
+            h.push(good, steps=4)
+            for _ in range(3):
+                h.push(good, steps=4)
+            assert lc["sig_replayed"] == 3
+            stale = Codec(1, 191)
+            stale.setup_signing(KEY, sign_outgoing=True, initial_timestamp=h.companion.mav.signing.timestamp - 1000)
+            h.push(stale.encode(cmd_sp(0.9)), steps=4)
+            assert lc["sig_replayed"] == 4
+            # none of them was applied: every accepted setpoint is ours
+            assert sc["setpoint_ok"] == ok0 + 1
+            sp = h.sitl.autopilot.sp
+            assert abs(sp.euler_nwu[0]) < 1e-6 and sp is not sp_before
+            # the counts are reported: in the exit summary, and over MAVLink (STATUSTEXT)
+            summary = h.sitl.summary()
+            for k in ("sig_unsigned_rejected=5", "sig_bad=5", "sig_replayed=4"):
+                assert k in summary, summary
+            assert "signing:" in summary and "goodsig=" in summary
+            for _ in range(300):  # > status_interval_s of simulated time
+                h.send(h.setpoint(0.6), steps=4)
+            said = " ".join(t for _t, _s, t in h.sitl.statustexts)
+            return said
+        finally:
+            await h.close()
+
+    said = _run(go())
+    assert "rx drops" in said
+
+
+@pytest.mark.xfail(strict=True, reason="sitl/server.Sitl._status_report cuts its 'rx drops: k=v ...' STATUSTEXT at "
+                                       "50 characters, so with several drop kinds the signing rejections "
+                                       "(sig_*) are not all reported over MAVLink (no STATUSTEXT chunking)")
+def test_sitl_reports_every_signing_rejection_kind_over_mavlink():
+    async def go():
+        h = await _sitl(KEY).start()
+        try:
+            h.take_off_in_offboard()
+            plain, other = Codec(1, 191), Codec(1, 191)
+            other.setup_signing(bytes(32), sign_outgoing=True)
+            good = h.companion.encode(h.setpoint(0.6))
+            h.push(good, steps=1)
+            h.push(b"\x00garbage", steps=1)
+            h.push(good[:-3], steps=1)
+            for f in (plain.encode(h.setpoint(0.6)), other.encode(h.setpoint(0.6)), good):
+                h.push(f, steps=1)
+            for _ in range(300):
+                h.send(h.setpoint(0.6), steps=4)
+            return " ".join(t for _t, _s, t in h.sitl.statustexts)
+        finally:
+            await h.close()
+
+    said = _run(go())
+    for k in ("sig_unsigned_rejected", "sig_bad", "sig_replayed"):
+        assert k in said, said
+
+
+def test_sitl_unsigned_stream_only_is_an_offboard_loss():
+    """With signing required, a vehicle hearing only unsigned setpoints behaves as if it heard none."""
+    async def go():
+        h = await _sitl(KEY).start()
+        try:
+            h.take_off_in_offboard()
+            plain = Codec(1, 191)
+            loss_t = h.sitl.params["COM_OF_LOSS_T"]
+            last_good = h.sitl.autopilot.last_live_us
+            for _ in range(int((loss_t + 0.5) * 250)):
+                h.push(plain.encode(h.setpoint(0.9)), steps=4)
+            ap = h.sitl.autopilot
+            assert ap.last_live_us == last_good  # no unsigned setpoint counted as live
+            return ap.failsafe, ap.mode_name, (ap.failsafe_t_us - last_good) / 1e6, loss_t
+        finally:
+            await h.close()
+
+    failsafe, mode, after_s, loss_t = _run(go())
+    assert failsafe == "offboard_loss" and mode != "OFFBOARD"
+    assert loss_t <= after_s <= loss_t + 0.01  # the 1 kHz physics step
