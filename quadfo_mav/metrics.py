@@ -35,6 +35,12 @@ body torques in N m): ``effort`` = ∫u² dt and ``total_variation`` = Σ|u_{k+1
 
 ``saturation_s``: for each flag of :data:`~quadfo_mav.timeseries.SATURATION_NAMES` (and ``any``), the
 time it was active (sum of the sample intervals that start with the flag set).
+
+``ground_contact_s`` (and ``ground_contact_by_step_s``, per step window): time with z ≤ ``ground_z_m``
+(1 mm). The paper's last reference is z = 0: the vehicle then rests on the ground, which holds it level, so
+its angle "errors" there compare the setpoint the controller asks for with a vehicle that cannot tilt.
+``on_ground_at_step_end``: whether the vehicle was on the ground at the end of each step window. For φ, θ, ψ
+also ``max_abs_err_airborne`` and ``iae_airborne``: the same as max_abs_err and IAE over airborne samples.
 """
 from __future__ import annotations
 
@@ -65,6 +71,8 @@ class MetricOptions:
     """... or below this absolute floor, whichever is larger."""
     steady_window_s: float = 1.0
     step_eps: float = 1e-9
+    ground_z_m: float = 1e-3
+    """Samples with z at or below this height count as ground contact (the plant clamps z to 0)."""
     settle_dwell_s: float = 0.5
     """A settling time counts only if the signal then stays in its band for at least this long before the
     window ends (a signal that oscillates through the band is not "settled" by entering it at the last
@@ -136,6 +144,7 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
     has_sigma = sig is not None and bool(np.any(sig != 0.0))
     span = float(t[-1] - t[0])
     after = t >= t[0] + o.skip_s
+    airborne = series.pos_nwu_m[:, 2] > o.ground_z_m
 
     for c, name in enumerate(CHANNELS):
         e = e_all[:, c]
@@ -148,6 +157,10 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
             "itae": _num(_trapz((t - t[0]) * ae, t)),
             "max_abs_err": _num(ae[after].max()) if after.any() else None,
         }
+        if name in _ANGLE:  # the same without ground contact (where the ground holds the vehicle level)
+            air = after & airborne
+            m["max_abs_err_airborne"] = _num(ae[air].max()) if air.any() else None
+            m["iae_airborne"] = _num(_trapz(np.where(airborne, ae, 0.0), t))
         r, y = refs[:, c], ys[:, c]
         band_abs = o.band_abs_ang_rad if name in _ANGLE else o.band_abs_pos_m
         amps, settling, settling_abs, overshoot, steady, s_settle, s_peak = [], [], [], [], [], [], []
@@ -193,6 +206,11 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
     sat_s = {nm: _num(np.sum(dt[(sat & bit) != 0])) for bit, nm in sorted(SATURATION_NAMES.items())}
     sat_s["any"] = _num(np.sum(dt[sat != 0]))
     out["saturation_s"] = sat_s
+
+    ground = series.pos_nwu_m[:-1, 2] <= o.ground_z_m
+    out["ground_contact_s"] = _num(np.sum(dt[ground]))
+    out["ground_contact_by_step_s"] = [_num(np.sum(dt[i0:i1][ground[i0:i1]])) for _, i0, i1 in windows]
+    out["on_ground_at_step_end"] = [bool(series.pos_nwu_m[i1 - 1, 2] <= o.ground_z_m) for _, i0, i1 in windows]
     return out
 
 
@@ -222,4 +240,7 @@ def definitions(options: MetricOptions = MetricOptions()) -> dict[str, Any]:
         "effort": "integral of u^2 dt (thrust in N, torques in N m)",
         "total_variation": "sum of |u[k+1] - u[k]| (chattering)",
         "saturation_s": "time each saturation flag was active; 'rotor' is the allocation clamping a rotor speed",
+        "ground_contact_s": "time with z <= ground_z_m (on the ground: held level, angle errors meaningless); "
+                            "ground_contact_by_step_s per step window; on_ground_at_step_end per step",
+        "airborne": "max_abs_err_airborne, iae_airborne (angles): over samples with z > ground_z_m only",
     }

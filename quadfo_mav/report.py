@@ -201,6 +201,8 @@ def _verdict(wins: int, total: int) -> str:
         return "held"
     if wins == 0:
         return "did not hold"
+    if 4 * wins >= 3 * total:
+        return "mostly held"
     return "partly held" if 2 * wins >= total else "mostly did not hold"
 
 
@@ -286,12 +288,15 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                              "(Figure 6)", _verdict(wins, total), ev))
         # 3. Pitch returns to zero rapidly (Figure 5).
         for on, om in others:
-            a, bb = p["theta"]["max_abs_err"], om["theta"]["max_abs_err"]
-            ia, ib = p["theta"]["iae"], om["theta"]["iae"]
+            ka, ki = ("max_abs_err_airborne", "iae_airborne") if "iae_airborne" in p["theta"] else ("max_abs_err", "iae")
+            a, bb = p["theta"].get(ka), om["theta"].get(ka)
+            ia, ib = p["theta"].get(ki), om["theta"].get(ki)
             wins, total = _lower([(a, bb), (ia, ib)])
+            where = " while airborne" if ka.endswith("airborne") else ""
             out.append(Claim(f"The pitch error of PTFSMC returns to zero faster than that of {label(on)} (Figure 5)",
                              _verdict(wins, total),
-                             f"max |e_θ| after 1 s: {_f(a)} vs {_f(bb)} rad; IAE of e_θ: {_f(ia)} vs {_f(ib)} rad s."))
+                             f"max |e_θ| after 1 s{where}: {_f(a)} vs {_f(bb)} rad; IAE of e_θ{where}: {_f(ia)} vs "
+                             f"{_f(ib)} rad s."))
         # 4. Smooth torques (Figure 9).
         for on, om in others:
             sig = ("tau_phi", "tau_theta", "tau_psi")
@@ -317,15 +322,20 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                          "functions of the error, so this compares shapes, not like quantities)."))
     # 7. Steady-state errors are "nil" (Figures 5, 6).
     for n, m in ctl.items():
+        landed = m.get("on_ground_at_step_end") or []
         worst_pos = max((v for ch in _POS for v in m[ch].get("steady_abs_err", []) if v is not None), default=None)
-        worst_ang = max((v for ch in _ANG for v in m[ch].get("steady_abs_err", []) if v is not None), default=None)
+        worst_ang = max((v for ch in _ANG for k, v in enumerate(m[ch].get("steady_abs_err", []))
+                         if v is not None and not (k < len(landed) and landed[k])), default=None)
         if worst_pos is None or worst_ang is None:
             continue
         ok = int(worst_pos <= 0.01) + int(worst_ang <= 0.01)
+        skipped = [metrics_step(m, k) for k, g in enumerate(landed) if g]
+        note = (f" Angle errors of the step(s) at {', '.join(f'{t:g} s' for t in skipped)} are left out: the vehicle "
+                "was resting on the ground (held level) at their end." if skipped else "")
         out.append(Claim(f"Tracking errors of {label(n)} are nil before each next step (Figures 5, 6; here: within "
                          "1 cm and 0.01 rad over the last second of every step)", _verdict(ok, 2),
                          f"Worst error in those last seconds: {_f(worst_pos)} m (positions), {_f(worst_ang)} rad "
-                         "(angles)."))
+                         "(angles)." + note))
     # 8. Predefined time (Theorem 1 and SPEC §5 caveat): σ by Td, e by Td + Tc.
     for n in (PROPOSED, COMPARATOR):
         m, g = ctl.get(n), _gains(config, n)
@@ -523,6 +533,12 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
     if run.get("source"):
         lines += [f"Data source: {run['source']}.", ""]
 
+    grounded = [(n, m.get("ground_contact_s")) for n, m in ctl.items() if (m.get("ground_contact_s") or 0) > 1.0]
+    if grounded:
+        lines += ["Ground contact: " + ", ".join(f"{label(n)} rested on the ground for {g:.1f} s" for n, g in grounded)
+                  + ". While on the ground the vehicle is held level, so angle errors there measure the setpoint "
+                  "the controller asked for, not attitude tracking (the paper's last reference is z = 0; its "
+                  "model has no ground). Angle verdicts below use airborne samples.", ""]
     claims = evaluate_claims(metrics, config)
     lines += ["## Which of the paper's claims held in this run", ""]
     if not claims:
@@ -533,8 +549,9 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
         lines.append(f"- **{cl.verdict.capitalize()}**: {cl.claim}. {cl.evidence}")
     if claims:
         lines += ["", "In total: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())) + "."]
-    lines += ["", "Verdicts compare the metrics below; 'partly held' means the claim held on at least half of the "
-              "comparisons. Settling uses the 2 % band of each step unless stated; σ 'settles' when |σ| stays "
+    lines += ["", "Verdicts compare the metrics below: 'held' on every comparison, 'mostly held' on at least three "
+              "quarters, 'partly held' on at least half, 'mostly did not hold' on fewer, 'did not hold' on none; "
+              "ties are not counted. Settling uses the 2 % band of each step unless stated; σ 'settles' when |σ| stays "
               "below 2 % of its peak after the step (or 1e-3).", ""]
     cav = caveat_table(metrics, config)
     if cav:

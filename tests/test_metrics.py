@@ -167,3 +167,16 @@ def test_settling_needs_a_dwell_in_the_band():
     assert _settle(t, quiet, 0.1, 0.0, 0.1) == pytest.approx(9.8, abs=DT)
     calm = np.where(t < 9.0, ringing, 0.0)       # in band for the last second: settled
     assert _settle(t, calm, 0.1, 0.0, 0.5) == pytest.approx(9.0, abs=DT)
+
+
+def test_ground_contact_and_airborne_angle_errors():
+    s = synthetic()
+    on_ground = s.t_s >= 7.0
+    s.pos_nwu_m[on_ground, 2] = s.ref_pos_nwu_m[on_ground, 2] = 0.0
+    s.euler_sp_rad[on_ground, 1] = 0.4               # the controller asks for tilt the ground does not allow
+    m = compute_metrics(s)
+    assert m["ground_contact_s"] == pytest.approx(3.0, abs=1.5 * DT)
+    assert m["ground_contact_by_step_s"][0] == 0.0 and m["ground_contact_by_step_s"][1] == pytest.approx(3.0, abs=1.5 * DT)
+    assert m["on_ground_at_step_end"] == [False, True]
+    assert m["theta"]["max_abs_err"] == pytest.approx(0.4) and m["theta"]["iae"] == pytest.approx(1.2, abs=1e-3)
+    assert m["theta"]["max_abs_err_airborne"] == 0.0 and m["theta"]["iae_airborne"] == pytest.approx(0.0, abs=1e-3)
