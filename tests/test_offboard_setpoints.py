@@ -272,6 +272,21 @@ def test_bundled_offboard_config_loads_and_overrides_are_validated():
 
 def test_sequence_config_asks_attitude_at_the_control_period():
     s = load_offboard().sequence(duration_s=5.0, rate_hz=200.0)
-    assert s.rate_requests[0] == (mavlink2.MAVLINK_MSG_ID_ATTITUDE, 5000.0)
-    assert s.rate_requests[1] == (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 5000.0)
+    # the ATTITUDE rate last (it engages a lockstep simulator), after the position and the streams turned off
+    assert s.rate_requests[-1] == (mavlink2.MAVLINK_MSG_ID_ATTITUDE, 5000.0)
+    assert s.rate_requests[-2] == (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 5000.0)
+    assert (mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, -1.0) in s.rate_requests
     assert s.duration_s == 5.0 and s.allowed_types == (px4.MAV_TYPE_QUADROTOR,)
+
+
+def test_a_corrupt_first_stamp_does_not_lock_the_stream_out_and_time_never_goes_back():
+    a = TelemetryAssembler()
+    a.feed(att(2**32 - 1))  # corrupt first attitude stamp, no tick yet (no position)
+    ticks = [s.t_s for t in range(1000, 1200, 4) if (a.feed(pos(t)), s := a.feed(att(t)))[1] is not None]
+    assert ticks and ticks == sorted(ticks) and ticks[0] < 2.0
+    assert a.counters["attitude_reanchor_accepted"] == 1
+    # once a tick has used a stamp, nothing older is ever accepted again
+    b = TelemetryAssembler()
+    b.feed(pos(0))
+    assert b.feed(att(5000)) is not None
+    assert all(b.feed(att(t)) is None for t in range(100, 400, 4))

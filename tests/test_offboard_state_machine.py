@@ -110,7 +110,7 @@ def test_happy_path_runs_every_step_in_order():
     d.ack(px4.MAV_CMD_COMPONENT_ARM_DISARM)
     assert d.finish == Finish(EXIT_OK, "flight complete: landed and disarmed")
     names = [p for _, p in d.seq.history]
-    assert names == ["WAIT_HEARTBEAT", "PRECHECK", "REQUEST_RATES", "PRESTREAM", "OFFBOARD", "ARM", "FLY", "LAND",
+    assert names == ["WAIT_HEARTBEAT", "PRECHECK", "REQUEST_RATES", "POSITION", "PRESTREAM", "OFFBOARD", "ARM", "FLY", "LAND",
                      "DISARM"]
 
 
@@ -154,16 +154,31 @@ def test_prechecks_refuse_the_wrong_vehicle(kw, words):
 def test_precheck_waits_for_a_position_and_times_out_without_one():
     d = Driver(precheck_timeout_s=2.0)
     d.heartbeat()
+    for _ in RATES:
+        d.ack(px4.MAV_CMD_SET_MESSAGE_INTERVAL)
+    assert d.seq.phase == Phase.POSITION
     d.wait(2.1)
     assert d.finish.code == EXIT_FAILED and "position" in d.finish.reason
 
 
-def test_state_before_the_first_heartbeat_counts_for_the_precheck():
-    # lockstep: the vehicle's first sample may come before its first heartbeat, and nothing follows until answered
+def test_state_before_the_first_heartbeat_counts_for_the_position_check():
     d = Driver()
     d.tick()
     d.heartbeat()
+    for _ in RATES:
+        d.ack(px4.MAV_CMD_SET_MESSAGE_INTERVAL)
+    assert d.seq.phase == Phase.PRESTREAM
+
+
+def test_lockstep_order_rates_first_then_the_first_sample_starts_the_stream():
+    # a lockstep vehicle publishes nothing until its ATTITUDE rate is set, then waits for the answer
+    d = Driver()
+    d.heartbeat()
     assert d.seq.phase == Phase.REQUEST_RATES
+    for _ in RATES:
+        d.ack(px4.MAV_CMD_SET_MESSAGE_INTERVAL)
+    assert d.seq.phase == Phase.POSITION and d.seq.stream == Stream.NONE
+    assert d.tick() == Stream.IDLE and d.seq.phase == Phase.PRESTREAM
 
 
 def test_takeover_of_an_armed_vehicle_when_allowed_skips_arming():
@@ -306,7 +321,8 @@ def test_interrupt_on_the_ground_exits_at_once():
     d = Driver()
     d.heartbeat()
     d._keep(d.seq.on_interrupt(d.now))
-    assert d.finish.code == EXIT_INTERRUPTED and not d.commands()
+    assert d.finish.code == EXIT_INTERRUPTED
+    assert all(c.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL for c in d.commands())
 
 
 def test_dry_run_never_arms_nor_streams():

@@ -1,14 +1,98 @@
-"""`quadfo-mav fly`: not built yet (see the tracker)."""
+"""`quadfo-mav fly` (the default command): fly a vehicle over MAVLink with PTFSMC or a comparator.
+
+    quadfo-mav [fly] [--connect URL] [--scenario NAME|FILE] [--controller ptfsmc|pttsmm|pid]
+                     [--output attitude|torque] [--rate HZ] [--config FILE] [--out DIR]
+                     [--signing-key FILE] [--require-signed] [--dry-run] [--takeover] [--duration S]
+                     [--fractional-method M] [--quiet]
+
+Without ``--connect`` the bundled SITL is started on a free loopback port, in lockstep, and the paper's
+scenario is flown with the full torque cascade (``--output torque``); with ``--connect`` the output defaults to
+``attitude`` (SET_ATTITUDE_TARGET, what PX4 and ArduPilot accept). The run directory is described in
+:mod:`quadfo_mav.offboard.rundir`; the metrics table goes to stdout, the flight log to stderr.
+
+Exit codes: 0 flight complete (or dry run passed), 1 a step failed, 2 bad input (config, URL, key file),
+3 failsafe in flight, 4 the vehicle left OFFBOARD or disarmed, 130 interrupted.
+"""
 from __future__ import annotations
 
 import argparse
+import asyncio
 import sys
+import time
+from pathlib import Path
+
+from ..config import ConfigError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument("--connect", metavar="URL",
+                        help="vehicle link: udpin:HOST:PORT, udpout:HOST:PORT, udp:, tcp:HOST:PORT, /dev/ttyX:BAUD "
+                             "(default: start the bundled SITL on loopback, in lockstep)")
+    parser.add_argument("--scenario", default="paper", metavar="NAME|FILE", help="scenario (default: paper)")
+    parser.add_argument("--controller", default="ptfsmc", metavar="NAME", help="ptfsmc (default), pttsmm or pid")
+    parser.add_argument("--output", metavar="MODE",
+                        help="attitude (SET_ATTITUDE_TARGET) or torque (SET_ACTUATOR_CONTROL_TARGET group 0); "
+                             "default: torque without --connect, attitude with it")
+    parser.add_argument("--rate", metavar="HZ", help="control and setpoint rate (default 250)")
+    parser.add_argument("--config", metavar="FILE",
+                        help="YAML with sections vehicle/ptfsmc/pttsmm/pid/scenario/offboard overriding the bundled values")
+    parser.add_argument("--out", metavar="DIR", help="run directory (default: runs/fly-<timestamp>)")
+    parser.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (32 raw bytes or 64 hex; chmod 600)")
+    parser.add_argument("--require-signed", action="store_true",
+                        help="with --signing-key: drop unsigned vehicle traffic")
+    parser.add_argument("--dry-run", action="store_true", help="connect, check, print the plan; never arm")
+    parser.add_argument("--takeover", action="store_true", help="accept a vehicle already armed in another mode")
+    parser.add_argument("--duration", metavar="S", help="fly only the first S seconds of the scenario")
+    parser.add_argument("--fractional-method", metavar="M", help="sumexp, oustaloup or gl (PTFSMC)")
+    parser.add_argument("--quiet", action="store_true", help="only warnings and errors on stderr")
+
+
+class _Printer:
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.t0 = time.monotonic()
+
+    def __call__(self, level: str, text: str) -> None:
+        if self.quiet and level in ("info", "vehicle"):
+            return
+        tag = {"info": "", "vehicle": "vehicle: ", "warning": "warning: ", "error": "error: "}.get(level, "")
+        print(f"[{time.monotonic() - self.t0:8.3f}] {tag}{text}", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
-    print("quadfo-mav: 'fly' is not available yet", file=sys.stderr)
-    return 2
+    from ..mavlink.link import LinkError, parse_url
+    from ..mavlink.signing import SigningKeyError, load_key
+    from ..offboard.flight import plan_from_options
+    from ..offboard.session import run_flight
+
+    if args.connect is not None:
+        try:
+            parse_url(args.connect)
+        except ValueError as e:
+            raise ConfigError(f"--connect: {e}") from None
+    if args.require_signed and not args.signing_key:
+        raise ConfigError("--require-signed needs --signing-key FILE")
+    plan = plan_from_options(connect=args.connect, scenario=args.scenario, controller=args.controller,
+                             output=args.output, rate_hz=args.rate, config_file=args.config,
+                             duration_s=args.duration, dry_run=args.dry_run, takeover=args.takeover,
+                             fractional_method=args.fractional_method)
+    key = None
+    if args.signing_key:
+        try:
+            key = load_key(args.signing_key)
+        except SigningKeyError as e:
+            raise ConfigError(str(e)) from None
+    out = Path(args.out) if args.out else Path("runs") / time.strftime("fly-%Y%m%d-%H%M%S")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"--out {str(out)!r}: cannot create the run directory: {e.strerror}") from None
+    require = args.require_signed or bool(plan.settings["signing"]["require_signed"] and key is not None)
+    try:
+        result = asyncio.run(run_flight(plan, out, url=args.connect, signing_key=key, require_signed=require,
+                                        log=_Printer(args.quiet)))
+    except LinkError as e:
+        print(f"quadfo-mav: {e}", file=sys.stderr)
+        return 2
+    print(result.text, file=sys.stdout)
+    return result.code

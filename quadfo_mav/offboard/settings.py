@@ -139,16 +139,19 @@ class OffboardConfig:
         attitude_msg = {"ATTITUDE": mavlink2.MAVLINK_MSG_ID_ATTITUDE,
                         "ATTITUDE_QUATERNION": mavlink2.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
                         "ODOMETRY": mavlink2.MAVLINK_MSG_ID_ODOMETRY}[r["attitude_source"]]
-        reqs = [(attitude_msg, period_us)]
-        if position_msg != attitude_msg:
-            reqs.append((position_msg, 1e6 / pos_hz))
-        if r["extended_sys_state_hz"] > 0:
-            reqs.append((mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1e6 / r["extended_sys_state_hz"]))
+        # Order matters for a lockstep simulator: setting the ATTITUDE rate engages it, so it comes last, once
+        # every other stream is as we want it (streams we do not read off, then the landed state, the position).
+        reqs = []
         used = {r["attitude_source"], r["position_source"], "HEARTBEAT", "COMMAND_ACK", "STATUSTEXT",
                 "EXTENDED_SYS_STATE"}
         for name in r["streams_off"]:
             if name not in used:
                 reqs.append((getattr(mavlink2, f"MAVLINK_MSG_ID_{name}"), -1.0))
+        if r["extended_sys_state_hz"] > 0:
+            reqs.append((mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1e6 / r["extended_sys_state_hz"]))
+        if position_msg != attitude_msg:
+            reqs.append((position_msg, 1e6 / pos_hz))
+        reqs.append((attitude_msg, period_us))
         return SequenceConfig(
             heartbeat_timeout_s=t["heartbeat_s"], precheck_timeout_s=t["precheck_s"], rates_timeout_s=t["rates_s"],
             prestream_s=s["prestream_s"], prestream_min_rate_hz=s["prestream_min_rate_hz"],

@@ -1,7 +1,11 @@
 """The flight sequence of the offboard client, as a small explicit and pure state machine.
 
-    WAIT_HEARTBEAT → PRECHECK → REQUEST_RATES → PRESTREAM → OFFBOARD → ARM → FLY → LAND → DISARM → DONE
+    WAIT_HEARTBEAT → PRECHECK → REQUEST_RATES → POSITION → PRESTREAM → OFFBOARD → ARM → FLY → LAND → DISARM → DONE
                                                    any failure on the way → FAILSAFE (or straight to the exit)
+
+PRECHECK checks what the heartbeat tells (autopilot, vehicle type, not armed in another mode unless a takeover
+is allowed); POSITION waits for a complete, finite state sample (position valid). Telemetry that already flows
+(PX4) passes POSITION at once; a lockstep simulator publishes only once the ATTITUDE rate is set, hence the order.
 
 No sockets, no clock, no controller: the caller feeds events (``on_heartbeat``, ``on_ack``, ``on_tick``,
 ``on_timer``, ...) with the wall time ``now`` (monotonic seconds) and the vehicle time of state samples, and
@@ -44,6 +48,7 @@ class Phase(enum.Enum):
     WAIT_HEARTBEAT = "wait for heartbeat"
     PRECHECK = "pre-flight checks"
     REQUEST_RATES = "request telemetry rates"
+    POSITION = "wait for a valid position"
     PRESTREAM = "stream setpoints before OFFBOARD"
     OFFBOARD = "switch to OFFBOARD"
     ARM = "arm"
@@ -198,6 +203,7 @@ class FlightSequence:
     """A heartbeat arrived after the vehicle was known armed: only such a heartbeat can say it disarmed."""
     _fail_code: int = EXIT_FAILED
     _fail_reason: str = ""
+    _last_error: str = ""
 
     # ------------------------------------------------------------------ helpers
     def _emit(self, a: Action) -> None:
@@ -224,6 +230,8 @@ class FlightSequence:
 
     def _finish(self, code: int, reason: str) -> None:
         if self.finished is None:
+            if code not in (EXIT_OK, EXIT_INTERRUPTED) and reason != self._last_error:
+                self._log(reason, "error")  # every failure is logged once, as an error
             self.finished = Finish(code, reason)
             self.stream = Stream.NONE
             self.phase = Phase.DONE
@@ -253,6 +261,7 @@ class FlightSequence:
         if self.finished is not None:
             return
         self._log(reason, "error")
+        self._last_error = reason
         flying = self.phase in (Phase.FLY, Phase.LAND) or self._armed_by_us or (
             self.status is not None and self.status.armed and self.phase in (Phase.OFFBOARD, Phase.ARM))
         action = self.cfg.failsafe_action
@@ -411,14 +420,13 @@ class FlightSequence:
         """A new state sample at vehicle time ``t_s``: what to answer it with (its actions: :meth:`take`)."""
         if self.finished is not None:
             return Stream.NONE
-        ph = self.phase
         self._offboard.ticks += 1
         self._armed.ticks += 1
-        if not self._precheck_position:
-            self._precheck_position = True  # a complete, finite state sample: the position is valid
-            if ph == Phase.PRECHECK:
-                self._precheck(now)
-        elif ph == Phase.PRESTREAM:
+        self._precheck_position = True  # a complete, finite state sample: the position is valid
+        if self.phase == Phase.POSITION:
+            self._position_ok(now)
+        ph = self.phase
+        if ph == Phase.PRESTREAM:
             if self._prestream_first is None:
                 self._prestream_first = t_s
             self._prestream_count += 1
@@ -472,6 +480,7 @@ class FlightSequence:
         return {
             Phase.WAIT_HEARTBEAT: c.heartbeat_timeout_s,
             Phase.PRECHECK: c.precheck_timeout_s,
+            Phase.POSITION: c.precheck_timeout_s,
             Phase.REQUEST_RATES: c.rates_timeout_s,
             Phase.PRESTREAM: c.prestream_timeout_s,
             Phase.OFFBOARD: c.offboard_timeout_s,
@@ -485,7 +494,7 @@ class FlightSequence:
     def _timeout_detail(self) -> str:
         if self.phase == Phase.WAIT_HEARTBEAT:
             return ": no HEARTBEAT from the vehicle (wrong URL or port, or it is not running?)"
-        if self.phase == Phase.PRECHECK:
+        if self.phase == Phase.POSITION:
             return ": no attitude and position telemetry from the vehicle (position not valid?)"
         if self.phase == Phase.PRESTREAM:
             return f": telemetry advanced only {self._prestream_count} samples"
@@ -521,10 +530,8 @@ class FlightSequence:
             self._fail(now, EXIT_FAILED, f"pre-check: vehicle is already armed in mode {self._mode()}; refusing to "
                                          f"take over a flying vehicle (allow it with --takeover)")
             return
-        if not self._precheck_position:
-            return
         self._log(f"pre-checks passed: {ap.name} {MULTIROTOR_TYPES.get(hb.mav_type)}, mode {self._mode()}, "
-                  f"{'armed' if hb.armed else 'disarmed'}, position valid")
+                  f"{'armed' if hb.armed else 'disarmed'}")
         self._enter(Phase.REQUEST_RATES, now)
         self._rate_index = 0
         self._next_rate(now)
@@ -537,6 +544,12 @@ class FlightSequence:
             self._send(now, px4.MAV_CMD_SET_MESSAGE_INTERVAL, _params(msgid, interval_us),
                        f"set interval of message {msgid} to {interval_us:g} us")
             return
+        self._enter(Phase.POSITION, now)
+        if self._precheck_position:
+            self._position_ok(now)
+
+    def _position_ok(self, now: float) -> None:
+        self._log("position valid")
         if self.cfg.dry_run:
             self._finish(EXIT_OK, "dry run: checks passed, not arming")
             return

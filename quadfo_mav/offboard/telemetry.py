@@ -21,7 +21,9 @@ decimated on its own clock.
 Safety: per stream, a sample whose stamp is not newer than the last accepted one (duplicate or out of order)
 is dropped, so the controller's time never goes backwards; so is one that jumps more than ``max_jump_s``
 ahead (a corrupt stamp must not lock out every later sample), one with a non-finite or implausible field, and
-one from a vehicle reboot (time going back). Every drop is counted by kind in :attr:`counters`. Staleness
+one from a vehicle reboot (time going back). Should the *first* sample of a stream carry the corrupt stamp,
+the steady stream behind it re-anchors the stream after ``_REANCHOR_AFTER`` samples, unless a tick already
+used that stamp (then only the stale-telemetry failsafe remains, by design). Every drop is counted by kind in :attr:`counters`. Staleness
 against the *wall* clock (telemetry stopped) is the watchdog's business (:attr:`last_accept_mono`); staleness
 of the position against the attitude, in vehicle time, is reported with each tick (:attr:`position_age_s`).
 """
@@ -34,6 +36,10 @@ from ..frames import quat_to_euler, state_from_ned
 from ..state import VehicleState
 
 MAV_FRAME_BODY_FRD = 12
+
+_REANCHOR_AFTER = 8
+"""A stream whose samples all arrive behind its last accepted stamp, this many in a row and increasing among
+themselves, was anchored on a corrupt stamp: it re-anchors on them (if no tick used the corrupt stamp)."""
 
 _PERIOD_SLACK_US = 250
 """A tick is due when its stamp is at least one control period minus this much after the previous tick."""
@@ -102,6 +108,8 @@ class TelemetryAssembler:
         self.position_age_s = 0.0
         """Vehicle-time age of the position used in the last tick, relative to its attitude."""
         self.tick_stamp_us = 0
+        self._behind: dict[str, tuple[int, int]] = {}
+        """Per stream: (consecutive samples behind the anchor, stamp of the latest of them)."""
 
     # ------------------------------------------------------------------ per stream
     def _admit(self, last: tuple | None, stamp_us: int, kind: str) -> bool:
@@ -112,11 +120,22 @@ class TelemetryAssembler:
                 c[f"{kind}_duplicate"] += 1
                 return False
             if stamp_us < prev:
+                n, last_behind = self._behind.get(kind, (0, -1))
+                n = n + 1 if stamp_us > last_behind else 1
+                self._behind[kind] = (n, stamp_us)
+                tick = self.last_tick_us
+                if n >= _REANCHOR_AFTER and (tick is None or stamp_us > tick):
+                    # the anchor was a lone corrupt stamp (far ahead of a steady stream): follow the stream; the
+                    # controller's time still never goes back (no tick used the corrupt stamp)
+                    self._behind.pop(kind, None)
+                    c[f"{kind}_reanchor_accepted"] += 1
+                    return True
                 c[f"{kind}_out_of_order"] += 1
                 return False
             if stamp_us - prev > self.max_jump_us:
                 c[f"{kind}_time_jump"] += 1
                 return False
+        self._behind.pop(kind, None)
         return True
 
     def _attitude(self, stamp_us: int, euler: tuple, rates: tuple) -> bool:

@@ -1,0 +1,145 @@
+"""A flight plan: everything that shapes the setpoints, resolved and validated, and the pilot built from it.
+
+Two sources, one result, so that a replay flies exactly the controller of the recorded flight:
+
+- :func:`plan_from_options` for ``quadfo-mav fly``: the bundled ``config/`` (vehicle, scenario, controller
+  gains, ``offboard.yaml``) merged with a ``--config`` file, and the command-line choices;
+- :func:`plan_from_config` for ``quadfo-mav replay``: the ``config.yaml`` a flight left in its run directory
+  (optionally with a ``--config`` file's overrides on top, e.g. to show that a changed gain changes the
+  setpoints).
+
+:meth:`FlightPlan.resolved_config` is what goes into ``config.yaml``.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Mapping
+
+from ..config import ConfigError, deep_merge, load_overrides, vehicle_from_dict
+from ..model import VehicleParams
+from .pilot import Pilot, PilotSetup
+from .settings import OUTPUTS, OffboardConfig, load_offboard, offboard_from_dict
+
+RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
+
+
+@dataclass
+class FlightPlan:
+    vehicle: VehicleParams
+    scenario: Any
+    controller: str
+    gains: dict[str, Any]
+    fractional_method: str | None
+    settings: OffboardConfig
+    setup: PilotSetup
+    facts: dict[str, Any] = field(default_factory=dict)
+    """Non-shaping facts for the record (URL, SITL or not, version)."""
+
+    def build_controller(self):
+        from ..controllers import build_controller
+        return build_controller(self.controller, self.vehicle, 1.0 / self.setup.rate_hz, gains=self.gains,
+                                fractional_method=self.fractional_method, disturbance=self.scenario.disturbance,
+                                duration_s=self.scenario.duration_s)
+
+    def build_pilot(self, log=None, controller=None) -> Pilot:
+        ctrl = self.build_controller() if controller is None else controller
+        return Pilot(self.setup, self.settings, self.vehicle, ctrl, self.scenario, log=log)
+
+    def resolved_config(self, controller=None) -> dict[str, Any]:
+        gains = copy.deepcopy(self.gains)
+        h = getattr(controller, "switching_gain", None)
+        out = {
+            "flight": {**asdict(self.setup), "controller": self.controller,
+                       "fractional_method": self.fractional_method, **self.facts},
+            "vehicle": asdict(self.vehicle),
+            "scenario": self.scenario.to_dict(),
+            "controllers": {self.controller: gains},
+            "offboard": dict(self.settings.raw),
+        }
+        if h is not None:
+            out["controllers"][self.controller]["switching_gain_used"] = [float(v) for v in h]
+        return out
+
+
+def _number(name: str, value: Any, lo: float, hi: float, unit: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} {value!r} is not allowed: expected a number in ({lo:g}, {hi:g}] {unit}") from None
+    if not math.isfinite(v) or not lo <= v <= hi:
+        raise ConfigError(f"{name} {value!r} is not allowed: expected a number in [{lo:g}, {hi:g}] {unit}")
+    return v
+
+
+def plan_from_options(*, connect: str | None, scenario: str = "paper", controller: str = "ptfsmc",
+                      output: str | None = None, rate_hz: Any = None, config_file: str | None = None,
+                      duration_s: Any = None, dry_run: bool = False, takeover: bool = False,
+                      fractional_method: str | None = None) -> FlightPlan:
+    from ..controllers import CONTROLLERS, load_gains
+    from ..config import load_vehicle
+    from ..mavlink.actuator_scaling import default_hover_thrust
+    from ..scenario import load_scenario
+
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"--controller {controller!r} is not allowed: expected one of {', '.join(CONTROLLERS)}")
+    if output is not None and output not in OUTPUTS:
+        raise ConfigError(f"--output {output!r} is not allowed: expected one of {', '.join(OUTPUTS)}")
+    overrides = load_overrides(config_file)
+    settings = load_offboard(overrides=overrides.get("offboard"))
+    vehicle = load_vehicle(overrides=overrides.get("vehicle"))
+    sc = load_scenario(scenario, overrides.get("scenario"))
+    if duration_s is not None:
+        sc = sc.replace(duration_s=_number("--duration", duration_s, 0.01, 1e5, "s"))
+    gains = load_gains(controller, overrides.get(controller))
+    rate = settings.rate_hz if rate_hz is None else _number("--rate", rate_hz, RATE_MIN_HZ, RATE_MAX_HZ, "Hz")
+    ctl = settings["control"]
+    if output is None:
+        output = ctl["output_connect"] if connect else ctl["output_embedded"]
+    hover = settings["thrust_model"]["hover_thrust"]
+    user = overrides.get("offboard", {}) or {}
+    if connect is None:
+        if "hover_thrust" not in user.get("thrust_model", {}):
+            hover = default_hover_thrust(vehicle)  # the bundled SITL's own model (quadfo_mav/mavlink/actuator_scaling)
+        if "tick_on" not in user.get("telemetry", {}):
+            # the SITL's lockstep frame carries ATTITUDE then LOCAL_POSITION_NED of one stamp (docs/sitl.md):
+            # step on the pair, not on the attitude with the previous period's position
+            settings = offboard_from_dict(deep_merge(settings.raw, {"telemetry": {"tick_on": "attitude_and_position"}}),
+                                          "config/offboard.yaml (embedded SITL)")
+    setup = PilotSetup(output=output, rate_hz=rate, duration_s=sc.duration_s, hover_thrust=hover, dry_run=dry_run,
+                       allow_takeover=takeover or settings["sequence"]["allow_takeover"], lockstep=connect is None)
+    return FlightPlan(vehicle, sc, controller, gains, fractional_method, settings, setup,
+                      facts={"connect": connect or "embedded SITL", "scenario_source": scenario,
+                             "config_file": config_file})
+
+
+def plan_from_config(config: Mapping[str, Any], source: str, overrides: Mapping[str, Any] | None = None) -> FlightPlan:
+    """Rebuild the plan of a recorded flight from its ``config.yaml`` (plus optional overrides)."""
+    from ..controllers import GAIN_SCHEMAS
+    from ..scenario import scenario_from_dict
+    from ..config import validate
+
+    if not isinstance(config, Mapping) or not all(k in config for k in ("flight", "vehicle", "scenario", "controllers",
+                                                                         "offboard")):
+        raise ConfigError(f"{source}: not the config.yaml of a flight (needs flight, vehicle, scenario, controllers, "
+                          "offboard)")
+    ov = dict(overrides or {})
+    f = dict(config["flight"])
+    name = f.get("controller")
+    if name not in GAIN_SCHEMAS:
+        raise ConfigError(f"{source}: key 'flight.controller' = {name!r} is not a known controller")
+    vehicle = vehicle_from_dict(deep_merge(config["vehicle"], ov.get("vehicle", {})), source)
+    scn = deep_merge(config["scenario"], ov.get("scenario", {}))
+    sc = scenario_from_dict(scn, source)
+    gains = {k: v for k, v in config["controllers"][name].items() if k != "switching_gain_used"}
+    gains = validate(deep_merge(gains, ov.get(name, {})), GAIN_SCHEMAS[name], f"{source} ({name} gains)")
+    settings = offboard_from_dict(deep_merge(config["offboard"], ov.get("offboard", {})), source)
+    try:
+        setup = PilotSetup(output=f["output"], rate_hz=float(f["rate_hz"]), duration_s=float(f["duration_s"]),
+                           hover_thrust=float(f["hover_thrust"]), dry_run=bool(f.get("dry_run", False)),
+                           allow_takeover=bool(f.get("allow_takeover", False)), lockstep=bool(f.get("lockstep", False)))
+    except (KeyError, TypeError, ValueError) as e:
+        raise ConfigError(f"{source}: key 'flight' is incomplete or invalid ({e})") from None
+    return FlightPlan(vehicle, sc, name, gains, f.get("fractional_method"), settings, setup,
+                      facts={k: f[k] for k in ("connect", "scenario_source", "config_file") if k in f})

@@ -1,0 +1,327 @@
+"""The deterministic core of the offboard client: vehicle messages in, MAVLink messages out.
+
+:class:`Pilot` joins the flight sequence (:mod:`.state_machine`), the state assembly (:mod:`.telemetry`), a
+controller, the scenario, the thrust model and the setpoint encoding. It owns no socket and reads no clock:
+the asyncio shell (:mod:`.client`) and the replay (:mod:`.replay`) both drive it with
+
+    out = pilot.start(now)          # messages to send
+    out = pilot.handle(msg, now)    # one message received from the vehicle
+    out = pilot.timer(now)          # wall-clock housekeeping (retries, timeouts, stale telemetry)
+    out = pilot.interrupt(now)      # Ctrl-C
+
+``now`` (seconds, any monotonic origin) decides only failures and retries. The setpoints are a function of
+the received messages and their order alone, so feeding a recorded flight's vehicle messages again
+reproduces every setpoint bit for bit (:mod:`.replay`):
+
+- the controller steps once per state sample, inline with the message that completes it (no second task
+  that another message could overtake), at the fixed step ``1 / rate``;
+- each setpoint carries the vehicle stamp of the state it answers (the SITL's lockstep needs exactly that);
+- the scenario starts at the first sample after the vehicle armed, at the position (and heading) the vehicle
+  has then, and its time is the vehicle time since then;
+- while the sequence streams, the latest state sample is answered exactly once (also when streaming starts
+  between two samples: a lockstep vehicle waits for that answer before it steps again).
+
+Every answered sample is recorded (:attr:`Pilot.rows`) for the run directory: vehicle time, phase, state,
+reference, command, controller internals, the normalised setpoint.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from ..mavlink import px4
+from ..mavlink.codec import mavlink2
+from ..model import VehicleParams
+from ..state import VehicleState
+from .autopilot import MULTIROTOR_TYPES
+from .settings import OffboardConfig
+from .setpoints import (ActuatorSetpoint, AttitudeSetpoint, SetpointGuard, actuator_setpoint, attitude_setpoint,
+                        idle_actuator, idle_attitude, limit_tilt)
+from .state_machine import Finish, FlightSequence, Log, Phase, SendCommand, Stream, VehicleStatus
+from .telemetry import TelemetryAssembler
+from .thrust_model import ThrustModel
+
+PHASE_CODES = {p: i for i, p in enumerate(Phase)}
+
+SETPOINT_TYPES = ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")
+
+
+@dataclass(frozen=True)
+class PilotSetup:
+    """Everything that shapes the setpoints; saved in the run directory so that a replay rebuilds it."""
+
+    output: str
+    """'attitude' (SET_ATTITUDE_TARGET) or 'torque' (SET_ACTUATOR_CONTROL_TARGET group 0)."""
+    rate_hz: float
+    duration_s: float
+    hover_thrust: float
+    dry_run: bool = False
+    allow_takeover: bool = False
+    lockstep: bool = False
+    """The vehicle is a lockstep simulator whose clock waits for our setpoints (the bundled SITL): when the
+    stream stops (landing, failsafe, takeover) the pilot hands the clock back by turning ATTITUDE off
+    (SET_MESSAGE_INTERVAL −1, docs/sitl.md), so that the vehicle runs on by itself."""
+
+
+class Pilot:
+    def __init__(self, setup: PilotSetup, settings: OffboardConfig, vehicle: VehicleParams, controller: Any,
+                 scenario: Any, log: Callable[[str, str], None] | None = None):
+        if setup.output not in ("attitude", "torque"):
+            raise ValueError(f"output {setup.output!r}: expected 'attitude' or 'torque'")
+        self.setup = setup
+        self.settings = settings
+        self.vehicle = vehicle
+        self.controller = controller
+        self.scenario = scenario
+        self._log_fn = log
+        ident = settings["identity"]
+        self.target = (ident["target_system"], ident["target_component"])
+        self.source = (ident["source_system"], ident["source_component"])
+        tel = settings["telemetry"]
+        self.stale_timeout_s = tel["stale_timeout_s"]
+        self.telemetry = TelemetryAssembler(
+            attitude_source=tel["attitude_source"], position_source=tel["position_source"], tick_on=tel["tick_on"],
+            control_period_s=1.0 / setup.rate_hz, max_position_age_s=tel["position_max_age_s"],
+            max_jump_s=tel["max_time_jump_s"])
+        self.seq = FlightSequence(settings.sequence(duration_s=setup.duration_s, rate_hz=setup.rate_hz,
+                                                    dry_run=setup.dry_run, allow_takeover=setup.allow_takeover))
+        self.thrust = ThrustModel(settings.thrust_model(setup.hover_thrust), vehicle.mass_kg, vehicle.gravity_m_s2)
+        self.tilt_max_rad = math.radians(settings["control"]["tilt_max_deg"])
+        self.guard = SetpointGuard()
+        self.torque_mode = setup.output == "torque"
+        self._state: VehicleState | None = None
+        self._stamp_us = 0
+        self._answered = True
+        self._t0: float | None = None
+        self._scn = None
+        self.origin_nwu_m: tuple[float, float, float] | None = None
+        self.origin_yaw_rad: float | None = None
+        self.rows: list[tuple] = []
+        """One tuple per answered sample, see :data:`ROW_FIELDS`."""
+        self.sent_setpoints = 0
+        self.logs: list[tuple[float, str, str]] = []
+        self.counters = self.telemetry.counters
+        self._now = 0.0
+        self._watch_from: float | None = None
+        self._released = False
+        """Wall time the stream (re)started: telemetry staleness counts from no earlier than this."""
+        self.status_text: list[tuple[int, str]] = []
+
+    # ------------------------------------------------------------------ outputs
+    def _say(self, level: str, text: str) -> None:
+        self.logs.append((self._now, level, text))
+        if self._log_fn is not None:
+            self._log_fn(level, text)
+
+    def _run(self, actions: list, out: list) -> None:
+        for a in actions:
+            if isinstance(a, SendCommand):
+                p = a.params
+                out.append(mavlink2.MAVLink_command_long_message(
+                    self.target[0], self.target[1], a.command, min(a.attempt, 255), *p))
+                if a.attempt:
+                    self._say("info", f"{a.label}: retry {a.attempt}")
+                else:
+                    self._say("info", f"sent: {a.label}")
+            elif isinstance(a, Log):
+                self._say(a.level, a.text)
+            elif isinstance(a, Finish):
+                # the failure itself was logged as an error when it happened: this is the summary line
+                self._say("info", f"exit {a.code}: {a.reason}")
+
+    @property
+    def finished(self) -> Finish | None:
+        return self.seq.finished
+
+    def _release_lockstep(self, out: list) -> None:
+        if self.setup.lockstep and not self._released and self.sent_setpoints and self.seq.stream == Stream.NONE:
+            self._released = True
+            out.append(mavlink2.MAVLink_command_long_message(
+                self.target[0], self.target[1], px4.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                float(mavlink2.MAVLINK_MSG_ID_ATTITUDE), -1.0, 0, 0, 0, 0, 0))
+            self._say("info", "setpoints stopped: lockstep clock handed back to the vehicle (ATTITUDE off)")
+
+    def heartbeat_message(self):
+        """The companion's HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, no autopilot), sent at 1 Hz by the shell."""
+        return mavlink2.MAVLink_heartbeat_message(px4.MAV_TYPE_ONBOARD_CONTROLLER, px4.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                  px4.MAV_STATE_ACTIVE, 3)
+
+    # ------------------------------------------------------------------ events
+    def start(self, now: float) -> list:
+        self._now = now
+        out: list = []
+        self._run(self.seq.start(now), out)
+        return out
+
+    def timer(self, now: float) -> list:
+        """Retries and timeouts; telemetry lost for ``stale_timeout_s`` raises the failsafe."""
+        self._now = now
+        out: list = []
+        seq = self.seq
+        if seq.finished is None and seq.phase not in (Phase.WAIT_HEARTBEAT, Phase.FAILSAFE, Phase.DONE):
+            last = self.telemetry.last_accept_mono
+            streaming_phase = seq.stream != Stream.NONE or seq.phase in (Phase.OFFBOARD, Phase.ARM)
+            if last is not None and self._watch_from is not None:
+                last = max(last, self._watch_from)
+            if last is not None and streaming_phase and now - last >= self.stale_timeout_s:
+                self._run(seq.on_fault(f"telemetry lost: no new state for {now - last:.2f} s "
+                                       f"(limit {self.stale_timeout_s:g} s)", now), out)
+        self._run(seq.on_timer(now), out)
+        self._answer_pending(out)
+        self._release_lockstep(out)
+        return out
+
+    def fault(self, reason: str, now: float) -> list:
+        """Raise the failsafe from outside (an internal error caught by the shell)."""
+        self._now = now
+        out: list = []
+        self._run(self.seq.on_fault(reason, now), out)
+        self._release_lockstep(out)
+        return out
+
+    def interrupt(self, now: float) -> list:
+        self._now = now
+        out: list = []
+        self._run(self.seq.on_interrupt(now), out)
+        self._answer_pending(out)
+        self._release_lockstep(out)
+        return out
+
+    def handle(self, msg, now: float) -> list:
+        """One message received on the link. Only the target vehicle's messages count."""
+        self._now = now
+        out: list = []
+        if msg.get_srcSystem() != self.target[0] or msg.get_srcComponent() != self.target[1]:
+            self.counters["ignored_other_source"] += 1
+            return out
+        seq = self.seq
+        name = msg.get_type()
+        state = self.telemetry.feed(msg, now)
+        if state is not None:
+            self._state = state
+            self._stamp_us = self.telemetry.tick_stamp_us
+            self._answered = False
+            stream = seq.on_tick(state.t_s, now)
+            self._run(seq.take(), out)
+            if stream != Stream.NONE:
+                self._answer(stream, out)
+            self._release_lockstep(out)
+            return out
+        if name == "HEARTBEAT":
+            try:
+                st = VehicleStatus(int(msg.type), int(msg.autopilot), int(msg.base_mode), int(msg.custom_mode),
+                                   int(msg.system_status))
+            except (TypeError, ValueError):
+                self.counters["heartbeat_malformed"] += 1
+                return out
+            self._run(seq.on_heartbeat(st, now), out)
+        elif name == "COMMAND_ACK":
+            ts = getattr(msg, "target_system", 0)
+            if ts not in (0, self.source[0]):
+                return out
+            self._run(seq.on_ack(int(msg.command), int(msg.result), now), out)
+        elif name == "EXTENDED_SYS_STATE":
+            self._run(seq.on_landed_state(int(msg.landed_state), now), out)
+        elif name == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
+            text = text.split("\0", 1)[0]
+            self.status_text.append((int(msg.severity), text))
+            self._say("vehicle", text)
+            self._run(seq.on_statustext(int(msg.severity), text, now), out)
+        else:
+            return out
+        self._answer_pending(out)
+        self._release_lockstep(out)
+        return out
+
+    # ------------------------------------------------------------------ setpoints
+    def _answer_pending(self, out: list) -> None:
+        if not self._answered and self._state is not None and self.seq.stream != Stream.NONE:
+            self._answer(self.seq.stream, out)
+
+    def _answer(self, stream: Stream, out: list) -> None:
+        state = self._state
+        assert state is not None
+        if self.sent_setpoints == 0:
+            self._watch_from = self._now
+        self._answered = True
+        stamp = self._stamp_us
+        fallback = idle_actuator(stamp) if self.torque_mode else idle_attitude(stamp // 1000, state.euler_rad[2])
+        if stream == Stream.IDLE:
+            sp, ok, row = fallback, True, None
+        else:
+            sp, row, err = self._control(state, stamp)
+            sp, ok = self.guard.check(sp, fallback)
+            if not ok:
+                self._run(self.seq.on_fault(err or "non-finite setpoint "
+                                            f"at vehicle time {state.t_s:.3f} s (held the last safe one)", self._now),
+                          out)
+        if ok:
+            self.guard.last_safe = sp
+        out.append(sp.message(*self.target))
+        self.sent_setpoints += 1
+        self._record(state, stream, sp, row)
+
+    def _control(self, state: VehicleState, stamp: int):
+        """(setpoint or None, recorded internals, error text) of one controller step."""
+        if self._t0 is None:
+            self._t0 = state.t_s
+            self.origin_nwu_m = state.pos_nwu_m
+            self.origin_yaw_rad = state.euler_rad[2]
+            self._scn = self.scenario.relative_to(state.pos_nwu_m, state.euler_rad[2])
+            self.controller.reset()
+            self.thrust.reset()
+        t = state.t_s - self._t0
+        local = VehicleState(t, state.pos_nwu_m, state.vel_nwu_m_s, state.euler_rad, state.euler_rate_rad_s,
+                             state.rotor_residual_rad_s)
+        try:
+            ref = self._scn.reference(t)
+            co = self.controller.update(local, ref)
+            cmd = co.command
+            if self.torque_mode:
+                sp, _clip = actuator_setpoint(stamp, cmd.thrust_n, cmd.torque_flu_nm, self.vehicle)
+            else:
+                e, _tilt = limit_tilt(cmd.euler_sp_rad, self.tilt_max_rad)
+                u = self.thrust.normalise(cmd.thrust_n)
+                sp = attitude_setpoint(stamp // 1000, e, u)
+                self.thrust.observe(state.t_s, state.vel_nwu_m_s[2], state.euler_rad[0], state.euler_rad[1],
+                                    airborne=self.seq.landed_state == px4.MAV_LANDED_STATE_IN_AIR)
+        except Exception as exc:  # a controller error must not escape: hold, failsafe
+            return None, None, f"controller error at vehicle time {state.t_s:.3f} s: {type(exc).__name__}: {exc}"
+        return sp, (t, ref, co), None
+
+    def _record(self, state: VehicleState, stream: Stream, sp, row) -> None:
+        if row is None:
+            t, ref, co = math.nan, None, None
+        else:
+            t, ref, co = row
+        self.rows.append((state, self._stamp_us, PHASE_CODES[self.seq.phase], stream.value, t, ref, co,
+                          sp.values(), self.thrust.hover, self.telemetry.position_age_s))
+
+    # ------------------------------------------------------------------ summary
+    def plan(self) -> str:
+        """What the flight will do, for --dry-run and the log."""
+        st = self.seq.status
+        ap = self.seq.autopilot
+        s = self.setup
+        lines = [
+            f"vehicle: system {self.target[0]} component {self.target[1]}"
+            + (f", {ap.name} {MULTIROTOR_TYPES.get(st.mav_type, st.mav_type)}, mode {ap.mode_name(st.custom_mode)}, "
+               f"{'armed' if st.armed else 'disarmed'}" if st is not None and ap is not None else ""),
+            f"controller: {getattr(self.controller, 'name', '?')} at {s.rate_hz:g} Hz, output {s.output} ("
+            + ("SET_ACTUATOR_CONTROL_TARGET group 0" if self.torque_mode else
+               f"SET_ATTITUDE_TARGET, hover thrust {s.hover_thrust:g}") + ")",
+            f"scenario: {getattr(self.scenario, 'name', '?')}, {s.duration_s:g} s, positions relative to where the "
+            f"vehicle stands when it arms",
+            "sequence: stream setpoints "
+            f"{self.seq.cfg.prestream_s:g} s → OFFBOARD → arm → fly → land → disarm; failsafe action "
+            f"{self.seq.cfg.failsafe_action}, telemetry timeout {self.stale_timeout_s:g} s",
+        ]
+        if ap is not None and ap.name == "ArduPilot" and not self.torque_mode:
+            lines.append("ArduPilot: GUIDED reads thrust as thrust only with GUID_OPTIONS bit 3 (8) set; check it")
+        return "\n".join(lines)
+
+
+ROW_FIELDS = ("state", "stamp_us", "phase", "stream", "t_scenario_s", "reference", "control_output", "setpoint",
+              "hover_thrust", "position_age_s")
