@@ -100,11 +100,43 @@ def _hook(kind: str):
     return f, None
 
 
+def _sitl_side(repeats: int, quick: bool) -> dict:
+    """The SITL's own cost per lockstep period against a minimal client (sitl.server.measure_lockstep_cost)."""
+    try:
+        from sitl.server import measure_lockstep_cost
+    except Exception as e:
+        return {"not_measured": f"sitl.server.measure_lockstep_cost is not available ({type(e).__name__}: {e})"}
+    periods = 600 if quick else 2500
+    runs = []
+    # Each call also waits ~5 s for its client process to time out after the measurement: few repeats.
+    try:
+        for _ in range(1 if quick else min(repeats, 3)):
+            runs.append(measure_lockstep_cost(periods=periods, period_us=4000, mode="actuator"))
+    except Exception as e:
+        return {"not_measured": f"the SITL lockstep measurement failed to run: {type(e).__name__}: {e}"}
+    bad = [r for r in runs if r.get("mode_at_end") != "OFFBOARD" or r.get("periods", 0) < 50]
+    out = {
+        "what": "SITL side of a lockstep loop on loopback UDP: a minimal client process answers every ATTITUDE "
+                "(250 Hz) with an actuator setpoint; per control period, median over repeats",
+        "repeats": len(runs),
+        "periods_measured": [r.get("periods") for r in runs],
+        "sitl_cpu_us_per_period": spread([r["sitl_cpu_us"] for r in runs]),
+        "advance_us_per_period": spread([r["advance_us"] for r in runs]),
+        "wall_us_per_period": spread([r["wall_us"] for r in runs]),
+        "realtime_factor_minimal_client": spread([r["realtime_factor"] for r in runs]),
+        "mode_at_end": sorted({str(r.get("mode_at_end")) for r in runs}),
+    }
+    if bad:
+        out["warning"] = f"{len(bad)} repeat(s) did not reach OFFBOARD or measured < 50 periods"
+    return out
+
+
 def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
+    details: dict = {"sitl_side": _sitl_side(repeats, quick)}
     f, why = _hook("lockstep")
     if f is None:
-        return {"rtf_mavlink_lockstep": None, "details": {}, "not_measured": {"rtf_mavlink_lockstep": why}}
-    return {"rtf_mavlink_lockstep": None, "details": {},
+        return {"rtf_mavlink_lockstep": None, "details": details, "not_measured": {"rtf_mavlink_lockstep": why}}
+    return {"rtf_mavlink_lockstep": None, "details": details,
             "not_measured": {"rtf_mavlink_lockstep": "bench adapter for the lockstep hook not written yet"}}
 
 
