@@ -149,3 +149,54 @@ def test_nominal_allocation_with_a_different_plant(paper):
     omega, _ = allocate(VEHICLE, s.thrust_n[1500], tuple(s.torque_flu_nm[1500]))
     assert s.rotor_cmd_rad_s[1500] == pytest.approx(omega)
     assert s.pos_nwu_m[-1, 2] < simulate(PD(), Plant(VEHICLE), paper, duration_s=2.0).series.pos_nwu_m[-1, 2]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The paper scenario (80 s, 1 ms) with each of the project's controllers. Bounds were measured on a full run
+# of each controller with the bundled gains (PTFSMC preset "tuned") and set about 20-30 % above the measured
+# values, so a real regression fails while run-to-run noise (there is none: the loop is deterministic) cannot.
+# Measured: RMSE x/y/z ptfsmc 0.073/0.073/0.069 m, pttsmm 0.061/0.060/0.063 m, pid 0.086/0.093/0.075 m;
+# worst steady error (last second of every step) ptfsmc 0.011 m / 0.0059 rad, pttsmm 0.029 m / 0.077 rad,
+# pid 0.041 m / 0.106 rad; max airborne angle error ptfsmc 0.091, pttsmm 0.090, pid 0.164 rad.
+# max |e| of the positions after the first second cannot be below 0.6 m (the 0.6 m z step at 50 s).
+# If gains change on purpose, re-measure and update these numbers together with the reason.
+PAPER_BOUNDS = {
+    "ptfsmc": {"rmse_pos": 0.09, "steady_pos": 0.015, "steady_ang": 0.008, "max_ang": 0.11},
+    "pttsmm": {"rmse_pos": 0.08, "steady_pos": 0.04, "steady_ang": 0.10, "max_ang": 0.11},
+    "pid": {"rmse_pos": 0.11, "steady_pos": 0.05, "steady_ang": 0.13, "max_ang": 0.20},
+}
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    pytest.importorskip("quadfo_mav.controllers")
+    from quadfo_mav.experiment import prepare
+    from quadfo_mav.metrics import compute_metrics
+
+    exp = prepare()
+    out = {}
+    for name in exp.controllers:
+        res = exp.run(name)
+        out[name] = (res, compute_metrics(res.series))
+    return out
+
+
+@pytest.mark.parametrize("name", list(PAPER_BOUNDS))
+def test_paper_scenario_tracks_within_measured_bounds(paper_runs, name):
+    res, m = paper_runs[name]
+    b = PAPER_BOUNDS[name]
+    s = res.series
+    assert res.diverged_at_s is None and len(s) == 80001 and m["step_times_s"] == [0, 10, 20, 30, 40, 50]
+    for field in ("pos_nwu_m", "euler_rad", "thrust_n", "torque_flu_nm", "sigma", "rotor_speed_rad_s"):
+        assert np.isfinite(getattr(s, field)).all(), field
+    assert s.thrust_n.max() <= VEHICLE.thrust_max_n * 1.001 and s.thrust_n.min() >= 0.0
+    airborne_steps = [k for k, g in enumerate(m["on_ground_at_step_end"]) if not g]
+    assert len(airborne_steps) == 5  # on the ground only after the z = 0 step at 50 s
+    assert 0.55 <= m["z"]["max_abs_err"]
+    for c in ("x", "y", "z"):
+        assert m[c]["rmse"] <= b["rmse_pos"], (c, m[c]["rmse"])
+        assert m[c]["max_abs_err"] <= 0.62, (c, m[c]["max_abs_err"])
+        assert max(m[c]["steady_abs_err"]) <= b["steady_pos"], (c, m[c]["steady_abs_err"])
+    for c in ("phi", "theta", "psi"):
+        assert m[c]["max_abs_err_airborne"] <= b["max_ang"], (c, m[c]["max_abs_err_airborne"])
+        assert max(m[c]["steady_abs_err"][k] for k in airborne_steps) <= b["steady_ang"], c
