@@ -221,6 +221,17 @@ def format_table(r: dict) -> str:
         else:
             rec = det.get("lockstep" if k.startswith("rtf") else "latency", {})
             rows.append((label, _fmt(r[k]), rec.get("spread_text", ""), str(rec.get("samples", "")), rec.get("note", "")))
+    ss = det.get("lockstep", {}).get("sitl_side")
+    if ss:
+        if "not_measured" in ss:
+            rows.append(("SITL cost per lockstep period [us CPU]", "-", "", "", f"not measured: {ss['not_measured']}"))
+        else:
+            w = ss["sitl_cpu_us_per_period"]
+            rows.append(("SITL cost per lockstep period [us CPU]", _fmt(w["median"]),
+                         f"{_fmt(w['q1'])}-{_fmt(w['q3'])} [{_fmt(w['min'])}-{_fmt(w['max'])}]",
+                         f"{ss['repeats']}x{min(ss['periods_measured'])}+",
+                         f"minimal client at 250 Hz; its loop ran {_fmt(ss['realtime_factor_minimal_client']['median'])}x "
+                         "real time"))
     md = det.get("memory", {})
     if r.get("peak_rss_mb") is not None:
         lp = md["loop"]
