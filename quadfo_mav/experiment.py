@@ -122,6 +122,9 @@ class Experiment:
     def resolved_config(self, switching_gains: Mapping[str, Sequence[float]] | None = None) -> dict[str, Any]:
         """config.yaml: every value the run used (bundled files merged with ``--config``)."""
         ctl = {n: _plain(g) for n, g in self.gains.items()}
+        for g in ctl.values():  # --fractional-method overrides the file's method: show the one used
+            if self.fractional_method is not None and "fractional_method" in g:
+                g["fractional_method"] = self.fractional_method
         for n, h in (switching_gains or {}).items():
             ctl.setdefault(n, {})["switching_gain_used"] = [float(v) for v in h]
         return {

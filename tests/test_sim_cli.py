@@ -172,3 +172,13 @@ def test_batch_mode(tmp_path, capsys):
     # Same seed, one worker: the same samples and metrics (independent of the number of workers).
     rc, out2 = sim(tmp_path, *args[:-1], "1", name="b2")
     assert rc == 0 and (out2 / "batch.csv").read_bytes() == (out / "batch.csv").read_bytes()
+
+
+def test_fractional_method_reaches_the_controller(tmp_path):
+    rc, out = sim(tmp_path, "--controller", "ptfsmc", "--fractional-method", "oustaloup", "--duration", "0.5",
+                  "--no-plots")
+    assert rc == 0
+    c = yaml.safe_load((out / "config.yaml").read_text())
+    assert c["sim"]["fractional_method"] == "oustaloup" and c["controllers"]["ptfsmc"]["fractional_method"] == "oustaloup"
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["run"]["fractional_method"] == "oustaloup"
