@@ -30,7 +30,7 @@ def fly(tmp_path, duration=2.0, knob=None, at_s=None, dry_run=False, **plan_kw):
         plan = plan_from_options(connect=url, duration_s=duration, rate_hz=100, dry_run=dry_run, **plan_kw)
         marks = {}
 
-        def on_client(client):
+        def on_client(client, _sitl):
             if knob is None:
                 return
 

@@ -124,17 +124,25 @@ def plan_from_config(config: Mapping[str, Any], source: str, overrides: Mapping[
                                                                          "offboard")):
         raise ConfigError(f"{source}: not the config.yaml of a flight (needs flight, vehicle, scenario, controllers, "
                           "offboard)")
+    from ..controllers import load_gains
+    from ..config import load_vehicle
+
     ov = dict(overrides or {})
     f = dict(config["flight"])
     name = f.get("controller")
     if name not in GAIN_SCHEMAS:
         raise ConfigError(f"{source}: key 'flight.controller' = {name!r} is not a known controller")
-    vehicle = vehicle_from_dict(deep_merge(config["vehicle"], ov.get("vehicle", {})), source)
+    # Keys that a schema gained after the recording take today's bundled defaults; recorded values win.
+    vehicle = vehicle_from_dict(deep_merge(deep_merge(asdict(load_vehicle()), config["vehicle"]), ov.get("vehicle", {})),
+                                source)
     scn = deep_merge(config["scenario"], ov.get("scenario", {}))
     sc = scenario_from_dict(scn, source)
     gains = {k: v for k, v in config["controllers"][name].items() if k != "switching_gain_used"}
-    gains = validate(deep_merge(gains, ov.get(name, {})), GAIN_SCHEMAS[name], f"{source} ({name} gains)")
-    settings = offboard_from_dict(deep_merge(config["offboard"], ov.get("offboard", {})), source)
+    current = {k: v for k, v in load_gains(name).items() if k in GAIN_SCHEMAS[name]}
+    gains = validate(deep_merge(deep_merge(current, gains), ov.get(name, {})), GAIN_SCHEMAS[name],
+                     f"{source} ({name} gains)")
+    settings = offboard_from_dict(deep_merge(deep_merge(dict(load_offboard().raw), config["offboard"]),
+                                             ov.get("offboard", {})), source)
     try:
         setup = PilotSetup(output=f["output"], rate_hz=float(f["rate_hz"]), duration_s=float(f["duration_s"]),
                            hover_thrust=float(f["hover_thrust"]), dry_run=bool(f.get("dry_run", False)),

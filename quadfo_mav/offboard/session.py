@@ -77,7 +77,9 @@ def _phase_times(pilot) -> dict[str, float]:
 async def run_flight(plan: FlightPlan, out: Path, *, url: str | None = None, signing_key: bytes | None = None,
                      require_signed: bool = False, log: Callable[[str, str], None] | None = None,
                      write: bool = True, plots: bool = True, sitl_options: dict[str, Any] | None = None,
-                     on_client: Callable[[Client], None] | None = None) -> SessionResult:
+                     on_client: Callable[[Client, Any], None] | None = None) -> SessionResult:
+    """Fly ``plan`` and write the run directory. ``on_client(client, sitl)`` is called before the flight starts
+    (``sitl`` is the embedded :class:`sitl.server.Sitl`, or None with a URL): tests hook their knobs there."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     controller = plan.build_controller()
@@ -91,14 +93,14 @@ async def run_flight(plan: FlightPlan, out: Path, *, url: str | None = None, sig
             sitl_url = f"udpout:127.0.0.1:{sitl.links[0].link.local_address[1]}"
             client = Client(pilot, sitl_url, **client_kw)
             if on_client is not None:
-                on_client(client)
+                on_client(client, sitl)
             result = await client.run()
             sitl_info = {"url": sitl_url, "summary": sitl.summary(), "mode": sitl.autopilot.mode_name,
                          "armed": sitl.autopilot.armed, "counters": dict(sitl.counters)}
     else:
         client = Client(pilot, url, **client_kw)
         if on_client is not None:
-            on_client(client)
+            on_client(client, None)
         result = await client.run()
     return finish_session(plan, pilot, controller, result, out, write=write, plots=plots, t_wall=t_wall,
                           sitl_info=sitl_info)

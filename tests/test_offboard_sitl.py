@@ -1,0 +1,183 @@
+"""End to end over real UDP against the bundled SITL in lockstep (quadfo-mav fly without --connect).
+
+Tracking bounds, and why:
+
+- ``--output torque`` is the paper's full cascade: the SITL applies the normalised torques and thrust through the
+  same model, allocation and plant as ``quadfo-mav sim``; the flight differs from the in-process simulation only
+  by the MAVLink path (float32 fields, normalisation, sample-and-hold at the 4 ms lockstep period) and by the
+  disturbance origin (the SITL starts it when armed, the scenario starts one period later). So the position
+  RMSE over MAVLink must be within 3 % (+ 3 mm) of the simulation with the same 4 ms control period: a
+  tighter check of the frames, the scaling and the lockstep than any absolute bound.
+- ``--output attitude`` closes the attitude loop in the SITL's PX4-style controller instead. The cascade PID
+  (designed for such a vehicle) must track as well as in the simulation (same 3 %, + 1 cm). The sliding-mode
+  controllers' position loops were designed around their own fast attitude loop; behind a PX4-style attitude
+  loop they oscillate (see the report: a finding for the controls owners), so only the altitude is held to the
+  simulation (10 %) and the horizontal error to "bounded": below 1 m over the shortened flight, no NaN, and
+  the flight completes (landed, disarmed).
+"""
+import asyncio
+import math
+import time
+
+import numpy as np
+import pytest
+
+from quadfo_mav.experiment import prepare
+from quadfo_mav.mavlink import px4
+from quadfo_mav.mavlink.codec import Codec, mavlink2
+from quadfo_mav.mavlink.link import open_link
+from quadfo_mav.mavlink.tlog import read_tlog
+from quadfo_mav.metrics import compute_metrics
+from quadfo_mav.offboard.flight import plan_from_options
+from quadfo_mav.offboard.replay import replay
+from quadfo_mav.offboard.session import run_flight
+from quadfo_mav.offboard.state_machine import (EXIT_FAILSAFE, EXIT_INTERRUPTED, EXIT_LEFT_OFFBOARD, EXIT_OK,
+                                              Phase)
+
+DURATION_S = 4.0
+SETPOINTS = ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")
+RUN_FILES = ("flight.tlog", "ticks.npz", "metrics.json", "config.yaml", "report.md", "flight.log", "summary.json",
+             "fig03_positions.png", "fig11_path_2d.png")
+_SIM_CACHE: dict = {}
+
+
+def sim_rmse(controller: str, duration: float = DURATION_S):
+    """Position RMSE (x, y, z) of the in-process simulation at the flight's 4 ms control period."""
+    key = (controller, duration)
+    if key not in _SIM_CACHE:
+        exp = prepare(controllers=[controller], duration_s=duration, control_dt_s=0.004)
+        m = compute_metrics(exp.run(controller).series)
+        _SIM_CACHE[key] = np.array([m[c]["rmse"] for c in ("x", "y", "z")])
+    return _SIM_CACHE[key]
+
+
+def fly(tmp_path, *, controller="ptfsmc", output="torque", duration=DURATION_S, knob=None, at_s=None, plots=False,
+        extra_links=(), dry_run=False, timeout=60.0):
+    """One flight against the embedded SITL; ``knob(sitl, client, marks)`` runs once ``at_s`` s of the scenario
+    have been flown (vehicle time)."""
+    async def main():
+        plan = plan_from_options(connect=None, controller=controller, output=output, duration_s=duration,
+                                 dry_run=dry_run)
+        marks: dict = {}
+
+        def on_client(client, sitl):
+            marks["sitl"] = sitl
+            if knob is None:
+                return
+
+            async def watch():
+                seq = client.pilot.seq
+                while seq.fly_t0_s is None or sitl.vehicle.t_us / 1e6 < seq.fly_t0_s + at_s:
+                    await asyncio.sleep(0)
+                marks["knob_mono"] = time.monotonic()
+                marks["knob_unix"] = time.time()
+                marks["knob_t_us"] = sitl.vehicle.t_us
+                await knob(sitl, client, marks)
+
+            marks["task"] = asyncio.create_task(watch())
+
+        try:
+            r = await asyncio.wait_for(run_flight(plan, tmp_path / "run", plots=plots, on_client=on_client,
+                                                  sitl_options={"extra_links": tuple(extra_links)}), timeout)
+        finally:
+            if "task" in marks:
+                marks["task"].cancel()
+        marks["end_mono"] = time.monotonic()
+        return r, marks
+
+    return asyncio.run(main())
+
+
+def tlog_setpoints(path):
+    return [rec for rec in read_tlog(path) if rec.msg is not None and rec.msg.get_type() in SETPOINTS]
+
+
+@pytest.mark.parametrize("controller,output", [("ptfsmc", "torque"), ("pttsmm", "torque"), ("pid", "torque"),
+                                               ("pid", "attitude"), ("ptfsmc", "attitude"), ("pttsmm", "attitude")])
+def test_shortened_scenario_with_each_controller_and_output(tmp_path, controller, output):
+    r, marks = fly(tmp_path, controller=controller, output=output, plots=(controller, output) == ("ptfsmc", "torque"))
+    assert r.code == EXIT_OK, r.reason
+    sitl = marks["sitl"]
+    assert not sitl.autopilot.armed and sitl.vehicle.on_ground()
+    m = r.metrics["controllers"][controller]
+    rmse = np.array([m[c]["rmse"] for c in ("x", "y", "z")])
+    ref = sim_rmse(controller)
+    if output == "torque":
+        assert np.all(np.abs(rmse - ref) <= 0.03 * ref + 0.003), (rmse, ref)
+    elif controller == "pid":
+        assert np.all(np.abs(rmse - ref) <= 0.03 * ref + 0.01), (rmse, ref)
+    else:
+        assert abs(rmse[2] - ref[2]) <= 0.10 * ref[2], (rmse, ref)
+        assert m["x"]["max_abs_err"] < 1.0 and m["y"]["max_abs_err"] < 1.0, (m["x"]["max_abs_err"], m["y"]["max_abs_err"])
+    # every setpoint finite and acknowledging a lockstep frame; the SITL applied all of them
+    sps = tlog_setpoints(r.out / "flight.tlog")
+    assert len(sps) == r.summary["setpoints_sent"] and sitl.counters["setpoint_ok"] == len(sps)
+    vals = [v for rec in sps for v in (rec.msg.controls[:4] if output == "torque" else [*rec.msg.q, rec.msg.thrust])]
+    assert all(math.isfinite(v) for v in vals)
+    files = RUN_FILES if (controller, output) == ("ptfsmc", "torque") else RUN_FILES[:7]
+    for f in files + (f"timeseries-{controller}.npz",):
+        assert (r.out / f).exists(), f
+    # and the flight replays bit for bit
+    rep = replay(r.out / "flight.tlog")
+    assert rep.identical, rep.difference
+
+
+def test_sitl_going_silent_makes_the_client_land_and_exit_within_the_timeout(tmp_path):
+    async def silence(sitl, client, marks):
+        sitl.request_stop()  # the vehicle dies: its clock stops and nothing more comes out
+        for ls in sitl.links:
+            ls.link.close()
+
+    r, marks = fly(tmp_path, knob=silence, at_s=1.0)
+    assert r.code == EXIT_FAILSAFE and "telemetry lost" in r.reason
+    reaction = marks["end_mono"] - marks["knob_mono"]
+    # 0.5 s without state → failsafe (NAV_LAND), its answer awaited at most 2 s (the vehicle is gone), exit
+    assert 0.5 <= reaction <= 0.5 + 2.0 + 0.5, reaction
+    recs = [rec for rec in read_tlog(r.out / "flight.tlog") if rec.msg is not None]
+    lands = [rec for rec in recs if rec.msg.get_type() == "COMMAND_LONG" and rec.msg.command == px4.MAV_CMD_NAV_LAND]
+    assert lands, "no LAND commanded"
+    assert not [rec for rec in recs if rec.msg.get_type() in SETPOINTS and rec.t_us > lands[0].t_us]
+
+
+def test_sitl_forced_out_of_offboard_makes_the_client_stop_commanding(tmp_path):
+    async def takeover(sitl, client, marks):
+        gcs_port = sitl.links[1].link.local_address[1]
+        gcs = await open_link(f"udpout:127.0.0.1:{gcs_port}", codec=Codec(255, 190))
+        main, sub = px4.MAIN_POSCTL, 0
+        gcs.send(mavlink2.MAVLink_command_long_message(1, 1, px4.MAV_CMD_DO_SET_MODE, 0, 1, main, sub, 0, 0, 0, 0))
+        gcs.close()
+
+    r, marks = fly(tmp_path, knob=takeover, at_s=1.0, extra_links=("udpin:127.0.0.1:0",))
+    assert r.code == EXIT_LEFT_OFFBOARD and "POSCTL" in r.reason
+    sitl = marks["sitl"]
+    assert sitl.autopilot.mode_name == "POSCTL"
+    # the client stopped at the first heartbeat showing the new mode: at most one heartbeat period (1 s of
+    # vehicle time) after the switch, plus the answer to the state sample already in flight
+    last = tlog_setpoints(r.out / "flight.tlog")[-1].msg
+    last_t_us = last.time_usec if hasattr(last, "time_usec") else last.time_boot_ms * 1000
+    assert last_t_us - marks["knob_t_us"] <= 1_000_000 + 4000, (last_t_us, marks["knob_t_us"])
+    log = (r.out / "flight.log").read_text()
+    assert "left OFFBOARD" in log
+
+
+def test_ctrl_c_lands_the_vehicle_then_exits_130(tmp_path):
+    async def interrupt(sitl, client, marks):
+        client._on_signal()
+
+    r, marks = fly(tmp_path, knob=interrupt, at_s=1.5)
+    assert r.code == EXIT_INTERRUPTED and "landed" in r.reason
+    sitl = marks["sitl"]
+    assert not sitl.autopilot.armed and sitl.vehicle.on_ground()
+    assert (r.out / "flight.tlog").stat().st_size > 0 and (r.out / "ticks.npz").exists()
+    assert replay(r.out / "flight.tlog").identical
+
+
+def test_dry_run_never_arms(tmp_path):
+    r, marks = fly(tmp_path, dry_run=True)
+    assert r.code == EXIT_OK and "dry run" in r.reason
+    sitl = marks["sitl"]
+    assert not sitl.autopilot.armed and sitl.autopilot.mode_name != "OFFBOARD"
+    cmds = [rec.msg for rec in read_tlog(r.out / "flight.tlog") if rec.msg is not None
+            and rec.msg.get_type() == "COMMAND_LONG"]
+    assert cmds and all(c.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL for c in cmds)
+    assert not tlog_setpoints(r.out / "flight.tlog")
