@@ -64,10 +64,8 @@ CASES: dict[str, tuple[str, list[str], list[str]]] = {
     # unreachable / unknown hosts
     "host_unknown": ("quadfo-mav", ["--connect", "udpout:no-such-host.invalid:14540"], ["no-such-host.invalid"]),
     "tcp_refused": ("quadfo-mav", ["--connect", f"tcp:127.0.0.1:{UDP_DEAD}"], [f"{UDP_DEAD}"]),
-    "udp_silent": pytest.param(("quadfo-mav", ["--connect", f"udpout:127.0.0.1:{UDP_DEAD}", "--config", SHORT, "--quiet"],
-                   ["heartbeat"]), marks=pytest.mark.xfail(strict=True, reason=(
-                       "commands/fly.py: a flight that fails (no heartbeat) prints its reason twice on stderr, "
-                       "'error: wait for heartbeat: ...' then 'error: exit 1: wait for heartbeat: ...', even with --quiet"))),
+    "udp_silent": ("quadfo-mav", ["--connect", f"udpout:127.0.0.1:{UDP_DEAD}", "--config", SHORT, "--quiet"],
+                   ["heartbeat"]),
     "serial_missing": ("quadfo-mav", ["--connect", "/dev/ttyNOPE0:57600"], ["/dev/ttyNOPE0"]),
     # ports in use
     "udp_port_in_use": ("quadfo-mav", ["--connect", f"udpin:127.0.0.1:{UDP_BUSY}"], [f"{UDP_BUSY}", "in use"]),

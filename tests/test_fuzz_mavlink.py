@@ -351,10 +351,6 @@ def test_client_telemetry_never_nan_never_backwards(rng, cfg):
             assert k in ("ticks", "ticks_decimated") or k.endswith("_accepted") or k.endswith(ASSEMBLER_DROP), k
 
 
-@pytest.mark.xfail(strict=True, reason="offboard/telemetry.TelemetryAssembler._admit: the max_jump guard only applies "
-                                       "once a sample was accepted, so a corrupt far-future stamp in the FIRST "
-                                       "attitude sample is accepted and every later sample is dropped as "
-                                       "out_of_order (no tick ever; the stale-telemetry failsafe is then the only exit)")
 def test_client_first_sample_with_corrupt_stamp_does_not_lock_out():
     telemetry = pytest.importorskip("quadfo_mav.offboard.telemetry")
     asm = telemetry.TelemetryAssembler()

@@ -317,3 +317,23 @@ def test_directions_and_cli_smoke(capsys):
     assert impair.main(["--controller-bind", "127.0.0.1:0", "--loss", "0.1", "--duration", "0.05", "--seed", "2"]) == 0
     out = capsys.readouterr().out
     assert "controller side" in out and "to_vehicle: in 0" in out
+
+
+def test_arrival_taps_and_filters():
+    async def go():
+        relay, (ctr, _), (vtr, vsink) = await rig(to_vehicle=Impairment(cuts=((0.0, 0.05),)))
+        arrivals = []
+        relay.arrival_taps.append(lambda d, data, t: arrivals.append(struct.unpack_from("<I", data)[0]))
+        relay.filters.append(lambda d, data: struct.unpack_from("<I", data)[0] % 2 == 0)
+        ctr.sendto(payload(99), relay.controller_address)  # inside the cut: seen arriving, not forwarded
+        await asyncio.sleep(0.08)
+        for i in range(10):
+            ctr.sendto(payload(i), relay.controller_address)
+        await settle(vsink, 5)
+        c = relay.counters["to_vehicle"]
+        relay.close(), ctr.close(), vtr.close()
+        return c, vsink.indices(), arrivals
+
+    c, got, arrivals = run(go())
+    assert arrivals == [99] + list(range(10))
+    assert got == [0, 2, 4, 6, 8] and c["dropped_filter"] == 5 and c["dropped_cut"] == 1

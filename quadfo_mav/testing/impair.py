@@ -47,8 +47,12 @@ keeps the fate of every datagram for tests.
 
 Counters (``relay.counters[direction]``, a Counter): ``received``, ``received_bytes``, ``forwarded``
 (datagrams sent, duplicates included), ``forwarded_bytes``, ``dropped_loss``, ``dropped_cut``,
-``dropped_no_peer``, ``duplicated``, ``corrupted``, ``reordered`` (sent after a datagram that arrived
-later), ``held_back`` (explicit reorder), ``send_errors``, ``injected``. :meth:`stats` adds the measured
+``dropped_no_peer``, ``dropped_filter``, ``duplicated``, ``corrupted``, ``reordered`` (sent after a datagram
+that arrived later), ``held_back`` (explicit reorder), ``send_errors``, ``injected``.
+
+Hooks: ``relay.arrival_taps`` are called ``(direction, data, t)`` for every datagram received (cut or not),
+``relay.taps`` for every datagram sent; ``relay.filters`` are ``(direction, data) -> bool`` predicates, a
+datagram any of them refuses is dropped (e.g. only the ATTITUDE messages, for a one-stream outage). :meth:`stats` adds the measured
 one-way delay added by the relay (mean, min, max, standard deviation, in seconds) and the loss ratio.
 
 Run by hand: ``python -m quadfo_mav.testing.impair --help``.
@@ -223,6 +227,8 @@ class ImpairmentRelay:
         self.t0: Optional[float] = None
         self.closed = False
         self.taps: list[Callable[[str, bytes, float], None]] = []  # called for every datagram *sent*
+        self.arrival_taps: list[Callable[[str, bytes, float], None]] = []  # for every datagram *received*
+        self.filters: list[Callable[[str, bytes], bool]] = []  # False: drop it (counted dropped_filter)
 
     # ------------------------------------------------------------------ lifecycle
     async def start(self) -> "ImpairmentRelay":
@@ -372,6 +378,8 @@ class ImpairmentRelay:
         c = d.counters
         c["received"] += 1
         c["received_bytes"] += len(data)
+        for tap in self.arrival_taps:
+            tap(d.name, data, now)
         index = d.index
         d.index += 1
         lost, delays, held, bit = d.draw(len(data))
@@ -380,6 +388,9 @@ class ImpairmentRelay:
             self.trace[d.name].append(Fate(index, now - (self.t0 or now), lost, () if lost else tuple(delays), held, bit, len(data), cut))
         if cut:
             c["dropped_cut"] += 1
+            return
+        if self.filters and not all(f(d.name, data) for f in self.filters):
+            c["dropped_filter"] += 1
             return
         if lost:
             c["dropped_loss"] += 1
