@@ -12,8 +12,9 @@ scenario:
 - every plant sample ``t_k = k dt`` (k = 0..N−1, ``t_{N−1} = duration``) is recorded: the state at t_k and
   the command in force over [t_k, t_k + dt).
 
-The loop is written for speed (plain floats, one preallocated numpy row per sample, references and
-disturbances evaluated for the whole grid up front); the 80 s paper scenario at 1 ms is a few seconds.
+The loop is written for speed (plain floats; rows copied into a preallocated numpy array in chunks;
+references, disturbances and noise evaluated with numpy a block of samples at a time, so memory does not
+grow with the flight beyond the recorded series, which ``record_every`` can thin).
 
 A run that blows up (non-finite state or command, or the vehicle more than ``escape_m`` from the origin)
 stops there; the series is truncated and ``SimResult.diverged_at_s`` says when.
@@ -68,6 +69,7 @@ _ERR = slice(28, 34)
 _SIGMA = slice(34, 40)
 _NCOL = 40
 _CHUNK = 1024
+_BLOCK = 8192
 
 
 def _held_tuples(a: np.ndarray) -> list[tuple[float, ...]]:
@@ -94,38 +96,38 @@ def check_steps(dt_s: float, control_dt_s: float | None, duration_s: float) -> t
 
 def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: float = 1e-3,
              control_dt_s: float | None = None, duration_s: float | None = None, seed: int = 0,
-             alloc_params: VehicleParams | None = None, escape_m: float = 1e3,
+             alloc_params: VehicleParams | None = None, escape_m: float = 1e3, record_every: int = 1,
              progress: Callable[[int, int], None] | None = None, progress_every: int = 2000,
              meta: dict | None = None) -> SimResult:
     """Fly ``controller`` on ``plant`` through ``scenario``; see the module docstring.
 
     ``duration_s`` defaults to the scenario's; ``seed`` seeds the sensor noise (unused when the scenario
-    has none); ``progress(k, N)`` is called every ``progress_every`` samples and at the end; ``meta`` is
-    merged into the series' meta.
+    has none); ``record_every`` keeps every k-th sample (and the last) in the series, for long flights;
+    ``progress(k, N)`` is called every ``progress_every`` samples and at the end; ``meta`` is merged into
+    the series' meta.
+
+    Memory: references, disturbances and noise are prepared a block of ``_BLOCK`` samples at a time, so
+    what a run holds beyond its fixed size is the recorded series (40 floats per recorded sample plus the
+    references and disturbances recomputed for those samples at the end).
     """
     wall0 = time.perf_counter()
     duration = scenario.duration_s if duration_s is None else duration_s
     n, every = check_steps(dt_s, control_dt_s, duration)
+    if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+        raise ValueError(f"record_every = {record_every!r} must be a whole number >= 1")
     ap = plant.params if alloc_params is None else alloc_params
-
-    t = np.arange(n) * dt_s
-    tl = t.tolist()
-    ref = scenario.reference_arrays(t)
-    dist = scenario.disturbance_array(t)
-    dl = dist.tolist()
-    ctl_idx = np.arange(0, n, every)
-    rp, rv, ra = (_held_tuples(ref[k][ctl_idx]) for k in ("pos", "vel", "acc"))
-    ry, ryr, rya = (ref[k][ctl_idx].tolist() for k in ("yaw", "yaw_rate", "yaw_acc"))
+    rec_idx = np.arange(0, n, record_every)
+    if rec_idx[-1] != n - 1:
+        rec_idx = np.append(rec_idx, n - 1)
+    rec = np.empty((rec_idx.shape[0], _NCOL))
+    rows: list[tuple] = []  # recorded rows not yet copied into rec (copied a chunk at a time: cheaper than by row)
+    nrec = 0                # rows copied into rec so far
 
     sn = scenario.sensor_noise
     noisy = any(v > 0.0 for v in sn.values())
-    if noisy:
-        rng = np.random.default_rng(seed)
-        scale = np.repeat([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], 3)
-        noise = (rng.standard_normal((len(ctl_idx), 12)) * scale).tolist()
+    rng = np.random.default_rng(seed)
+    scale = np.repeat([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], 3)
 
-    rec = np.empty((n, _NCOL))
-    rows: list[tuple] = []  # the last < _CHUNK rows, copied into rec a block at a time (cheaper than by row)
     x = plant.initial_state(scenario.start_pos_nwu_m, scenario.start_yaw_rad)
     controller.reset()
     update, step, VS, REF = controller.update, plant.step, VehicleState, Reference
@@ -133,68 +135,88 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
     diverged_at, reason = None, ""
     omega: tuple = ()
     ctrl: tuple = ()
-    j = 0
     next_progress = 0 if progress is not None else n + 1
     i = 0
     try:
-        for i in range(n):
-            ti = tl[i]
-            if i % every == 0:
-                if noisy:
-                    w = noise[j]
-                    vs = VS(ti, (x[6] + w[0], x[8] + w[1], x[10] + w[2]), (x[7] + w[3], x[9] + w[4], x[11] + w[5]),
-                            (x[0] + w[6], x[2] + w[7], x[4] + w[8]), (x[1] + w[9], x[3] + w[10], x[5] + w[11]),
-                            x[12] - x[13] + x[14] - x[15])
-                else:
-                    vs = VS(ti, (x[6], x[8], x[10]), (x[7], x[9], x[11]), (x[0], x[2], x[4]), (x[1], x[3], x[5]),
-                            x[12] - x[13] + x[14] - x[15])
-                out = update(vs, REF(ti, rp[j], rv[j], ra[j], ry[j], ryr[j], rya[j]))
-                cmd = out.command
-                omega, clamped = allocate(ap, cmd.thrust_n, cmd.torque_flu_nm)
-                ctrl = (*cmd.euler_sp_rad, cmd.thrust_n, *cmd.torque_flu_nm,
-                        cmd.saturation | SAT_ROTOR if clamped else cmd.saturation,
-                        *omega, *out.error, *out.sigma)
-                j += 1
-            if i % 100 == 0 and not (isfinite(sum(x)) and -escape_m < x[6] < escape_m
-                                     and -escape_m < x[8] < escape_m and x[10] < escape_m):
-                diverged_at, reason = ti, "state not finite or vehicle escaped"
+        for b0 in range(0, n, _BLOCK):
+            b1 = min(n, b0 + _BLOCK)
+            tl = (np.arange(b0, b1) * dt_s).tolist()
+            dl = scenario.disturbance_array(np.arange(b0, b1) * dt_s).tolist()
+            c0 = -(-b0 // every) * every  # first control tick in the block
+            tc = np.arange(c0, b1, every) * dt_s
+            ref = scenario.reference_arrays(tc)
+            rp, rv, ra = (_held_tuples(ref[k]) for k in ("pos", "vel", "acc"))
+            ry, ryr, rya = (ref[k].tolist() for k in ("yaw", "yaw_rate", "yaw_acc"))
+            if noisy:
+                noise = (rng.standard_normal((tc.shape[0], 12)) * scale).tolist()
+            j = 0
+            for i in range(b0, b1):
+                ti = tl[i - b0]
+                if i % every == 0:
+                    if noisy:
+                        w = noise[j]
+                        vs = VS(ti, (x[6] + w[0], x[8] + w[1], x[10] + w[2]),
+                                (x[7] + w[3], x[9] + w[4], x[11] + w[5]),
+                                (x[0] + w[6], x[2] + w[7], x[4] + w[8]),
+                                (x[1] + w[9], x[3] + w[10], x[5] + w[11]), x[12] - x[13] + x[14] - x[15])
+                    else:
+                        vs = VS(ti, (x[6], x[8], x[10]), (x[7], x[9], x[11]), (x[0], x[2], x[4]),
+                                (x[1], x[3], x[5]), x[12] - x[13] + x[14] - x[15])
+                    out = update(vs, REF(ti, rp[j], rv[j], ra[j], ry[j], ryr[j], rya[j]))
+                    cmd = out.command
+                    omega, clamped = allocate(ap, cmd.thrust_n, cmd.torque_flu_nm)
+                    ctrl = (*cmd.euler_sp_rad, cmd.thrust_n, *cmd.torque_flu_nm,
+                            cmd.saturation | SAT_ROTOR if clamped else cmd.saturation,
+                            *omega, *out.error, *out.sigma)
+                    j += 1
+                if i % 100 == 0 and not (isfinite(sum(x)) and -escape_m < x[6] < escape_m
+                                         and -escape_m < x[8] < escape_m and x[10] < escape_m):
+                    diverged_at, reason = ti, "state not finite or vehicle escaped"
+                    break
+                if record_every == 1 or i % record_every == 0 or i == n - 1:
+                    rows.append(x + ctrl)
+                    if len(rows) == _CHUNK:
+                        rec[nrec:nrec + _CHUNK] = rows
+                        nrec += _CHUNK
+                        rows = []
+                if i == next_progress:
+                    progress(i, n)
+                    next_progress += progress_every
+                if i + 1 < n:
+                    x = step(x, omega, dl[i - b0], dt_s)
+            if diverged_at is not None:
                 break
-            rows.append(x + ctrl)
-            if len(rows) == _CHUNK:
-                rec[i + 1 - _CHUNK:i + 1] = rows
-                rows = []
-            if i == next_progress:
-                progress(i, n)
-                next_progress += progress_every
-            if i + 1 < n:
-                x = step(x, omega, dl[i], dt_s)
     except (ValueError, ArithmeticError) as e:  # non-finite command or state, from the physics or the controller
-        diverged_at, reason = tl[i], f"{type(e).__name__}: {e}"
-    # On a failure at sample i, keep samples 0..i-1 (sample i holds the bad state or command).
-    m = n if diverged_at is None else i
-    if diverged_at is not None and len(rows) > m % _CHUNK:
-        rows = rows[:m % _CHUNK]
+        diverged_at, reason = i * dt_s, f"{type(e).__name__}: {e}"
     if rows:
-        rec[m - len(rows):m] = rows
+        rec[nrec:nrec + len(rows)] = rows
+        nrec += len(rows)
+    if diverged_at is not None:  # on a failure at sample i keep the samples before i (i has the bad values)
+        nrec = min(nrec, int(np.searchsorted(rec_idx, i, side="left")))
+    m = n if diverged_at is None else i
     if progress is not None:
         progress(m, n)
 
-    r = rec[:m]
+    r = rec[:nrec]
+    t = rec_idx[:nrec] * dt_s
+    ref = scenario.reference_arrays(t)
     info = {"dt_s": dt_s, "control_dt_s": dt_s * every, "duration_s": duration, "seed": seed,
             "scenario": scenario.name, "step_times_s": [s for s in scenario.step_times_s if s < duration],
             "diverged_at_s": diverged_at, "diverged_reason": reason}
+    if record_every > 1:
+        info["recorded_every"] = record_every
     info.update(meta or {})
     series = TimeSeries(
-        t_s=t[:m],
+        t_s=t,
         pos_nwu_m=r[:, [6, 8, 10]], vel_nwu_m_s=r[:, [7, 9, 11]],
         euler_rad=r[:, [0, 2, 4]], euler_rate_rad_s=r[:, [1, 3, 5]],
-        ref_pos_nwu_m=ref["pos"][:m], ref_vel_nwu_m_s=ref["vel"][:m], ref_acc_nwu_m_s2=ref["acc"][:m],
-        ref_yaw_rad=ref["yaw"][:m],
+        ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"], ref_acc_nwu_m_s2=ref["acc"],
+        ref_yaw_rad=ref["yaw"],
         euler_sp_rad=r[:, _EULER_SP], thrust_n=r[:, _THRUST], torque_flu_nm=r[:, _TORQUE],
         saturation=r[:, _SAT].astype(np.int64),
         ctrl_error=r[:, _ERR], sigma=r[:, _SIGMA],
         rotor_speed_rad_s=r[:, 12:16], rotor_cmd_rad_s=r[:, _OMEGA_CMD],
-        disturbance=dist[:m], meta=info,
+        disturbance=scenario.disturbance_array(t), meta=info,
     )
     return SimResult(series=series, diverged_at_s=diverged_at, reason=reason,
                      wall_s=time.perf_counter() - wall0, steps=max(m - 1, 0))

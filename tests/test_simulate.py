@@ -109,15 +109,38 @@ def test_sensor_noise_is_seeded(paper):
     assert np.all(a[:, 6:] == 0.0)                         # velocity noise is 0 here
 
 
-@pytest.mark.parametrize("fail", ["nan", "raise"])
-def test_divergence_truncates_the_series(paper, fail):
-    res = simulate(PD(fail_at=0.5, fail=fail), Plant(VEHICLE), paper, duration_s=2.0)
-    assert res.diverged_at_s == pytest.approx(0.5)
+@pytest.mark.parametrize("fail, at", [("nan", 0.5), ("raise", 0.5), ("nan", 1.023), ("raise", 1.024)])
+def test_divergence_truncates_the_series(paper, fail, at):
+    """(1.023 s and 1.024 s: the failing sample is the last of a record chunk, or the first of the next.)"""
+    res = simulate(PD(fail_at=at, fail=fail), Plant(VEHICLE), paper, duration_s=2.0)
+    assert res.diverged_at_s == pytest.approx(at)
     assert ("ArithmeticError" if fail == "raise" else "ValueError") in res.reason
     s = res.series
-    assert len(s) == 500 and s.t_s[-1] == pytest.approx(0.499)
+    k = int(round(at * 1000))
+    assert len(s) == k and s.t_s[-1] == pytest.approx(at - 0.001)
     assert np.isfinite(s.thrust_n).all() and np.isfinite(s.pos_nwu_m).all()
-    assert s.meta["diverged_at_s"] == pytest.approx(0.5)
+    assert s.meta["diverged_at_s"] == pytest.approx(at)
+
+
+def test_record_every_thins_the_series(paper):
+    full = simulate(PD(), Plant(VEHICLE), paper, duration_s=1.0).series
+    thin = simulate(PD(), Plant(VEHICLE), paper, duration_s=1.0, record_every=7).series
+    assert len(thin) == 144 and thin.t_s[-1] == pytest.approx(1.0)  # 0, 7, ..., 994 and the last sample
+    idx = np.r_[np.arange(0, 1001, 7), 1000]
+    assert np.array_equal(thin.pos_nwu_m, full.pos_nwu_m[idx]) and np.array_equal(thin.t_s, full.t_s[idx])
+    assert np.array_equal(thin.ref_pos_nwu_m, full.ref_pos_nwu_m[idx])
+    assert thin.meta["recorded_every"] == 7
+    with pytest.raises(ValueError):
+        simulate(PD(), Plant(VEHICLE), paper, duration_s=1.0, record_every=0)
+
+
+def test_long_flights_prepare_inputs_block_by_block(paper):
+    """Samples on both sides of a preparation block boundary (8192) match a per-sample evaluation."""
+    s = simulate(PD(), Plant(VEHICLE), paper, dt_s=1e-3, control_dt_s=3e-3, duration_s=9.0).series
+    for k in (8190, 8191, 8192, 8193, 8194):
+        assert s.disturbance[k] == pytest.approx(paper.disturbance(k * 1e-3), abs=1e-12)
+    thrust = s.thrust_n[:8196]
+    assert np.all(thrust[8190:8193] == thrust[8190]) and thrust[8193] != thrust[8192]  # ticks at 8190, 8193
 
 
 def test_escape_is_divergence(paper):
