@@ -69,5 +69,11 @@ thrust_model:               # normalised SET_ATTITUDE_TARGET thrust (quadfo_mav/
   hover_min: 0.1
   hover_max: 0.9
 
+embedded_sitl:              # the bundled SITL that `quadfo-mav` without --connect starts (docs/sitl.md)
+  auto_disarm_after_landing: false  # COM_DISARM_LAND off: the paper's scenario touches down at 50 s and goes on
+                            # to 80 s; PX4's default (2 s after landing) would end the flight at ~52 s
+  free_run_speed: 50.0      # x real time, once the client hands the lockstep clock back (landing on its own)
+  lockstep_timeout_s: 5.0   # wall s without a setpoint before the SITL gives up lockstep (its default)
+
 signing:
   require_signed: false     # with --signing-key: drop unsigned vehicle traffic (true) or accept it (false)

@@ -21,7 +21,7 @@ reproduces every setpoint bit for bit (:mod:`.replay`):
 - while the sequence streams, the latest state sample is answered exactly once (also when streaming starts
   between two samples: a lockstep vehicle waits for that answer before it steps again).
 
-Every answered sample is recorded (:attr:`Pilot.rows`) for the run directory: vehicle time, phase, state,
+Every answered sample is recorded (:attr:`Pilot.record`) for the run directory: vehicle time, phase, state,
 reference, command, controller internals, the normalised setpoint.
 """
 from __future__ import annotations
@@ -39,6 +39,7 @@ from .settings import OffboardConfig
 from .setpoints import (ActuatorSetpoint, AttitudeSetpoint, SetpointGuard, actuator_setpoint, attitude_setpoint,
                         idle_actuator, idle_attitude, limit_tilt)
 from .state_machine import Finish, FlightSequence, Log, Phase, SendCommand, Stream, VehicleStatus
+from .record import TickRecorder
 from .telemetry import TelemetryAssembler
 from .thrust_model import ThrustModel
 
@@ -97,8 +98,8 @@ class Pilot:
         self._scn = None
         self.origin_nwu_m: tuple[float, float, float] | None = None
         self.origin_yaw_rad: float | None = None
-        self.rows: list[tuple] = []
-        """One tuple per answered sample, see :data:`ROW_FIELDS`."""
+        self.record = TickRecorder()
+        """One row per answered sample (:mod:`.record`)."""
         self.sent_setpoints = 0
         self.logs: list[tuple[float, str, str]] = []
         self.counters = self.telemetry.counters
@@ -296,8 +297,8 @@ class Pilot:
             t, ref, co = math.nan, None, None
         else:
             t, ref, co = row
-        self.rows.append((state, self._stamp_us, PHASE_CODES[self.seq.phase], stream.value, t, ref, co,
-                          sp.values(), self.thrust.hover, self.telemetry.position_age_s))
+        self.record.append(state, self._stamp_us, PHASE_CODES[self.seq.phase], stream.value, t, ref, co,
+                           sp.values(), self.thrust.hover, self.telemetry.position_age_s)
 
     # ------------------------------------------------------------------ summary
     def plan(self) -> str:
@@ -322,6 +323,3 @@ class Pilot:
             lines.append("ArduPilot: GUIDED reads thrust as thrust only with GUID_OPTIONS bit 3 (8) set; check it")
         return "\n".join(lines)
 
-
-ROW_FIELDS = ("state", "stamp_us", "phase", "stream", "t_scenario_s", "reference", "control_output", "setpoint",
-              "hover_thrust", "position_age_s")

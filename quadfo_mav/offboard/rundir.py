@@ -25,64 +25,18 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from ..state import ZERO3
 from ..timeseries import TimeSeries
 from .pilot import Pilot
 from .state_machine import Stream
 
-_NAN3 = (math.nan, math.nan, math.nan)
-_NAN6 = (math.nan,) * 6
 
 
 def tick_arrays(pilot: Pilot) -> dict[str, np.ndarray]:
-    """The pilot's per-tick record as arrays (one row per answered state sample)."""
-    rows = pilot.rows
-    n = len(rows)
-    width = 4 if pilot.torque_mode else 5
-    a = {
-        "t_vehicle_s": np.empty(n), "stamp_us": np.empty(n, dtype=np.int64), "phase": np.empty(n, dtype=np.int16),
-        "stream": np.empty(n, dtype=np.int8), "t_scenario_s": np.empty(n),
-        "pos_nwu_m": np.empty((n, 3)), "vel_nwu_m_s": np.empty((n, 3)), "euler_rad": np.empty((n, 3)),
-        "euler_rate_rad_s": np.empty((n, 3)),
-        "ref_pos_nwu_m": np.empty((n, 3)), "ref_vel_nwu_m_s": np.empty((n, 3)), "ref_acc_nwu_m_s2": np.empty((n, 3)),
-        "ref_yaw_rad": np.empty(n), "thrust_n": np.empty(n), "torque_flu_nm": np.empty((n, 3)),
-        "euler_sp_rad": np.empty((n, 3)), "saturation": np.zeros(n, dtype=np.int64),
-        "ctrl_error": np.empty((n, 6)), "sigma": np.empty((n, 6)),
-        "setpoint": np.empty((n, width)), "hover_thrust": np.empty(n), "position_age_s": np.empty(n),
-    }
-    for i, (st, stamp, phase, stream, t, ref, co, sp, hover, age) in enumerate(rows):
-        a["t_vehicle_s"][i] = st.t_s
-        a["stamp_us"][i] = stamp
-        a["phase"][i] = phase
-        a["stream"][i] = stream
-        a["t_scenario_s"][i] = t
-        a["pos_nwu_m"][i] = st.pos_nwu_m
-        a["vel_nwu_m_s"][i] = st.vel_nwu_m_s
-        a["euler_rad"][i] = st.euler_rad
-        a["euler_rate_rad_s"][i] = st.euler_rate_rad_s
-        if ref is not None:
-            a["ref_pos_nwu_m"][i] = ref.pos_nwu_m
-            a["ref_vel_nwu_m_s"][i] = ref.vel_nwu_m_s
-            a["ref_acc_nwu_m_s2"][i] = ref.acc_nwu_m_s2
-            a["ref_yaw_rad"][i] = ref.yaw_rad
-        else:
-            a["ref_pos_nwu_m"][i] = a["ref_vel_nwu_m_s"][i] = a["ref_acc_nwu_m_s2"][i] = _NAN3
-            a["ref_yaw_rad"][i] = math.nan
-        if co is not None:
-            c = co.command
-            a["thrust_n"][i] = c.thrust_n
-            a["torque_flu_nm"][i] = c.torque_flu_nm
-            a["euler_sp_rad"][i] = c.euler_sp_rad
-            a["saturation"][i] = c.saturation
-            a["ctrl_error"][i] = co.error
-            a["sigma"][i] = co.sigma
-        else:
-            a["thrust_n"][i] = math.nan
-            a["torque_flu_nm"][i] = a["euler_sp_rad"][i] = _NAN3
-            a["ctrl_error"][i] = a["sigma"][i] = _NAN6
-        a["setpoint"][i] = sp[:width] if len(sp) >= width else tuple(sp) + (math.nan,) * (width - len(sp))
-        a["hover_thrust"][i] = hover
-        a["position_age_s"][i] = age
+    """The pilot's per-tick record as arrays (one row per answered state sample, :mod:`.record`)."""
+    a = pilot.record.arrays()
+    if not pilot.torque_mode:
+        return a
+    a["setpoint"] = a["setpoint"][:, :4]
     return a
 
 

@@ -32,10 +32,6 @@ class SessionResult:
     text: str = ""
 
 
-EMBEDDED_FREE_RUN_SPEED = 50.0
-"""Speed (× real time) of the bundled SITL once the client hands its lockstep clock back (landing on its own)."""
-
-
 @contextlib.asynccontextmanager
 async def embedded_sitl(plan: FlightPlan, *, signing_key: bytes | None = None,
                         extra_links: tuple[str, ...] = (), tlog_path: str | None = None, **options: Any):
@@ -50,9 +46,12 @@ async def embedded_sitl(plan: FlightPlan, *, signing_key: bytes | None = None,
     with tempfile.TemporaryDirectory(prefix="quadfo-sitl-") as tmp:
         scn = Path(tmp) / "scenario.yaml"
         scn.write_text(yaml.safe_dump(plan.scenario.to_dict(), sort_keys=False), encoding="utf-8")
+        e = plan.settings["embedded_sitl"]
+        params = {} if e["auto_disarm_after_landing"] else {"COM_DISARM_LAND": -1.0}
         kw = dict(links=("udpin:127.0.0.1:0",) + tuple(extra_links), vehicle=plan.vehicle,
-                  scenario=str(scn), dist_start="armed", lockstep=True, speed=EMBEDDED_FREE_RUN_SPEED,
-                  tlog=tlog_path, signing_key=signing_key)
+                  scenario=str(scn), dist_start="armed", lockstep=True, speed=e["free_run_speed"],
+                  lockstep_timeout_s=e["lockstep_timeout_s"], params=params, tlog=tlog_path,
+                  signing_key=signing_key)
         kw.update(options)
         sitl = Sitl(SitlOptions(**kw))
         await sitl.start()
@@ -131,7 +130,7 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
         "exit_code": result.code, "reason": result.reason, "wall_s": result.wall_s,
         "scenario_time_flown_s": flown,
         "real_time_factor": (flown / result.wall_s) if result.wall_s > 0 else None,
-        "setpoints_sent": pilot.sent_setpoints, "ticks": len(pilot.rows),
+        "setpoints_sent": pilot.sent_setpoints, "ticks": len(pilot.record),
         "latency": lat, "phases_wall_s": _phase_times(pilot),
         "telemetry_counters": dict(pilot.counters), "link_counters": result.link_counters,
         "events_wall_s": result.reaction, "origin_nwu_m": list(pilot.origin_nwu_m or ()),

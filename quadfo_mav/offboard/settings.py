@@ -105,6 +105,11 @@ SCHEMA = {
         "hover_min": Num(0.0, 1.0, lo_open=True, hi_open=True),
         "hover_max": Num(0.0, 1.0, lo_open=True, hi_open=True),
     },
+    "embedded_sitl": {
+        "auto_disarm_after_landing": Flag(),
+        "free_run_speed": Num(0.1, 1000.0, unit="x real time"),
+        "lockstep_timeout_s": Num(0.1, 600.0, unit="s"),
+    },
     "signing": {"require_signed": Flag()},
 }
 
