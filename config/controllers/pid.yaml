@@ -1,0 +1,35 @@
+# Cascade PID in the style of PX4's multicopter controller (SPEC §6), the practitioner's baseline.
+# Defaults are PX4's (v1.14 parameter names in brackets); where PX4 normalises, the code applies this
+# vehicle's scale (rate loop: output 1 = full-scale torque of config/vehicle.yaml, as PX4's mixer does).
+
+position:                       # position P -> velocity setpoint (mc_pos_control)
+  p: [0.95, 0.95, 1.0]          # 1/s, x y z [MPC_XY_P, MPC_XY_P, MPC_Z_P]
+  vel_max_xy_m_s: 12.0          # m/s [MPC_XY_VEL_MAX]
+  vel_max_up_m_s: 3.0           # m/s [MPC_Z_VEL_MAX_UP]
+  vel_max_down_m_s: 1.0         # m/s [MPC_Z_VEL_MAX_DN]
+
+velocity:                       # velocity PID -> acceleration setpoint (mc_pos_control)
+  p: [1.8, 1.8, 4.0]            # (m/s²)/(m/s) [MPC_XY_VEL_P_ACC, MPC_Z_VEL_P_ACC]
+  i: [0.4, 0.4, 2.0]            # (m/s²)/m [MPC_XY_VEL_I_ACC, MPC_Z_VEL_I_ACC]
+  d: [0.2, 0.2, 0.0]            # (m/s²)/(m/s²) [MPC_XY_VEL_D_ACC, MPC_Z_VEL_D_ACC], on measured acceleration
+  int_lim_m_s2: [9.8, 9.8, 9.8] # m/s², integrator clamp (PX4 limits the z integrator to g; same for xy here)
+  d_cutoff_hz: 5.0              # Hz, low-pass of the velocity derivative [MPC_VELD_LP]
+
+attitude:                       # attitude P -> rate setpoint (mc_att_control)
+  p: [6.5, 6.5, 2.8]            # 1/s [MC_ROLL_P, MC_PITCH_P, MC_YAW_P]
+  rate_max_deg_s: [220.0, 220.0, 200.0]  # deg/s [MC_ROLLRATE_MAX, MC_PITCHRATE_MAX, MC_YAWRATE_MAX]
+
+rate:                           # rate PID -> normalised torque (mc_rate_control); x full-scale torque
+  p: [0.15, 0.15, 0.5]          # per rad/s [MC_ROLLRATE_P, MC_PITCHRATE_P, MC_YAWRATE_P]; yaw scaled x2.5 from
+                                #   PX4's 0.2: this vehicle's full-scale yaw acceleration, 2 c_d Omega_max² / Izz
+                                #   = 6.6 rad/s², is ~2.5x below a typical PX4 quad's (~16 rad/s², estimate);
+                                #   with 0.2/0.1 the paper's yaw disturbance (1.5 rad/s²) leaves 0.16 rad errors
+  i: [0.2, 0.2, 0.25]           # per rad [MC_ROLLRATE_I, MC_PITCHRATE_I, MC_YAWRATE_I]; yaw x2.5 as above
+  d: [0.003, 0.003, 0.0]        # per rad/s² [MC_ROLLRATE_D, MC_PITCHRATE_D, MC_YAWRATE_D]
+  int_lim: [0.3, 0.3, 0.3]      # normalised [MC_RR_INT_LIM, MC_PR_INT_LIM, MC_YR_INT_LIM]
+  d_cutoff_hz: 30.0             # Hz, low-pass of the rate derivative [IMU_DGYRO_CUTOFF]
+
+limits:                         # thrust vector (SPEC §3)
+  tilt_max_deg: 35.0            # deg, SPEC §3 default (PX4's MPC_TILTMAX_AIR is 45)
+  uc_min_m_s2: 2.0              # m/s², smallest upward specific force (PX4: MPC_THR_MIN 0.12 of max thrust
+                                #   = 0.12 x 2 g = 2.4 m/s² at thrust-to-weight 2; ours rounded to 2)

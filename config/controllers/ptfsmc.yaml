@@ -1,0 +1,82 @@
+# PTFSMC, the paper's controller (SPEC §5; Elyaalaoui et al. 2023, eq. 19-23 and 42-49).
+# Units: s (times), 1/s (gamma), dimensionless (alpha, q, qs); h in the channel's acceleration unit
+# (m/s² or rad/s²) per s^(1-alpha). Loops: position = x, y, z (Table 2 indices 7, 9, 11),
+# attitude = roll, pitch, yaw (indices 1, 3, 5).
+
+preset: tuned          # which entry of `presets` runs: paper (Table 2 as printed) | tuned (see below).
+                       # Default tuned: with the paper's values the closed loop on config/vehicle.yaml (20 ms
+                       # motor lag) limit-cycles with tilt saturated ~99 % of the paper scenario (see tuned).
+
+presets:
+  paper:
+    position:
+      Tc: 2.0          # s, manifold time T_c (Table 2 "T c7,c9,c11")
+      Td: 1.0          # s, reaching time T_d (Table 2 "T s7,s9,s11")
+      gamma: 5.0       # 1/s, gamma (Table 2 "k y7,y9,y11", read as gamma per SPEC §5)
+      alpha: 0.4       # fractional order (Table 2, symbol lost)
+      q: 0.5           # not in the paper: SPEC §5 default
+      qs: 0.5          # not in the paper: SPEC §5 default
+      h: auto          # SPEC §5 default: h_margin x max |D^(1-alpha) d| of the scenario's profile
+      h_jump_window_s: 0.0   # s; 0 = the plain supremum of SPEC §5 (jumps included)
+    attitude:
+      Tc: 0.8851       # s (Table 2 "T c1,c3,c5")
+      Td: 0.5715       # s (Table 2 "T s1,s3,s5")
+      gamma: 10.5524   # 1/s (Table 2 "k y1,y3,y5", read as gamma)
+      alpha: 0.4       # Table 2
+      q: 0.5           # SPEC §5 default
+      qs: 0.5          # SPEC §5 default
+      h: auto          # SPEC §5 default
+      h_jump_window_s: 0.0   # s; plain supremum
+  tuned:               # = paper, except the two changes marked CHANGED (measured on the paper scenario, 1 ms)
+    position:
+      Tc: 2.0          # s, Table 2
+      Td: 4.0          # s, CHANGED from 1.0: with Td = 1 the reaching law's sig^(1-qs) term, whose gain grows
+                       #   without bound as sigma -> 0, limit-cycles against the attitude loop's lag (motor
+                       #   20 ms + command filter): +/-0.03 rad at 3.6 Hz in still air, loss of control with
+                       #   disturbances. Td = 4 cuts the gain k_s = pi/(2 qs Td) by 4; 0.3 m steps still settle
+                       #   to 1 cm in ~2.5 s, well inside the 10 s between reference steps.
+      gamma: 5.0       # 1/s, Table 2
+      alpha: 0.4       # Table 2
+      q: 0.5           # SPEC §5 default
+      qs: 0.5          # SPEC §5 default
+      h: auto          # SPEC §5 default
+      h_jump_window_s: 1.0   # s, CHANGED from 0: eq. 50's disturbances jump, and at a jump D^(1-alpha) d is
+                             #   singular (sampled: ~60x the jump at 1 ms), so the plain supremum gives
+                             #   h = 26..43 (position), 39..128 (attitude), a relay that chatters the tilt at
+                             #   its limit. Leaving 1 s after each jump out of the supremum gives h = 0.16..0.26
+                             #   (position), 0.41..0.84 (attitude): the reaching condition holds again 1 s after
+                             #   each jump.
+    attitude:
+      Tc: 0.8851       # s, Table 2
+      Td: 0.5715       # s, Table 2
+      gamma: 10.5524   # 1/s, Table 2
+      alpha: 0.4       # Table 2
+      q: 0.5           # SPEC §5 default
+      qs: 0.5          # SPEC §5 default
+      h: auto          # SPEC §5 default
+      h_jump_window_s: 1.0   # s, CHANGED from 0, see position
+
+h_margin: 1.2          # margin on the computed bound of |D^(1-alpha) d| (SPEC §5)
+fractional_method: sumexp   # default operator method (SPEC §4 accurate default); the paper used oustaloup
+fractional_options:         # per-method options of quadfo_mav.fractional.make_operator
+  sumexp:
+    tol: 1.0e-10            # relative error of the history kernel (fractional module default)
+    horizon_s: 86400.0      # s, history span kept to tol (fractional module default)
+  oustaloup:
+    n: 2                    # 2n+1 poles/zeros: "two-order Oustaloup modified filter" (paper, Remark 4)
+    band_rad_s: [0.02, 100.0]   # rad/s, the paper's band (Remark 4)
+  gl:
+    memory_s: 10.0          # s, short-memory length (SPEC §4; 0 = full memory, cost grows with time);
+                            #   ours: 10 s of history, 10^4 taps at 1 ms
+
+attitude_filter:       # second-order command filter giving phi_d, theta_d and their derivatives (SPEC §3)
+  natural_frequency_rad_s: 50.0   # rad/s; ours, not the paper's: fast against the position loop (the
+                                  #   paper preset loses control with 20 rad/s), ~4x slower than the motors
+  damping: 1.0                    # critically damped: no overshoot of the attitude reference
+  rate_max_rad_s: 3.0             # rad/s (~170 deg/s), limit on phi_d/theta_d rates; ours
+  acc_max_rad_s2: 100.0           # rad/s², limit on the feed-forward phi_dd; ours: 2/3 of the roll authority
+                                  #   l*b*Omega_max^2/2 ... at hover (2.45 N m / 0.016 kg m² = 153 rad/s²)
+
+limits:                # SPEC §3 saturations (not in the paper)
+  tilt_max_deg: 35.0   # deg, SPEC §3 default
+  uc_min_m_s2: 2.0     # m/s², smallest upward specific force Uc (ours: ~g/5 keeps thrust and tilt authority)

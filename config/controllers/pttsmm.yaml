@@ -1,0 +1,34 @@
+# PTTSMM, the paper's comparator (SPEC §6): integer-order predefined-time terminal sliding mode,
+#   s = e_dot + Phi_{q,Tc}(e),  u = (1/b)[y_dd_d - f(y) - Phi'(e) e_dot - Phi_{qs,Td}(s) - k sign s].
+# Its gains are not in the paper (reference [6] is not recoverable); the predefined times are Table 2's
+# PTFSMC values so that both controllers are asked for the same settling times.
+
+position:                 # x, y, z
+  Tc: 2.0                 # s, manifold time (Table 2 position T_c, as for PTFSMC)
+  Td: 4.0                 # s, reaching time: not 1.0 (Table 2's position T_s) for the reason given in
+                          #   ptfsmc.yaml's tuned preset: the sig^(1-qs) reaching term limit-cycles against
+                          #   the attitude loop's lag (43 % of the time saturated with 1.0; 9 % with 4.0)
+  q: 0.5                  # SPEC §5/§6 default (q <= 0.5 keeps Phi' mild)
+  qs: 0.5                 # SPEC default
+  k: auto                 # m/s²; auto = k_margin x max|d| of the scenario's disturbance profile
+  eps: 0.05               # m, half-width of the C1 regularisation of Phi' (ours): Phi'(0) = 9.0 /s, a manifold
+                          #   the attitude loop can follow (0.01 m: 19.8 /s, chattering doubles)
+attitude:                 # roll, pitch, yaw
+  Tc: 0.8851              # s (Table 2 attitude T_c)
+  Td: 0.5715              # s (Table 2 attitude T_s)
+  q: 0.5                  # SPEC default
+  qs: 0.5                 # SPEC default
+  k: auto                 # rad/s²; auto as above
+  eps: 0.01               # rad, regularisation half-width (ours): Phi'(0) = 44 /s
+
+k_margin: 1.2             # margin on max|d| (SPEC §5's margin, reused)
+
+attitude_filter:          # second-order command filter for phi_d, theta_d and derivatives (SPEC §3); as PTFSMC
+  natural_frequency_rad_s: 50.0   # rad/s; ours, as ptfsmc.yaml
+  damping: 1.0                    # critically damped
+  rate_max_rad_s: 3.0             # rad/s; ours
+  acc_max_rad_s2: 100.0           # rad/s²; ours, 2/3 of the roll authority at hover (153 rad/s²)
+
+limits:                   # SPEC §3 saturations
+  tilt_max_deg: 35.0      # deg, SPEC §3 default
+  uc_min_m_s2: 2.0        # m/s², as PTFSMC

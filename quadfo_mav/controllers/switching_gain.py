@@ -1,0 +1,95 @@
+"""Switching gains from the disturbance profile: ``h: auto`` of PTFSMC (SPEC §5) and ``k: auto`` of PTTSMM.
+
+PTFSMC's reaching condition is ``h ≥ sup |D^(1−α) d|`` (the closed loop is
+``σ̇ = −Φs(σ) − h sign σ + D^(1−α) d``); PTTSMM's is ``k ≥ sup |d|``. ``auto`` computes that supremum for the
+configured disturbance profile over the scenario's duration and multiplies it by a margin (default 1.2).
+
+How the supremum is computed (PTFSMC): the profile ``disturbance(t) -> (dx, dy, dz, dφ, dθ, dψ)`` is sampled at
+the controller's step, preceded by one zero sample (the plant is undisturbed before t = 0, while the
+controller's operators start at t = 0 with zero history, so a disturbance already present at t = 0 is a jump
+the controller sees like any later one), and ``D^(1−α)`` is applied with the *same* fractional method and
+step as the controller's, channel by channel with each loop's α. The maximum of |result| per channel is the
+bound.
+
+Read the values with care: at a jump Δ of ``d`` the continuous ``D^(1−α) d`` has an integrable singularity
+``Δ·t^(α−1)/Γ(α)``, so its supremum is infinite and the sampled one grows like ``Δ·dt^(α−1)`` as the step
+shrinks (about 60–70·Δ at 1 ms and α = 0.4 with the accurate method; the band-limited Oustaloup filter gives
+about half). For a piecewise profile such as the paper's eq. 50 the jumps, not the smooth parts, set ``h``,
+and no finite h satisfies the reaching condition right after a jump.
+
+``exclude_after_jump_s`` > 0 leaves the first seconds after each jump out of the supremum, channel by
+channel. A jump is a change between two samples faster than ``JUMP_RATE`` (100 units per second: the
+paper's jumps are ≥ 0.2 in one step, its smooth parts change at ≤ 0.5 units/s). The gain then bounds
+``|D^(1−α) d|`` everywhere except in those windows, so the reaching condition holds again once each window
+has passed, and the singular, step-size-dependent spike no longer sets the gain.
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..fractional import apply
+
+__all__ = ["Disturbance", "JUMP_RATE", "jump_mask", "sample_disturbance", "fractional_switching_gain",
+           "switching_gain_sup"]
+
+Disturbance = Callable[[float], Sequence[float]]
+"""``disturbance(t_s) -> (dx, dy, dz, dφ, dθ, dψ)``: accelerations in m/s² (NWU) and rad/s²."""
+
+
+def sample_disturbance(disturbance: Disturbance, dt_s: float, duration_s: float) -> np.ndarray:
+    """The profile at ``t = k·dt`` for ``k = 0 .. round(duration/dt)``, shape (n, 6)."""
+    n = int(round(duration_s / dt_s)) + 1
+    out = np.empty((n, 6))
+    for k in range(n):
+        out[k] = disturbance(k * dt_s)
+    if not np.all(np.isfinite(out)):
+        raise ValueError("the disturbance profile returned non-finite values")
+    return out
+
+
+JUMP_RATE = 100.0
+
+
+def jump_mask(d: np.ndarray, dt_s: float, window_s: float) -> np.ndarray:
+    """Boolean (n, channels): True for samples within ``window_s`` after a jump of that channel."""
+    n = d.shape[0]
+    mask = np.zeros(d.shape, dtype=bool)
+    if window_s <= 0.0 or n < 2:
+        return mask
+    w = max(1, int(round(window_s / dt_s)))
+    jumps = np.abs(np.diff(d, axis=0)) > JUMP_RATE * dt_s  # row k: change from sample k to k+1
+    for c in range(d.shape[1]):
+        for k in np.flatnonzero(jumps[:, c]):
+            mask[k + 1 : k + 1 + w, c] = True
+    return mask
+
+
+def fractional_switching_gain(disturbance: Disturbance, duration_s: float, dt_s: float,
+                              alpha_position: float, alpha_attitude: float, method: str,
+                              margin: float = 1.2, samples: np.ndarray | None = None,
+                              exclude_after_jump_s: tuple[float, float] = (0.0, 0.0),
+                              options: dict | None = None) -> tuple[float, ...]:
+    """``margin · max_t |D^(1−α) d_i(t)|`` for the six channels x, y, z, φ, θ, ψ (module docstring).
+
+    ``exclude_after_jump_s``: (position, attitude) windows left out after each jump (0: plain supremum).
+    ``options``: the controller's ``make_operator`` options for ``method``.
+    """
+    d = sample_disturbance(disturbance, dt_s, duration_s) if samples is None else samples
+    d = np.vstack([np.zeros((1, 6)), d])
+    out = []
+    for cols, alpha, window in (((0, 1, 2), alpha_position, exclude_after_jump_s[0]),
+                                ((3, 4, 5), alpha_attitude, exclude_after_jump_s[1])):
+        dc = d[:, cols]
+        y = np.abs(apply("D", 1.0 - alpha, dc, dt_s, method=method, **(options or {})))
+        y[jump_mask(dc, dt_s, window)] = 0.0
+        out.extend((margin * np.max(y, axis=0)).tolist())
+    return tuple(out)
+
+
+def switching_gain_sup(disturbance: Disturbance, duration_s: float, dt_s: float,
+                       margin: float = 1.2, samples: np.ndarray | None = None) -> tuple[float, ...]:
+    """``margin · max_t |d_i(t)|`` for the six channels (PTTSMM's ``k: auto``)."""
+    d = sample_disturbance(disturbance, dt_s, duration_s) if samples is None else samples
+    return tuple((margin * np.max(np.abs(d), axis=0)).tolist())
