@@ -236,7 +236,8 @@ def format_table(r: dict) -> str:
     if r.get("peak_rss_mb") is not None:
         lp = md["loop"]
         rows.append(("peak RSS, long run [MiB]", _fmt(r["peak_rss_mb"]), "", f"{len(lp['rss_samples_mb'])} samples",
-                     f"{lp['simulated_s']:g} s simulated; growth after warm-up {_fmt(lp['growth_after_warmup_mb'])} MiB"))
+                     f"{lp['simulated_s']:g} s simulated; growth after the first tenth {_fmt(lp['growth_after_warmup_mb'])} MiB, "
+                     f"over the second half {_fmt(lp['growth_second_half_mb'])} MiB"))
         if "simulate" in md:
             sm = md["simulate"]
             rows.append(("simulate() holds [MiB per simulated s]", _fmt(sm["held_mb_per_sim_s"]), "", "1",

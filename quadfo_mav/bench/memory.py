@@ -1,14 +1,15 @@
 """Resident memory over a long simulated flight, to show that the control loop's memory is flat.
 
 Measured in a fresh child process (``python -m quadfo_mav.bench.memory``), so that what the rest of the
-bench allocated (full-memory GL buffers, recordings) does not count. The child flies PTFSMC on the plant
-through the paper scenario and then holds the last waypoint, for ``duration`` simulated seconds (10 min by
-default; the 1 h soak belongs to the robustness issue), in a streaming closed loop that keeps nothing per
-sample: ``plant.to_vehicle_state`` → ``controller.update(state, scenario.reference(t))`` → ``allocate`` →
-``plant.step(..., scenario.disturbance(t), dt)``. It samples VmRSS every ``every`` simulated seconds.
+bench allocated (full-memory GL buffers, recordings) does not count. The child runs the product's in-process
+loop, :func:`quadfo_mav.simulate.simulate`, with PTFSMC through the paper scenario and then its last waypoint
+held, for ``duration`` simulated seconds (10 min by default; the 1 h soak belongs to the robustness issue),
+recording one sample per simulated second (``record_every``), and samples VmRSS from its progress callback
+every ``every`` simulated seconds.
 
 Reported: the peak RSS of the child (VmHWM) at the end of the flight, RSS at each sample, and the growth
-from the end of the first tenth of the flight (after start-up allocations) to the end. Then, in the same
+from the end of the first tenth of the flight (after start-up allocations) to the end, and over the second
+half of the flight. Then, in the same
 child and separately, the RSS that :func:`quadfo_mav.simulate.simulate` adds for the 80 s scenario, since it
 keeps the whole time series in memory by design: the bytes it holds and its allocation peak, per simulated
 second (tracemalloc), so a reader can size long runs.
@@ -22,63 +23,68 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 from .timing import peak_rss_mb, rss_mb
+
+RECORD_EVERY = 1000
+"""The long run keeps one sample per simulated second, so what it holds is the loop, not a recording."""
 
 
 def _sig(x: float) -> float:
     return float(f"{x:.4g}")
 
 
-def child(duration_s: float, every_s: float, simulate_s: float) -> dict:
+def child(duration_s: float, every_s: float, simulate_s: float, record_every: int = RECORD_EVERY) -> dict:
     """The measurement itself (runs in the child process)."""
     from quadfo_mav.config import load_vehicle
-    from quadfo_mav.model import allocate
     from quadfo_mav.plant import Plant
     from quadfo_mav.scenario import load_scenario
+    from quadfo_mav.simulate import simulate
 
     from .control import DT_S, build
 
     vehicle = load_vehicle()
     scenario = load_scenario("paper")
-    plant = Plant(vehicle)
-    ctl = build("ptfsmc", vehicle, scenario)
-    ctl.reset()
     dt = DT_S
-    n = int(round(duration_s / dt))
     per = max(1, int(round(every_s / dt)))
+    ctl, plant = build("ptfsmc", vehicle, scenario), Plant(vehicle)
     rss0 = rss_mb()
-    samples = []
-    x = plant.initial_state(scenario.start_pos_nwu_m, scenario.start_yaw_rad)
-    ref, dist, vstate, update, step = (scenario.reference, scenario.disturbance, plant.to_vehicle_state,
-                                       ctl.update, plant.step)
+    samples: list[tuple[float, float]] = []
+
+    def progress(k: int, n: int) -> None:
+        samples.append((round(min(k, n - 1) * dt, 3), round(rss_mb(), 3)))
+
     w0 = time.perf_counter()
-    for i in range(n):
-        t = i * dt
-        if i % per == 0:
-            samples.append((round(t, 3), round(rss_mb(), 3)))
-        cmd = update(vstate(t, x), ref(t)).command
-        omega, _ = allocate(vehicle, cmd.thrust_n, cmd.torque_flu_nm)
-        x = step(x, omega, dist(t), dt)
+    res = simulate(ctl, plant, scenario, dt_s=dt, duration_s=duration_s, record_every=record_every,
+                   progress=progress, progress_every=per)
     wall = time.perf_counter() - w0
-    samples.append((round(n * dt, 3), round(rss_mb(), 3)))
+    samples.append((round(float(res.series.t_s[-1]), 3), round(rss_mb(), 3)))  # after simulate returned
     peak = peak_rss_mb()
     warm = next(s for s in samples if s[0] >= 0.1 * duration_s)
+    half = next(s for s in samples if s[0] >= 0.5 * duration_s)
+    flown = float(res.series.t_s[-1])
     out = {
         "loop": {
-            "what": "streaming closed loop ptfsmc + plant, paper scenario then hold, nothing kept per sample",
-            "simulated_s": n * dt,
+            "what": f"simulate(): ptfsmc on the plant, paper scenario then its last waypoint held, "
+                    f"{duration_s:g} s simulated at 1 ms, every {record_every}th sample recorded",
+            "simulated_s": flown,
+            "diverged_at_s": res.diverged_at_s,
             "wall_s": round(wall, 2),
+            "record_every": record_every,
             "rss_start_mb": round(rss0, 2),
             "rss_samples_mb": samples,
             "rss_after_warmup_mb": warm[1],
             "warmup_end_s": warm[0],
             "rss_end_mb": samples[-1][1],
             "growth_after_warmup_mb": round(samples[-1][1] - warm[1], 3),
-            "growth_mb_per_sim_hour": _sig((samples[-1][1] - warm[1]) / max(n * dt - warm[0], 1e-9) * 3600.0),
+            "growth_mb_per_sim_hour": _sig((samples[-1][1] - warm[1]) / max(flown - warm[0], 1e-9) * 3600.0),
+            "growth_second_half_mb": round(samples[-1][1] - half[1], 3),
             "peak_rss_mb": round(peak, 2),
-            "final_state_finite": all(v == v and abs(v) < 1e12 for v in x),
+            "final_state_finite": bool(np.all(np.isfinite(res.series.pos_nwu_m[-1]))),
         }
     }
+    del res
     if simulate_s > 0:
         import tracemalloc
 
