@@ -131,6 +131,7 @@ class Autopilot:
         self._omega = (0.0, 0.0, 0.0, 0.0)
         self.pos_target: Optional[tuple] = None  # (pos, vel, acc, yaw, type_mask) for POSITION_TARGET_LOCAL_NED
         self._apply_limits()
+        self._loss_us = params["COM_OF_LOSS_T"] * 1e6 + 1e-6
         params.on_change(self._on_param)
 
     # ================================================================== parameters
@@ -150,6 +151,8 @@ class Autopilot:
     def _on_param(self, name: str, value: float) -> None:
         if name.startswith(("MPC_", "MC_")):
             self._apply_limits()
+        if name == "COM_OF_LOSS_T":
+            self._loss_us = value * 1e6 + 1e-6
 
     def set_vehicle(self, vehicle: VehicleParams) -> None:
         """The true vehicle changed (QF_* params): the vehicle-side controller follows it."""
@@ -198,7 +201,7 @@ class Autopilot:
         t = self.t_us if t_us is None else t_us
         if self.last_live_us is None:
             return False
-        return t - self.last_live_us <= self.params["COM_OF_LOSS_T"] * 1e6 + 1e-6
+        return t - self.last_live_us <= self._loss_us
 
     def attitude_target(self) -> tuple:
         """(euler NWU, body rates FLU, thrust N) currently tracked (ATTITUDE_TARGET)."""
@@ -371,7 +374,7 @@ class Autopilot:
     def _live(self, t_us: int) -> None:
         if t_us > self.t_us:
             self.t_us = t_us
-        if self.last_live_us is None or t_us - self.last_live_us > self.params["COM_OF_LOSS_T"] * 1e6:
+        if self.last_live_us is None or t_us - self.last_live_us > self._loss_us:
             self.stream_start_us = t_us
         self.last_live_us = t_us
 

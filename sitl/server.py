@@ -149,6 +149,7 @@ class Sitl:
         self._busy_window = (time.monotonic(), 0.0)
         self._load = 0
         self._last_status_t_us = 0
+        self._status_interval_us = int(opts.status_interval_s * 1e6)
         self._last_status_counts: dict = {}
         self._last_beacon = 0.0
         self._stop_at_us: Optional[int] = None
@@ -362,7 +363,7 @@ class Sitl:
         self._emit_due()
         if ap.events:
             self.flush_events()
-        if v.t_us - self._last_status_t_us >= self.opts.status_interval_s * 1e6:
+        if v.t_us - self._last_status_t_us >= self._status_interval_us:
             self._status_report()
 
     def _emit_due(self) -> None:

@@ -42,18 +42,48 @@ class Noise:
         return bool(self.pos_m or self.vel_m_s or self.att_rad or self.gyro_rad_s)
 
 
-@dataclass(frozen=True, slots=True)
 class Published:
-    """What the vehicle's estimator publishes at ``t_us`` (MAVLink frames: NED/FRD), possibly noisy."""
+    """What the vehicle's estimator publishes at ``t_us`` (MAVLink frames: NED/FRD), possibly noisy.
 
-    t_us: int
-    pos_ned: tuple
-    vel_ned: tuple
-    euler_ned: tuple
-    q_ned: tuple
-    rates_frd: tuple
-    accel_frd: tuple  # specific force, m/s² (what an accelerometer reads)
-    state: VehicleState  # the same, in the paper frame (noisy too)
+    ``pos_ned``, ``vel_ned``, ``euler_ned``, ``rates_frd`` are computed at once (every lockstep frame needs
+    them); ``q_ned``, ``accel_frd`` (specific force, m/s²) and ``state`` (the same in the paper frame) on
+    first use. The noise is drawn once, at construction, so what is drawn never depends on what is read.
+    """
+
+    __slots__ = ("t_us", "pos_ned", "vel_ned", "euler_ned", "rates_frd", "_eul", "_rates_flu", "_pos", "_vel",
+                 "_resid", "_f_world", "_q", "_acc", "_state", "_t_s")
+
+    def __init__(self, t_us, pos, vel, eul, rates_flu, resid, f_world):
+        self.t_us = t_us
+        self._t_s = t_us * 1e-6
+        self._pos, self._vel, self._eul, self._rates_flu = pos, vel, eul, rates_flu
+        self._resid = resid
+        self._f_world = f_world
+        self.pos_ned = (pos[0], -pos[1], -pos[2])
+        self.vel_ned = (vel[0], -vel[1], -vel[2])
+        self.euler_ned = (eul[0], -eul[1], -eul[2])
+        self.rates_frd = (rates_flu[0], -rates_flu[1], -rates_flu[2])
+        self._q = self._acc = self._state = None
+
+    @property
+    def q_ned(self):
+        if self._q is None:
+            self._q = frames.quat_nwu_to_ned(frames.euler_to_quat(self._eul))
+        return self._q
+
+    @property
+    def accel_frd(self):
+        if self._acc is None:
+            q_nwu = frames.quat_ned_to_nwu(self.q_ned)
+            self._acc = frames.flu_to_frd(_rotate_world_to_body(q_nwu, self._f_world))
+        return self._acc
+
+    @property
+    def state(self) -> VehicleState:
+        if self._state is None:
+            deul = frames.body_rates_to_euler_rates(self._eul, self._rates_flu)
+            self._state = VehicleState(self._t_s, self._pos, self._vel, self._eul, deul, self._resid)
+        return self._state
 
 
 class SimVehicle:
@@ -71,7 +101,7 @@ class SimVehicle:
         self.omega_cmd = (0.0, 0.0, 0.0, 0.0)
         self.counters: Counter = Counter()
         self._pub: Optional[Published] = None
-        self._accel_nwu = (0.0, 0.0, 0.0)
+        self._x_prev = self.x
         # battery (PX4 SITL model: linear drain while armed, floored at SIM_BAT_MIN_PCT)
         self.battery_remaining = 1.0
         self.battery_drain_s = 60.0
@@ -112,21 +142,20 @@ class SimVehicle:
     def step(self, omega_cmd: tuple) -> None:
         """Advance one 1 ms physics step with the rotor speed commands (rad/s, rotors 1..4)."""
         w1, w2, w3, w4 = omega_cmd
-        if math.isfinite(w1) and math.isfinite(w2) and math.isfinite(w3) and math.isfinite(w4):
-            self.omega_cmd = (w1, w2, w3, w4)
+        if math.isfinite(w1 + w2 + w3 + w4):
+            self.omega_cmd = omega_cmd
         else:
             self.counters["nonfinite_command"] += 1
-        d = self.current_disturbance()
+        d = NO_DISTURBANCE if self.dist_t0_us is None else self.current_disturbance()
         x0 = self.x
         try:
             x1 = self.plant.step(x0, self.omega_cmd, d, DT_S)
         except (ValueError, OverflowError, ZeroDivisionError):
             x1 = None
-        if x1 is None or not all(math.isfinite(v) for v in x1):
+        if x1 is None or not math.isfinite(sum(x1)):  # one test for all 16 (inf/nan propagate)
             self.counters["physics_guard"] += 1
             x1 = tuple(x0[i] if i in (0, 2, 4, 6, 8, 10) else 0.0 for i in range(12)) + tuple(x0[12:16])
-        # world acceleration for the accelerometer (finite difference of velocity)
-        self._accel_nwu = ((x1[7] - x0[7]) / DT_S, (x1[9] - x0[9]) / DT_S, (x1[11] - x0[11]) / DT_S)
+        self._x_prev = x0
         self.x = x1
         self.t_us += DT_US
         self._pub = None
@@ -168,24 +197,10 @@ class SimVehicle:
                              rates_flu[2] + g(0, n.gyro_rad_s))
         else:
             eul = (eul[0], eul[1], frames.wrap_pi(eul[2]))
-        deul_pub = frames.body_rates_to_euler_rates(eul, rates_flu)
-        state = VehicleState(self.t_s, pos, vel, eul, deul_pub, x[12] - x[13] + x[14] - x[15])
-        q_nwu = frames.euler_to_quat(eul)
-        # accelerometer: specific force (a - g) in body axes
         gz = self.params.gravity_m_s2
-        a = self._accel_nwu
-        f_world = (a[0], a[1], a[2] + gz)
-        f_body_flu = _rotate_world_to_body(q_nwu, f_world)
-        p = Published(
-            t_us=self.t_us,
-            pos_ned=frames.nwu_to_ned(pos),
-            vel_ned=frames.nwu_to_ned(vel),
-            euler_ned=frames.euler_nwu_to_ned(eul),
-            q_ned=frames.quat_nwu_to_ned(q_nwu),
-            rates_frd=frames.flu_to_frd(rates_flu),
-            accel_frd=frames.flu_to_frd(f_body_flu),
-            state=state,
-        )
+        x0 = self._x_prev  # world acceleration: finite difference of the last step's velocity
+        f_world = ((x[7] - x0[7]) / DT_S, (x[9] - x0[9]) / DT_S, (x[11] - x0[11]) / DT_S + gz)
+        p = Published(self.t_us, pos, vel, eul, rates_flu, x[12] - x[13] + x[14] - x[15], f_world)
         self._pub = p
         return p
 

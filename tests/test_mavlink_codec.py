@@ -207,3 +207,39 @@ def test_udp_batching_packs_frames_in_one_datagram():
         cli.close()
 
     asyncio.run(main())
+
+
+def _sample_messages(mav):
+    import math as _m
+    return [
+        mav.heartbeat_encode(2, 12, 29, 0x03040000, 3),
+        mav.attitude_encode(1234, 0.1, -0.2, 0.3, 0.0, 0.0, 0.0),
+        mav.attitude_quaternion_encode(5, 1, 0, 0, 0, 0.1, 0.2, 0.3, [0, 0, 0, 0]),
+        mav.local_position_ned_encode(0, 0, 0, 0, 0, 0, 0),
+        mav.statustext_encode(2, b"Failsafe: offboard lost", 0, 0),
+        mav.param_value_encode(b"COM_OF_LOSS_T", 1.0, 9, 63, 5),
+        mav.command_long_encode(1, 1, 511, 0, 30, 4000, 0, 0, 0, 0, 0),
+        mav.command_ack_encode(400, 0, 0, 0, 255, 190),
+        mav.set_attitude_target_encode(4, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.5),
+        mav.set_actuator_control_target_encode(4000, 0, 1, 1, [0.1, -0.2, 0.3, 0.5, 0, 0, 0, 0]),
+        mav.odometry_encode(1, 1, 12, 1, 2, 3, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0, [_m.nan] + [0.0] * 20,
+                            [_m.nan] + [0.0] * 20, 0, 8, 100),
+        mav.global_position_int_encode(1, 473977420, 85455940, 488000, 0, 0, 0, 0, 0),
+        mav.autopilot_version_encode(1, 2, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 1, 2, 3),
+        mav.timesync_encode(0, 123456789),
+    ]
+
+
+def test_fast_encode_is_byte_identical_to_pymavlink():
+    ours = Codec(1, 1)
+    ref = mavlink2.MAVLink(None, 1, 1)
+    for _ in range(3):  # several sequence numbers
+        for msg in _sample_messages(ours.mav):
+            a = ours.encode(msg)
+            b = msg.pack(ref)
+            ref.seq = (ref.seq + 1) % 256
+            assert a == b, msg.get_type()
+            assert not hasattr(msg, "_pack") or msg._pack.__self__ is msg  # no leftover override
+    for i in range(300):  # wrap-around of seq
+        ours.encode(att(ours, i))
+    assert ours.mav.seq == (3 * len(_sample_messages(ours.mav)) + 300) % 256

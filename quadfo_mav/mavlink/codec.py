@@ -65,6 +65,18 @@ _HDR1 = 6
 _SIG_LEN = 13
 _IFLAG_SIGNED = 0x01
 _MAP = mavlink2.mavlink_map
+_HDR2_STRUCT = struct.Struct("<BBBBBBBHB")
+_CRC_STRUCT = struct.Struct("<H")
+
+if mavlink2.mcrf4xx is not None:
+    _mcrf4xx = mavlink2.mcrf4xx
+
+    def _crc16(data: bytes) -> int:
+        return _mcrf4xx(data, 0xFFFF)
+else:  # pragma: no cover - without fastcrc
+
+    def _crc16(data: bytes) -> int:
+        return mavlink2.x25crc(data).crc
 
 # MAVLink signing epoch: 2015-01-01T00:00:00Z, unit 10 microseconds.
 _SIGNING_EPOCH_S = 1420070400
@@ -127,6 +139,7 @@ class Codec:
         self._allow_unsigned: Optional[Callable[["Codec", int], bool]] = None
         self._stream_ts: dict[tuple[int, int, int], int] = {}
         self._sign_wall = True
+        self._cur_id = 0
 
     # ------------------------------------------------------------------ ids
     @property
@@ -191,19 +204,43 @@ class Codec:
 
     # ------------------------------------------------------------------ encode
     def encode(self, msg: mavlink2.MAVLink_message) -> bytes:
-        """Pack one message with our ids and the next sequence number (signed if signing is on)."""
+        """Pack one message with our ids and the next sequence number (signed if signing is on).
+
+        Unsigned frames take a fast path: the message's own generated ``pack`` builds the payload, and
+        the header, zero-trimming and CRC are done here in one pass (byte-identical to pymavlink's
+        ``_pack``, tested; about twice as fast). Signed frames go through pymavlink unchanged.
+        """
         mav = self.mav
-        if mav.signing.sign_outgoing and self._sign_wall:
-            # keep our timestamp ahead of the wall clock as the spec asks (never backwards)
-            now = signing_timestamp_now()
-            if now > mav.signing.timestamp:
-                mav.signing.timestamp = now
-        buf = msg.pack(mav)
+        if mav.signing.sign_outgoing:
+            if self._sign_wall:
+                # keep our timestamp ahead of the wall clock as the spec asks (never backwards)
+                now = signing_timestamp_now()
+                if now > mav.signing.timestamp:
+                    mav.signing.timestamp = now
+            buf = msg.pack(mav)
+        else:
+            self._cur_id = msg._header.msgId
+            msg._pack = self._fast_pack  # instance attribute: only this call of this message
+            try:
+                buf = msg.pack(mav)
+            finally:
+                del msg._pack
         mav.seq = (mav.seq + 1) & 0xFF
         c = self.counters
         c["tx_frames"] += 1
         c["tx_bytes"] += len(buf)
         return buf
+
+    def _fast_pack(self, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
+        if force_mavlink1:  # pragma: no cover - encode never asks for it
+            raise ValueError("MAVLink 1 encoding is not supported")
+        p = payload.rstrip(b"\0") or payload[:1]
+        msgid = self._cur_id
+        hdr = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                                msgid & 0xFFFF, msgid >> 16)
+        body = hdr + p
+        crc = _crc16(body[1:] + bytes((crc_extra,)))
+        return body + _CRC_STRUCT.pack(crc)
 
     # ------------------------------------------------------------------ decode
     def decode(self, datagram: bytes) -> list:
@@ -286,16 +323,21 @@ class Codec:
     def _decode_frame(self, frame: bytearray, magic: int, signed: int):
         c = self.counters
         if magic == _STX2:
-            iflags = frame[2]
-            if iflags & ~_IFLAG_SIGNED:
+            if frame[2] & ~_IFLAG_SIGNED:
                 c["bad_incompat_flags"] += 1
                 return None
             msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
             if msgid not in _MAP:
                 c["unknown_id"] += 1
                 return None
-            if not self._crc_ok(frame, _HDR2, frame[1], msgid):
-                c["bad_crc"] += 1
+            # pymavlink checks length and CRC (the key is never given to it: signatures are ours)
+            try:
+                m = self._rx.decode(frame)
+            except MAVError as e:
+                c["bad_crc" if "CRC" in str(e) else "malformed"] += 1
+                return None
+            except Exception:
+                c["malformed"] += 1
                 return None
             if self._key is not None:
                 if signed:
@@ -304,38 +346,36 @@ class Codec:
                         c[verdict] += 1
                         return None
                     c["goodsig"] += 1
-                else:
-                    if self._allow_unsigned is not None and self._safe_allow(msgid):
-                        c["unsigned_accepted"] += 1
-                    else:
-                        c["sig_unsigned_rejected"] += 1
-                        return None
-        else:
-            msgid = frame[5]
-            if msgid not in _MAP:
-                c["unknown_id"] += 1
-                return None
-            if not self._crc_ok(frame, _HDR1, frame[1], msgid):
-                c["bad_crc"] += 1
-                return None
-            if not self.accept_mavlink1:
-                c["mavlink1"] += 1
-                return None
-            if self._key is not None:
-                if self._allow_unsigned is not None and self._safe_allow(msgid):
+                    m._signed = True
+                    m._link_id = frame[-13]
+                elif self._allow_unsigned is not None and self._safe_allow(msgid):
                     c["unsigned_accepted"] += 1
                 else:
                     c["sig_unsigned_rejected"] += 1
                     return None
+            return m
+        # MAVLink 1
+        msgid = frame[5]
+        if msgid not in _MAP:
+            c["unknown_id"] += 1
+            return None
+        if not self._crc_ok(frame, _HDR1, frame[1], msgid):
+            c["bad_crc"] += 1
+            return None
+        if not self.accept_mavlink1:
+            c["mavlink1"] += 1
+            return None
+        if self._key is not None:
+            if self._allow_unsigned is not None and self._safe_allow(msgid):
+                c["unsigned_accepted"] += 1
+            else:
+                c["sig_unsigned_rejected"] += 1
+                return None
         try:
-            m = self._rx.decode(frame)
+            return self._rx.decode(frame)
         except Exception:
             c["malformed"] += 1
             return None
-        if signed and self._key is not None:
-            m._signed = True
-            m._link_id = frame[-13]
-        return m
 
     @staticmethod
     def _crc_ok(frame: bytearray, hdr: int, plen: int, msgid: int) -> bool:
