@@ -50,6 +50,18 @@ def test_every_figure_is_measured_or_says_why(quick):
             assert quick["details"]["controller"]["controller_step_us"][name]["samples"] > 0
 
 
+def test_loop_figures_are_consistent(quick):
+    if quick["latency_us_p50"] is not None:
+        assert quick["latency_us_p50"] <= quick["latency_us_p99"]
+        assert quick["details"]["latency"]["samples"] > 0
+    if quick["rtf_mavlink_lockstep"] is not None:
+        rec = quick["details"]["lockstep"]
+        assert rec["repeats"] >= 1 and rec["rtf"]["min"] <= quick["rtf_mavlink_lockstep"] <= rec["rtf"]["max"]
+    if quick["rtf_inprocess"] is not None:
+        rec = quick["details"]["inprocess"]["ptfsmc"]["rtf"]
+        assert rec["min"] <= quick["rtf_inprocess"] <= rec["max"]
+
+
 def test_fractional_figures_and_accuracy(quick):
     fr = quick["fractional_us_per_sample"]
     assert set(fr) == {"sumexp", "oustaloup", "gl_short", "gl_full"}

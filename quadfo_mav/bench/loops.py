@@ -4,10 +4,17 @@
   paper scenario (1 ms plant step, controller every step) with PTFSMC; the other controllers in the details.
   Each repeat builds a fresh controller and plant (untimed) and times the whole ``simulate`` call, which
   includes its own set-up (reference and disturbance grids) and the recorded time series.
-- ``rtf_mavlink_lockstep`` and ``latency_us_p50/p99``: measured by the MAVLink pieces' own measurement
-  functions (SITL in lockstep at 1 kHz physics with 250 Hz setpoints; SITL free-running at real time), called
-  here so that they run in the same process and run as everything else. Where those pieces have not landed
-  or fail to start, the error is reported instead of a number.
+- ``rtf_mavlink_lockstep``: :func:`quadfo_mav.offboard.bench.measure_lockstep` flies the paper scenario with
+  PTFSMC (torque output) against the bundled SITL in lockstep (250 Hz setpoints, 1 kHz physics) over loopback
+  UDP, client and SITL in this process; one flight per repeat, the figure is the median real-time factor of
+  the scenario part, with the breakdown of a period (client, SITL, the rest) in the details. Beside it, the
+  SITL's own cost per lockstep period against a minimal client (:func:`sitl.server.measure_lockstep_cost`).
+- ``latency_us_p50/p99``: :func:`quadfo_mav.offboard.bench.measure_latency` flies the scenario with the SITL
+  in its own process, free-running at real time; telemetry datagram received → setpoint datagram sent, over
+  every tick of the flight.
+
+Where those pieces have not landed, or a flight fails to start or ends badly, the error is reported
+instead of a number.
 """
 from __future__ import annotations
 
@@ -131,21 +138,97 @@ def _sitl_side(repeats: int, quick: bool) -> dict:
     return out
 
 
+LOCKSTEP_S = {False: 80.0, True: 2.0}
+"""Scenario seconds flown over MAVLink in lockstep (full, quick)."""
+LATENCY_S = {False: 80.0, True: 1.0}
+"""Scenario seconds flown at real time for the latency figures (full, quick)."""
+
+
+def _spread_or_none(values):
+    return spread(values) if values else None
+
+
 def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
     details: dict = {"sitl_side": _sitl_side(repeats, quick)}
     f, why = _hook("lockstep")
     if f is None:
         return {"rtf_mavlink_lockstep": None, "details": details, "not_measured": {"rtf_mavlink_lockstep": why}}
-    return {"rtf_mavlink_lockstep": None, "details": details,
-            "not_measured": {"rtf_mavlink_lockstep": "bench adapter for the lockstep hook not written yet"}}
+    duration = LOCKSTEP_S[quick]
+    runs, errors = [], []
+    for _ in range(repeats):
+        try:
+            r = f(duration_s=duration, rate_hz=250.0, controller="ptfsmc", repeats=1)
+        except Exception as e:
+            errors.append(f"{type(e).__name__}: {e}")
+            break
+        best = r.get("best", {})
+        if best.get("exit_code") != 0 or not best.get("real_time_factor"):
+            errors.append(f"the lockstep flight ended with exit code {best.get('exit_code')!r} "
+                          f"(real-time factor {best.get('real_time_factor')!r})")
+            break
+        runs.append({**best, "load_avg": r.get("load_avg"), "what": r.get("what")})
+    if errors:
+        details["error"] = errors[0]
+        details["runs"] = runs
+        return {"rtf_mavlink_lockstep": None, "details": details,
+                "not_measured": {"rtf_mavlink_lockstep": f"quadfo_mav.offboard.bench.measure_lockstep failed: {errors[0]}"}}
+
+    def sp(key):
+        return _spread_or_none([r[key] for r in runs if isinstance(r.get(key), (int, float))])
+
+    rtf = sp("real_time_factor")
+    details.update({
+        "what": f"{runs[0]['what']}: the real-time factor of the scenario part (vehicle time flown / wall time "
+                "from the first to the last controller step), client and SITL in one process, tlog written; "
+                "one flight per repeat (quadfo_mav.offboard.bench.measure_lockstep)",
+        "unit": "x real time",
+        "repeats": len(runs),
+        "scenario_s": duration,
+        "setpoints_per_repeat": [r.get("setpoints") for r in runs],
+        "rtf": rtf,
+        "rtf_whole_run": sp("real_time_factor_whole_run"),
+        "period_wall_us": sp("period_wall_us"),
+        "client_us_per_period": sp("client_us_per_period"),
+        "sitl_us_per_period": sp("sitl_us_per_period"),
+        "other_us_per_period": sp("other_us_per_period"),
+        "client_latency_p99_us": _spread_or_none([r["latency"]["p99_us"] for r in runs
+                                                  if (r.get("latency") or {}).get("count")]),
+        "load_avg": [r.get("load_avg") for r in runs],
+    })
+    details["spread_text"] = f"{_sig(rtf['q1'])}-{_sig(rtf['q3'])} [{_sig(rtf['min'])}-{_sig(rtf['max'])}]"
+    details["samples"] = len(runs)
+    details["note"] = f"{duration:g} s scenario, ptfsmc torque"
+    return {"rtf_mavlink_lockstep": rtf["median"], "details": details, "not_measured": {}}
 
 
 def mavlink_latency(ctx: dict, repeats: int, quick: bool) -> dict:
+    keys = ("latency_us_p50", "latency_us_p99")
     f, why = _hook("latency")
-    out = {"latency_us_p50": None, "latency_us_p99": None, "details": {}}
     if f is None:
-        out["not_measured"] = {"latency_us_p50": why, "latency_us_p99": why}
-        return out
-    out["not_measured"] = {k: "bench adapter for the latency hook not written yet"
-                           for k in ("latency_us_p50", "latency_us_p99")}
-    return out
+        return {**{k: None for k in keys}, "details": {}, "not_measured": {k: why for k in keys}}
+    duration = LATENCY_S[quick]
+    try:
+        r = f(duration_s=duration, rate_hz=250.0, controller="ptfsmc")
+    except Exception as e:
+        why = f"quadfo_mav.offboard.bench.measure_latency failed: {type(e).__name__}: {e}"
+        return {**{k: None for k in keys}, "details": {"error": why}, "not_measured": {k: why for k in keys}}
+    lat = r.get("latency") or {}
+    if r.get("exit_code") != 0 or not lat.get("count"):
+        why = (f"the free-running flight ended with exit code {r.get('exit_code')!r} after {lat.get('count', 0)} "
+               "setpoints")
+        return {**{k: None for k in keys}, "details": {"error": why, "raw": r}, "not_measured": {k: why for k in keys}}
+    details = {
+        "what": f"{r.get('what')}: telemetry datagram received -> setpoint datagram sent, wall clock, percentiles "
+                "over every control tick of one flight (quadfo_mav.offboard.bench.measure_latency)",
+        "unit": "us",
+        "samples": lat["count"],
+        "p50_us": _sig(lat["p50_us"]), "p90_us": _sig(lat["p90_us"]), "p99_us": _sig(lat["p99_us"]),
+        "max_us": _sig(lat["max_us"]), "mean_us": _sig(lat["mean_us"]),
+        "scenario_s": duration,
+        "load_avg": r.get("load_avg"),
+        "tracking_rmse_m_xyz": r.get("metrics_rmse_m"),
+        "spread_text": f"p90 {_sig(lat['p90_us'])}, max {_sig(lat['max_us'])}",
+        "note": f"one {duration:g} s flight at real time; n = control ticks",
+    }
+    return {"latency_us_p50": _sig(lat["p50_us"]), "latency_us_p99": _sig(lat["p99_us"]), "details": details,
+            "not_measured": {}}
