@@ -36,8 +36,8 @@ from ..model import VehicleParams
 from ..state import VehicleState
 from .autopilot import MULTIROTOR_TYPES
 from .settings import OffboardConfig
-from .setpoints import (ActuatorSetpoint, AttitudeSetpoint, SetpointGuard, actuator_setpoint, attitude_setpoint,
-                        idle_actuator, idle_attitude, limit_tilt)
+from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attitude_setpoint, idle_actuator,
+                        idle_attitude, limit_tilt)
 from .state_machine import Finish, FlightSequence, Log, Phase, SendCommand, Stream, VehicleStatus
 from .record import TickRecorder
 from .telemetry import TelemetryAssembler
@@ -91,6 +91,7 @@ class Pilot:
         self.tilt_max_rad = math.radians(settings["control"]["tilt_max_deg"])
         self.guard = SetpointGuard()
         self.torque_mode = setup.output == "torque"
+        self._scales = actuator_scales(vehicle)
         self._state: VehicleState | None = None
         self._stamp_us = 0
         self._answered = True
@@ -248,12 +249,14 @@ class Pilot:
             self._watch_from = self._now
         self._answered = True
         stamp = self._stamp_us
-        fallback = idle_actuator(stamp) if self.torque_mode else idle_attitude(stamp // 1000, state.euler_rad[2])
         if stream == Stream.IDLE:
-            sp, ok, row = fallback, True, None
+            sp, ok, row = self._idle(state, stamp), True, None
         else:
             sp, row, err = self._control(state, stamp)
-            sp, ok = self.guard.check(sp, fallback)
+            if sp is not None and self.guard.passes(sp):
+                ok = True
+            else:
+                sp, ok = self.guard.check(sp, self._idle(state, stamp))
             if not ok:
                 self._run(self.seq.on_fault(err or "non-finite setpoint "
                                             f"at vehicle time {state.t_s:.3f} s (held the last safe one)", self._now),
@@ -263,6 +266,9 @@ class Pilot:
         out.append(sp.message(*self.target))
         self.sent_setpoints += 1
         self._record(state, stream, sp, row)
+
+    def _idle(self, state: VehicleState, stamp: int):
+        return idle_actuator(stamp) if self.torque_mode else idle_attitude(stamp // 1000, state.euler_rad[2])
 
     def _control(self, state: VehicleState, stamp: int):
         """(setpoint or None, recorded internals, error text) of one controller step."""
@@ -281,7 +287,7 @@ class Pilot:
             co = self.controller.update(local, ref)
             cmd = co.command
             if self.torque_mode:
-                sp, _clip = actuator_setpoint(stamp, cmd.thrust_n, cmd.torque_flu_nm, self.vehicle)
+                sp, _clip = actuator_setpoint(stamp, cmd.thrust_n, cmd.torque_flu_nm, self.vehicle, self._scales)
             else:
                 e, _tilt = limit_tilt(cmd.euler_sp_rad, self.tilt_max_rad)
                 u = self.thrust.normalise(cmd.thrust_n)

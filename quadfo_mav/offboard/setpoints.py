@@ -102,11 +102,20 @@ def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
-def actuator_setpoint(time_usec: int, thrust_n: float, torque_flu_nm: Vec3, vehicle: VehicleParams) -> tuple[ActuatorSetpoint, bool]:
-    """SET_ACTUATOR_CONTROL_TARGET group 0 contents, and whether a normalisation limit clipped it."""
+def actuator_scales(vehicle: VehicleParams) -> tuple[float, float, float, float]:
+    """(roll, pitch, yaw full-scale torque N m, full-scale thrust N) of group-0 actuator controls."""
     mx, my, mz = vehicle.torque_max_flu_nm
+    return (mx, my, mz, vehicle.thrust_max_n)
+
+
+def actuator_setpoint(time_usec: int, thrust_n: float, torque_flu_nm: Vec3, vehicle: VehicleParams,
+                      scales: tuple[float, float, float, float] | None = None) -> tuple[ActuatorSetpoint, bool]:
+    """SET_ACTUATOR_CONTROL_TARGET group 0 contents, and whether a normalisation limit clipped it.
+
+    ``scales``: :func:`actuator_scales` of ``vehicle``, precomputed by callers that run every tick."""
+    mx, my, mz, tmax = actuator_scales(vehicle) if scales is None else scales
     tx, ty, tz = flu_to_frd(torque_flu_nm)
-    raw = (tx / mx, ty / my, tz / mz, thrust_n / vehicle.thrust_max_n)
+    raw = (tx / mx, ty / my, tz / mz, thrust_n / tmax)
     if not all(math.isfinite(v) for v in raw):  # never clamp an infinity into a valid full-scale command
         return ActuatorSetpoint(int(time_usec), (math.nan, math.nan, math.nan, math.nan)), False
     c = (_clamp(raw[0], -1.0, 1.0), _clamp(raw[1], -1.0, 1.0), _clamp(raw[2], -1.0, 1.0), _clamp(raw[3], 0.0, 1.0))
@@ -128,6 +137,14 @@ class SetpointGuard:
     def __init__(self) -> None:
         self.last_safe: Setpoint | None = None
         self.rejected = 0
+
+    def passes(self, sp: Setpoint) -> bool:
+        """True (and ``sp`` becomes the last safe one) if every value of ``sp`` is finite."""
+        for v in sp.values():
+            if not math.isfinite(v):
+                return False
+        self.last_safe = sp
+        return True
 
     def check(self, sp: Setpoint | None, fallback: Setpoint) -> tuple[Setpoint, bool]:
         """(setpoint to send, ok). ``fallback`` is sent when nothing safe was sent before (an idle setpoint
