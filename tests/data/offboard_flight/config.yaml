@@ -190,7 +190,7 @@ controllers:
       h_jump_window_s: 1.0
     switching_gain_used:
     - 0.0
-    - 7.428865158038362
+    - 0.10806824670852706
     - 0.0
     - 0.33355731154794066
     - 0.0
@@ -254,5 +254,9 @@ offboard:
     adapt_time_constant_s: 2.0
     hover_min: 0.1
     hover_max: 0.9
+  embedded_sitl:
+    auto_disarm_after_landing: false
+    free_run_speed: 50.0
+    lockstep_timeout_s: 5.0
   signing:
     require_signed: false
