@@ -94,3 +94,12 @@ def test_command_filter_tracks_a_step_with_consistent_derivatives():
     for k in range(1, 1999):
         assert (xs[k + 1] - xs[k]) / dt == pytest.approx(vs[k] + 0.5 * accs[k] * dt, abs=1e-9)
         assert (vs[k + 1] - vs[k]) / dt == pytest.approx(accs[k], abs=1e-6)
+
+
+@pytest.mark.parametrize("dt", (1e-3, 4e-3, 0.02, 0.1))
+def test_command_filter_is_stable_at_any_controller_step(dt):
+    f = CommandFilter(dt, 50.0, 1.0, channels=2, rate_max=3.0, acc_max=100.0)
+    x = None
+    for _ in range(int(round(3.0 / dt))):
+        x, v, a = f.update([0.3, -0.2])
+    assert x == pytest.approx([0.3, -0.2], abs=1e-4) and max(abs(vi) for vi in v) < 1e-3

@@ -70,12 +70,13 @@ fractional_options:         # per-method options of quadfo_mav.fractional.make_o
                             #   ours: 10 s of history, 10^4 taps at 1 ms
 
 attitude_filter:       # second-order command filter giving phi_d, theta_d and their derivatives (SPEC §3)
-  natural_frequency_rad_s: 50.0   # rad/s; ours, not the paper's: fast against the position loop (the
-                                  #   paper preset loses control with 20 rad/s), ~4x slower than the motors
+  natural_frequency_rad_s: 50.0   # rad/s; ours, not the paper's. Its lag adds to the attitude loop's in the
+                                  #   position loop: still-air limit cycle of the tuned preset 0.15 mm / 1.3 Hz at
+                                  #   50 rad/s, 2 mm at 20 rad/s. (pttsmm.yaml uses 20 rad/s, for its own reason.)
   damping: 1.0                    # critically damped: no overshoot of the attitude reference
   rate_max_rad_s: 3.0             # rad/s (~170 deg/s), limit on phi_d/theta_d rates; ours
-  acc_max_rad_s2: 100.0           # rad/s², limit on the feed-forward phi_dd; ours: 2/3 of the roll authority
-                                  #   l*b*Omega_max^2/2 ... at hover (2.45 N m / 0.016 kg m² = 153 rad/s²)
+  acc_max_rad_s2: 100.0           # rad/s², limit on the feed-forward phi_dd; ours: 2/3 of the roll authority at
+                                  #   hover (full-scale torque 2.45 N m / Ixx 0.016 kg m² = 153 rad/s²)
 
 limits:                # SPEC §3 saturations (not in the paper)
   tilt_max_deg: 35.0   # deg, SPEC §3 default

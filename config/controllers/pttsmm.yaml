@@ -24,7 +24,9 @@ attitude:                 # roll, pitch, yaw
 k_margin: 1.2             # margin on max|d| (SPEC §5's margin, reused)
 
 attitude_filter:          # second-order command filter for phi_d, theta_d and derivatives (SPEC §3); as PTFSMC
-  natural_frequency_rad_s: 50.0   # rad/s; ours, as ptfsmc.yaml
+  natural_frequency_rad_s: 20.0   # rad/s; ours (ptfsmc.yaml: 50). The position law's k sign(s) makes phi_d,
+                                  #   theta_d chatter; the filter's phi_dd feeds that into the torques: at
+                                  #   50 rad/s torques saturate 20-50 % of the paper scenario, at 20 rad/s ~0 %
   damping: 1.0                    # critically damped
   rate_max_rad_s: 3.0             # rad/s; ours
   acc_max_rad_s2: 100.0           # rad/s²; ours, 2/3 of the roll authority at hover (153 rad/s²)

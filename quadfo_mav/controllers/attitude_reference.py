@@ -15,7 +15,9 @@ filter of ωn = 50 rad/s would ask for 1500 rad/s², ten times the vehicle's rol
 Discretisation: the acceleration is held over each step, ``xf += ẋf dt + ½ ẍf dt²``, ``ẋf += ẍf dt`` (the
 held acceleration is reduced when needed so that ``|ẋf|`` ends the step at most ``V``). The reported ``(xf, ẋf,
 ẍf)`` are then the exact value, slope and curvature of the piecewise-quadratic reference the filter
-produces. Stable and close to the continuous filter for ``ωn·dt ≪ 1`` (the config validates ``ωn·dt ≤ 0.5``).
+produces. This is stable and close to the continuous filter for ``ωn·dt ≪ 1``; for longer controller steps
+(``ωn·dt > 0.05``, e.g. a 50 Hz offboard loop) each step is split into equal sub-steps of at most
+``0.05/ωn`` and the acceleration reported is that of the first sub-step.
 :meth:`CommandFilter.update` returns the filter at the current tick with the acceleration computed from the
 new input, then advances; the reference lags the raw command by about ``2ζ/ωn`` (at ζ = 1) plus one step.
 Because the reference at a tick depends on earlier inputs only, a controller can read it (:meth:`peek2`)
@@ -25,6 +27,8 @@ given to :meth:`peek2` (the controllers pass the vehicle's measured roll and pit
 starts with zero error) or at the first input of :meth:`update`/:meth:`update2`.
 """
 from __future__ import annotations
+
+import math
 
 __all__ = ["CommandFilter"]
 
@@ -37,9 +41,9 @@ class CommandFilter:
         if not (dt_s > 0.0 and natural_frequency_rad_s > 0.0 and damping > 0.0 and rate_max > 0.0
                 and acc_max > 0.0):
             raise ValueError("dt_s, natural_frequency_rad_s, damping, rate_max and acc_max must be > 0")
-        if natural_frequency_rad_s * dt_s > 0.5:
-            raise ValueError(f"natural_frequency_rad_s * dt_s = {natural_frequency_rad_s * dt_s:g} must be <= 0.5")
         w, z = natural_frequency_rad_s, damping
+        self._sub = max(1, math.ceil(w * dt_s / 0.05 - 1e-9))
+        self._h = dt_s / self._sub
         self._w2, self._k2 = w * w, 2.0 * z * w
         self.dt_s = dt_s
         self.natural_frequency_rad_s, self.damping = w, z
@@ -53,20 +57,26 @@ class CommandFilter:
         self._started = False
 
     def _one(self, i: int, u: float) -> tuple[float, float, float]:
-        x, v = self._x[i], self._v[i]
-        dt, amax, vmax = self.dt_s, self.acc_max, self.rate_max
-        a = self._w2 * (u - x) - self._k2 * v
-        a = a if -amax < a < amax else (amax if a > 0.0 else -amax)
-        v1 = v + a * dt
-        if v1 > vmax:
-            a = (vmax - v) / dt
-            v1 = vmax
-        elif v1 < -vmax:
-            a = (-vmax - v) / dt
-            v1 = -vmax
-        self._x[i] = x + (v + 0.5 * a * dt) * dt
-        self._v[i] = v1
-        return x, v, a
+        x0, v0 = x, v = self._x[i], self._v[i]
+        dt, amax, vmax = self._h, self.acc_max, self.rate_max
+        first = 0.0
+        for k in range(self._sub):
+            a = self._w2 * (u - x) - self._k2 * v
+            a = a if -amax < a < amax else (amax if a > 0.0 else -amax)
+            v1 = v + a * dt
+            if v1 > vmax:
+                a = (vmax - v) / dt
+                v1 = vmax
+            elif v1 < -vmax:
+                a = (-vmax - v) / dt
+                v1 = -vmax
+            x = x + (v + 0.5 * a * dt) * dt
+            v = v1
+            if k == 0:
+                first = a
+        self._x[i] = x
+        self._v[i] = v
+        return x0, v0, first
 
     def update(self, u: list[float] | tuple[float, ...]) -> tuple[list[float], list[float], list[float]]:
         """``(xf, ẋf, ẍf)`` per channel at this tick for the raw inputs ``u``; then advance one step."""

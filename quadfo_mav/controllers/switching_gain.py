@@ -18,8 +18,11 @@ about half). For a piecewise profile such as the paper's eq. 50 the jumps, not t
 and no finite h satisfies the reaching condition right after a jump.
 
 ``exclude_after_jump_s`` > 0 leaves the first seconds after each jump out of the supremum, channel by
-channel. A jump is a change between two samples faster than ``JUMP_RATE`` (100 units per second: the
-paper's jumps are ≥ 0.2 in one step, its smooth parts change at ≤ 0.5 units/s). The gain then bounds
+channel. A jump is a change faster than ``JUMP_RATE`` (100 units per second) between two samples of the
+profile on a grid of ``JUMP_GRID_S`` (1 ms; the controller's step if finer), i.e. a change of more than 0.1
+within 1 ms: the paper's jumps are ≥ 0.2, its smooth parts change at ≤ 0.6 units/s. Detection runs on that
+fixed grid, not on the controller's step, so a 4 ms or 20 ms controller finds the same jumps (on its own
+grid a jump of 0.3 over 4 ms is only 75 units/s). The gain then bounds
 ``|D^(1−α) d|`` everywhere except in those windows, so the reaching condition holds again once each window
 has passed, and the singular, step-size-dependent spike no longer sets the gain.
 """
@@ -31,8 +34,8 @@ import numpy as np
 
 from ..fractional import apply
 
-__all__ = ["Disturbance", "JUMP_RATE", "jump_mask", "sample_disturbance", "fractional_switching_gain",
-           "switching_gain_sup"]
+__all__ = ["Disturbance", "JUMP_RATE", "JUMP_GRID_S", "jump_mask", "jump_times", "sample_disturbance",
+           "fractional_switching_gain", "switching_gain_sup"]
 
 Disturbance = Callable[[float], Sequence[float]]
 """``disturbance(t_s) -> (dx, dy, dz, dφ, dθ, dψ)``: accelerations in m/s² (NWU) and rad/s²."""
@@ -50,10 +53,12 @@ def sample_disturbance(disturbance: Disturbance, dt_s: float, duration_s: float)
 
 
 JUMP_RATE = 100.0
+JUMP_GRID_S = 1e-3
 
 
 def jump_mask(d: np.ndarray, dt_s: float, window_s: float) -> np.ndarray:
-    """Boolean (n, channels): True for samples within ``window_s`` after a jump of that channel."""
+    """Boolean (n, channels): True for samples within ``window_s`` after a jump of that channel, for samples
+    ``d`` on a grid of ``dt_s`` that is itself fine enough to detect jumps (see :func:`jump_times`)."""
     n = d.shape[0]
     mask = np.zeros(d.shape, dtype=bool)
     if window_s <= 0.0 or n < 2:
@@ -66,6 +71,19 @@ def jump_mask(d: np.ndarray, dt_s: float, window_s: float) -> np.ndarray:
     return mask
 
 
+def jump_times(disturbance: Disturbance, duration_s: float, dt_s: float,
+               samples: np.ndarray | None = None) -> list[list[float]]:
+    """Per channel, the times (s) at which the profile jumps (module docstring), the undisturbed history
+    before t = 0 included: a sample pair ``t − δ, t`` with ``|Δd| > JUMP_RATE·δ`` on the grid
+    ``δ = min(dt_s, JUMP_GRID_S)``; the jump is placed at ``t``. ``samples``: the profile already sampled at
+    ``dt_s`` (used when ``dt_s`` is the detection grid)."""
+    delta = min(dt_s, JUMP_GRID_S)
+    d = samples if samples is not None and delta == dt_s else sample_disturbance(disturbance, delta, duration_s)
+    d = np.vstack([np.zeros((1, d.shape[1])), d])
+    big = np.abs(np.diff(d, axis=0)) > JUMP_RATE * delta  # row k: change into sample k (time k·δ)
+    return [(np.flatnonzero(big[:, c]) * delta).tolist() for c in range(d.shape[1])]
+
+
 def fractional_switching_gain(disturbance: Disturbance, duration_s: float, dt_s: float,
                               alpha_position: float, alpha_attitude: float, method: str,
                               margin: float = 1.2, samples: np.ndarray | None = None,
@@ -76,14 +94,18 @@ def fractional_switching_gain(disturbance: Disturbance, duration_s: float, dt_s:
     ``exclude_after_jump_s``: (position, attitude) windows left out after each jump (0: plain supremum).
     ``options``: the controller's ``make_operator`` options for ``method``.
     """
-    d = sample_disturbance(disturbance, dt_s, duration_s) if samples is None else samples
-    d = np.vstack([np.zeros((1, 6)), d])
+    raw = sample_disturbance(disturbance, dt_s, duration_s) if samples is None else samples
+    d = np.vstack([np.zeros((1, 6)), raw])
+    t = (np.arange(d.shape[0]) - 1) * dt_s  # the prepended zero sample is at t = −dt
+    jumps = jump_times(disturbance, duration_s, dt_s, raw) if max(exclude_after_jump_s) > 0.0 else [[]] * 6
     out = []
     for cols, alpha, window in (((0, 1, 2), alpha_position, exclude_after_jump_s[0]),
                                 ((3, 4, 5), alpha_attitude, exclude_after_jump_s[1])):
-        dc = d[:, cols]
-        y = np.abs(apply("D", 1.0 - alpha, dc, dt_s, method=method, **(options or {})))
-        y[jump_mask(dc, dt_s, window)] = 0.0
+        y = np.abs(apply("D", 1.0 - alpha, d[:, cols], dt_s, method=method, **(options or {})))
+        if window > 0.0:
+            for j, c in enumerate(cols):
+                for tj in jumps[c]:  # controller samples from the first one at or after the jump, for window s
+                    y[(t >= tj - 1e-9 * dt_s) & (t < tj + window), j] = 0.0
         out.extend((margin * np.max(y, axis=0)).tolist())
     return tuple(out)
 
