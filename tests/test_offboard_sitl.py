@@ -181,3 +181,47 @@ def test_dry_run_never_arms(tmp_path):
             and rec.msg.get_type() == "COMMAND_LONG"]
     assert cmds and all(c.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL for c in cmds)
     assert not tlog_setpoints(r.out / "flight.tlog")
+
+
+def _signed_flight(tmp_path, client_key, sitl_key, require_signed, config_text=None):
+    from quadfo_mav.offboard.session import run_flight
+
+    cfg = None
+    if config_text:
+        cfg = tmp_path / "short.yaml"
+        cfg.write_text(config_text)
+    plan = plan_from_options(connect=None, duration_s=1.0, config_file=None if cfg is None else str(cfg))
+    marks = {}
+
+    def hook(client, sitl):
+        marks["sitl"] = sitl
+
+    async def main():
+        # the embedded SITL gets its own key (possibly none), the client its own
+        return await asyncio.wait_for(run_flight(plan, tmp_path / "run", plots=False, signing_key=client_key,
+                                                 require_signed=require_signed, on_client=hook,
+                                                 sitl_options={"signing_key": sitl_key}), 60)
+
+    return asyncio.run(main()), marks["sitl"]
+
+
+def test_signed_flight_everything_sent_is_signed_and_accepted(tmp_path):
+    key = bytes(range(32))
+    r, sitl = _signed_flight(tmp_path, key, key, True)
+    assert r.code == EXIT_OK, r.reason
+    sig = sitl.links[0].link.codec.signing_counters()
+    assert sig["goodsig"] == r.summary["link_counters"]["tx_frames"] and sig["reject"] == 0
+    assert replay(r.out / "flight.tlog").identical
+
+
+def test_unsigned_client_is_refused_by_a_signing_vehicle_with_a_clear_reason(tmp_path):
+    # the vehicle drops every unsigned frame, so it never even learns where the client is
+    r, sitl = _signed_flight(tmp_path, None, bytes(range(32)), False, "offboard: {timeouts: {heartbeat_s: 1.0}}\n")
+    assert r.code != EXIT_OK and "no HEARTBEAT" in r.reason and "signing" in r.reason
+    assert not sitl.autopilot.armed and sitl.links[0].link.codec.signing_counters()["reject"] > 0
+
+
+def test_client_requiring_signatures_ignores_an_unsigned_vehicle(tmp_path):
+    r, sitl = _signed_flight(tmp_path, bytes(range(32)), None, True, "offboard: {timeouts: {heartbeat_s: 1.0}}\n")
+    assert r.code != EXIT_OK and "no HEARTBEAT" in r.reason
+    assert r.summary["link_counters"].get("sig_unsigned_rejected", 0) > 0

@@ -88,7 +88,8 @@ async def run_flight(plan: FlightPlan, out: Path, *, url: str | None = None, sig
     t_wall = time.time()
     sitl_info: dict[str, Any] = {}
     if url is None:
-        async with embedded_sitl(plan, signing_key=signing_key, **(sitl_options or {})) as sitl:
+        # the SITL signs with the client's key unless a test gives it its own (or none)
+        async with embedded_sitl(plan, **{"signing_key": signing_key, **(sitl_options or {})}) as sitl:
             sitl_url = f"udpout:127.0.0.1:{sitl.links[0].link.local_address[1]}"
             client = Client(pilot, sitl_url, **client_kw)
             if on_client is not None:
@@ -148,6 +149,8 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
             (out / "metrics.json").write_text(dump_metrics(metrics), encoding="utf-8")
             write_report(out, {plan.controller: series}, metrics, config, figures=plots)
     lines = []
+    if plan.setup.dry_run:
+        lines += ["plan (dry run, nothing armed):", *("  " + ln for ln in pilot.plan().splitlines())]
     if metrics is not None:
         lines.append(summary_table(metrics))
     lines.append(f"exit {result.code}: {result.reason}")

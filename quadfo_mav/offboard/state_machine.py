@@ -493,7 +493,7 @@ class FlightSequence:
 
     def _timeout_detail(self) -> str:
         if self.phase == Phase.WAIT_HEARTBEAT:
-            return ": no HEARTBEAT from the vehicle (wrong URL or port, or it is not running?)"
+            return ": no HEARTBEAT from the vehicle (wrong URL or port, not running, or a signing key mismatch?)"
         if self.phase == Phase.POSITION:
             return ": no attitude and position telemetry from the vehicle (position not valid?)"
         if self.phase == Phase.PRESTREAM:
