@@ -28,7 +28,8 @@ Per channel (``x, y, z, phi, theta, psi``):
   as a fraction of |A_k| (0.1 = 10 %); ``null`` for non-steps and for φ, θ.
 - ``steady_abs_err``: max |e| over the last second of each window (how close it got before the next step).
 - ``sigma_settling_s``: time from t_k after which |σ| stays below max(0.02 · peak |σ| in the window,
-  ``sigma_abs`` = 1e-3); ``sigma_peak``: that peak. ``null`` for controllers without σ (all zeros).
+  ``sigma_abs`` = 1e-3); ``sigma_peak``: that peak; ``sigma_steady``: max |σ| over the window's last second
+  (what σ is left at before the next step). ``null`` for controllers without σ (all zeros).
 
 Per control signal (``thrust``, ``tau_phi``, ``tau_theta``, ``tau_psi``: the commanded thrust in N and the
 body torques in N m): ``effort`` = ∫u² dt and ``total_variation`` = Σ|u_{k+1} − u_k| (chattering).
@@ -163,7 +164,7 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
             m["iae_airborne"] = _num(_trapz(np.where(airborne, ae, 0.0), t))
         r, y = refs[:, c], ys[:, c]
         band_abs = o.band_abs_ang_rad if name in _ANGLE else o.band_abs_pos_m
-        amps, settling, settling_abs, overshoot, steady, s_settle, s_peak = [], [], [], [], [], [], []
+        amps, settling, settling_abs, overshoot, steady, s_settle, s_peak, s_steady = [], [], [], [], [], [], [], []
         for tk, i0, i1 in windows:
             before = r[i0 - 1] if i0 > 0 else y[0]
             tw, ew, rw = t[i0:i1], ae[i0:i1], r[i0:i1]
@@ -188,11 +189,14 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
                 peak = float(sw.max())
                 s_peak.append(_num(peak))
                 s_settle.append(_settle(tw, sw, max(o.sigma_rel * peak, o.sigma_abs), tk, o.settle_dwell_s))
+                s_steady.append(_num(sw[last].max()))
             else:
                 s_peak.append(None)
                 s_settle.append(None)
+                s_steady.append(None)
         m.update(step_amplitude=amps, settling_s=settling, settling_abs_s=settling_abs, overshoot=overshoot,
-                 steady_abs_err=steady, sigma_settling_s=s_settle, sigma_peak=s_peak)
+                 steady_abs_err=steady, sigma_settling_s=s_settle, sigma_peak=s_peak,
+                 sigma_steady=s_steady)
         out[name] = m
 
     controls = np.column_stack([series.thrust_n, series.torque_flu_nm])
@@ -237,6 +241,7 @@ def definitions(options: MetricOptions = MetricOptions()) -> dict[str, Any]:
         "sigma_settling_s": "time after the step from which |sigma| stays below max(sigma_rel * window peak, "
                             "sigma_abs); null for controllers without sigma",
         "sigma_peak": "max |sigma| in the step's window",
+        "sigma_steady": "max |sigma| over the last steady_window_s of the step's window",
         "effort": "integral of u^2 dt (thrust in N, torques in N m)",
         "total_variation": "sum of |u[k+1] - u[k]| (chattering)",
         "saturation_s": "time each saturation flag was active; 'rotor' is the allocation clamping a rotor speed",

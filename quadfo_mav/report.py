@@ -343,38 +343,46 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
             continue
         s_ok = s_tot = e_ok = e_tot = l_ok = l_tot = 0
         s_late, e_late, l_late = [], [], []
+        residual = []  # sigma_steady / sigma_peak of the channel-steps counted
         for ch in CHANNELS:
             times = _loop_times(g, ch)
             if times is None:
                 continue
             tc, td = times
             for k, amp in enumerate(m[ch].get("step_amplitude", [])):
-                ss = m[ch]["sigma_settling_s"][k]
-                if m[ch]["sigma_peak"][k] is not None and m[ch]["sigma_peak"][k] > 0:
+                if amp is None or abs(amp) <= 1e-9:
+                    continue  # only the channel's own steps (other channels' steps barely move its σ)
+                ss, peak = m[ch]["sigma_settling_s"][k], m[ch]["sigma_peak"][k]
+                if peak:
                     s_tot += 1
+                    steady = (m[ch].get("sigma_steady") or [None] * (k + 1))[k]
+                    if steady is not None:
+                        residual.append(steady / peak)
                     if ss is not None and ss <= td:
                         s_ok += 1
                     else:
                         s_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(ss)} > Td = {td:g} s")
-                if amp is not None and abs(amp) > 1e-9:
-                    es = m[ch]["settling_s"][k]
-                    e_tot += 1
-                    if es is not None and es <= td + tc:
-                        e_ok += 1
+                es = m[ch]["settling_s"][k]
+                e_tot += 1
+                if es is not None and es <= td + tc:
+                    e_ok += 1
+                else:
+                    e_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(es)} > Td + Tc = {td + tc:g} s")
+                if es is not None and ss is not None and peak:
+                    l_tot += 1
+                    if es - ss <= tc:
+                        l_ok += 1
                     else:
-                        e_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(es)} > Td + Tc = {td + tc:g} s")
-                    if es is not None and ss is not None and m[ch]["sigma_peak"][k]:
-                        l_tot += 1
-                        if es - ss <= tc:
-                            l_ok += 1
-                        else:
-                            l_late.append(f"{ch}@{metrics_step(m, k):g}s: {es - ss:.2f} s > Tc = {tc:g} s")
+                        l_late.append(f"{ch}@{metrics_step(m, k):g}s: {es - ss:.2f} s > Tc = {tc:g} s")
         if s_tot:
             out.append(Claim(
                 f"{label(n)}: σ reaches the sliding manifold within the predefined time Td after every step",
                 _verdict(s_ok, s_tot),
-                f"|σ| fell to 2 % of its peak (or 1e-3) within Td in {s_ok} of {s_tot} channel-steps"
-                + (f"; late: {', '.join(s_late[:6])}{' ...' if len(s_late) > 6 else ''}" if s_late else "") + "."))
+                f"|σ| fell to 2 % of its peak (or 1e-3) within Td in {s_ok} of {s_tot} steps of the channels"
+                + (f"; late: {', '.join(s_late[:6])}{' ...' if len(s_late) > 6 else ''}" if s_late else "") + "."
+                + (f" Before the next step |σ| was still up to {100 * max(residual):.1f} % of its peak (median "
+                   f"{100 * float(np.median(residual)):.1f} %): σ is held near, not at, 0." if residual and
+                   max(residual) > 0.02 else "")))
         if e_tot:
             note = (" On σ = 0 PTFSMC's error obeys ë + γė + Φ(e) = 0 (SPEC §5): a second-order equation, "
                     "asymptotically stable but with no predefined settling time, which Theorem 1 treats as first "

@@ -49,16 +49,24 @@ def test_predefined_time_claims_use_the_gains():
     doc = doc_with("ptfsmc")
     claims = {c.claim: c for c in evaluate_claims(doc, CONFIG)}
     sig = claims["PTFSMC (proposed): σ reaches the sliding manifold within the predefined time Td after every step"]
-    # σ_x = 0.5 e^{-4t}: below 2 % of its peak after ln(50)/4 = 0.98 s <= Td = 1 s at t = 0; σ of the other
-    # channels is identically 0 and is not counted.
-    assert sig.verdict == "held" and "in 2 of 2 channel-steps" in sig.evidence
+    # σ_x = 0.5 e^{-4t}: below 2 % of its peak after ln(50)/4 = 0.98 s <= Td = 1 s after x's step at t = 0
+    # (x does not step at 5 s, and σ of the other channels is identically 0: neither is counted).
+    assert sig.verdict == "held" and "in 1 of 1 steps" in sig.evidence and "still up to" not in sig.evidence
     e = claims["PTFSMC (proposed): the tracking error settles within Td + Tc after every step (predefined time)"]
     assert "second-order" in e.evidence
     cfg = copy.deepcopy(CONFIG)
     cfg["controllers"]["ptfsmc"]["position"]["Td"] = 0.5  # now σ_x settles after Td
     sig2 = {c.claim: c for c in evaluate_claims(doc, cfg)}[sig.claim]
-    assert sig2.verdict == "partly held" and "0.98 s > Td = 0.5 s" in sig2.evidence
+    assert sig2.verdict == "did not hold" and "0.98 s > Td = 0.5 s" in sig2.evidence
     assert not any("Td" in c.claim for c in evaluate_claims(doc, None))  # no gains, no such claim
+
+
+def test_residual_sigma_is_stated():
+    s = synthetic(10.0)
+    s.sigma[:, 0] = np.exp(-s.t_s / 0.25) + 0.1  # σ_x levels off at 10 % of its peak
+    doc = metrics_document({}, {"ptfsmc": compute_metrics(s)})
+    sig = [c for c in evaluate_claims(doc, CONFIG) if c.claim.startswith("PTFSMC (proposed): σ reaches")][0]
+    assert sig.verdict == "did not hold" and "still up to 9.1 % of its peak" in sig.evidence
 
 
 def test_divergence_is_reported():
