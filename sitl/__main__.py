@@ -17,8 +17,11 @@ from quadfo_mav.config import ConfigError, load_overrides, load_vehicle
 from quadfo_mav.mavlink.link import LinkError, parse_url
 from quadfo_mav.mavlink.signing import SigningKeyError, load_key
 
-from .params import ParamError, parse_param_assignments
-from .server import DEFAULT_LINKS, Sitl, SitlOptions
+from .params import ParamError, ParamTable, parse_param_assignments
+
+# sitl.server (and through it the controllers package, which loads scipy) is imported only once the
+# command line is valid, so that --help and bad input answer at once.
+from . import DEFAULT_LINKS
 
 PROG = "quadfo-sitl"
 
@@ -79,18 +82,23 @@ def options_from_args(a: argparse.Namespace) -> SitlOptions:
     if a.noise:
         params.update(SIM_POS_NOISE=0.01, SIM_VEL_NOISE=0.02, SIM_ATT_NOISE=0.002, SIM_GYRO_NOISE=0.005)
     params.update(parse_param_assignments(a.param))
+    ParamTable(vehicle, params)  # unknown names and out-of-range values fail here, before anything starts
     key = load_key(a.signing_key) if a.signing_key else None
     if a.scenario:
         from quadfo_mav.scenario import load_scenario
 
         load_scenario(a.scenario)  # fail early with the scenario module's own message
+    from .server import SitlOptions
+
     return SitlOptions(links=links, vehicle=vehicle, scenario=a.scenario, dist_start=a.dist_start,
                        lockstep=a.lockstep, speed=a.speed, tlog=a.tlog, seed=a.seed, params=params,
                        signing_key=key, lockstep_timeout_s=a.lockstep_timeout,
                        accept_mavlink1=a.accept_mavlink1)
 
 
-async def _amain(opts: SitlOptions, duration) -> Sitl:
+async def _amain(opts, duration):
+    from .server import Sitl
+
     sitl = Sitl(opts)
     await sitl.start()
     loop = asyncio.get_running_loop()

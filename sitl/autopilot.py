@@ -101,7 +101,7 @@ class Autopilot:
     def __init__(self, params: P.ParamTable, vehicle: VehicleParams) -> None:
         self.params = params
         self.vehicle = vehicle
-        self.fc = FlightControl(vehicle)
+        self.fc = FlightControl(vehicle, pos_dt_s=POS_DIV * 1e-3, att_dt_s=ATT_DIV * 1e-3)
         self.counters: Counter = Counter()
         self.events: list[tuple[int, str]] = []
         self.mode: tuple[int, int] = HOLD
@@ -593,11 +593,11 @@ class Autopilot:
         if m == OFFBOARD:
             if sp.kind == "attitude":
                 self._thrust_n = sp.thrust_n
-                self._omega = fc.rotor_speeds(sp.thrust_n, fc.attitude(s, sp.euler_nwu, ATT_DIV * 1e-3, sp.rate_ff))
+                self._omega = fc.rotor_speeds(sp.thrust_n, fc.attitude(s, sp.euler_nwu, sp.thrust_n, sp.rate_ff))
                 return self._omega
             if sp.kind == "rates":
                 self._thrust_n = sp.thrust_n
-                self._omega = fc.rotor_speeds(sp.thrust_n, fc.rates(s, sp.rates_flu, ATT_DIV * 1e-3))
+                self._omega = fc.rotor_speeds(sp.thrust_n, fc.rates(s, sp.rates_flu, sp.thrust_n))
                 return self._omega
             # position
             if step % POS_DIV == 0:
@@ -615,7 +615,7 @@ class Autopilot:
             return self._idle()
         if m == STABILIZED:  # "Manual" failsafe: level, hover thrust
             self._thrust_n = self.vehicle.weight_n
-            self._omega = fc.rotor_speeds(self._thrust_n, fc.attitude(s, (0.0, 0.0, self.hold_yaw), ATT_DIV * 1e-3))
+            self._omega = fc.rotor_speeds(self._thrust_n, fc.attitude(s, (0.0, 0.0, self.hold_yaw), self._thrust_n))
             return self._omega
         if step % POS_DIV == 0:
             pos_sp, vel_sp = self._mode_target(m, s)
@@ -677,5 +677,5 @@ class Autopilot:
     def _att_step(self, s) -> tuple:
         if (self.t_us // 1000) % ATT_DIV:
             return self._omega
-        self._omega = self.fc.rotor_speeds(self._thrust_n, self.fc.attitude(s, self._euler_sp, ATT_DIV * 1e-3))
+        self._omega = self.fc.rotor_speeds(self._thrust_n, self.fc.attitude(s, self._euler_sp, self._thrust_n))
         return self._omega

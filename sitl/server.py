@@ -55,7 +55,7 @@ from .vehicle import DT_US, Noise, SimVehicle
 
 log = logging.getLogger("sitl")
 
-DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
+from . import DEFAULT_LINKS
 LOCKSTEP_MSGS = ("ATTITUDE", "LOCAL_POSITION_NED")
 PEER_TIMEOUT_S = 5.0
 
