@@ -40,6 +40,8 @@ sequence:
   allow_takeover: false     # accept a vehicle already armed in another mode (--takeover)
   prestream_s: 1.0          # vehicle-time length of the setpoint stream before OFFBOARD (PX4 >= 1.14: 1 s)
   prestream_min_rate_hz: 2.0   # PX4 leaves/refuses OFFBOARD below 2 Hz of setpoints (MAVLINK.md)
+  control_rate_tolerance: 0.1  # state samples (hence controller steps) must come within 10 % of --rate: the
+                            # controllers are fixed-step (their operators assume dt = 1/rate); ours, not PX4's
 
 timeouts:                   # wall clock; each step fails with a clear message when it runs out
   heartbeat_s: 10.0

@@ -130,6 +130,17 @@ def test_prestream_refuses_a_stream_too_slow_for_offboard():
     assert d.finish.code == EXIT_FAILED and "Hz" in d.finish.reason
 
 
+def test_prestream_refuses_telemetry_slower_than_the_controller_rate():
+    d = Driver(control_rate_hz=250.0)
+    d.to_prestream()
+    d.tick(dt=0.01, n=101)  # the vehicle streams at 100 Hz
+    assert d.finish.code == EXIT_FAILED and "--rate 100" in d.finish.reason
+    d = Driver(control_rate_hz=250.0)
+    d.to_prestream()
+    d.tick(n=251)
+    assert d.seq.phase == Phase.OFFBOARD
+
+
 def test_no_heartbeat_times_out_with_a_clear_message():
     d = Driver(heartbeat_timeout_s=3.0)
     d.wait(2.9)

@@ -88,6 +88,7 @@ SCHEMA = {
         "allow_takeover": Flag(),
         "prestream_s": Num(0.0, 60.0, unit="s"),
         "prestream_min_rate_hz": Num(0.0, 1000.0, unit="Hz"),
+        "control_rate_tolerance": Num(0.0, 1.0, lo_open=True),
     },
     "timeouts": {
         "heartbeat_s": _S, "precheck_s": _S, "rates_s": _S, "prestream_s": _S, "offboard_s": _S, "arm_s": _S,
@@ -160,6 +161,7 @@ class OffboardConfig:
         return SequenceConfig(
             heartbeat_timeout_s=t["heartbeat_s"], precheck_timeout_s=t["precheck_s"], rates_timeout_s=t["rates_s"],
             prestream_s=s["prestream_s"], prestream_min_rate_hz=s["prestream_min_rate_hz"],
+            control_rate_hz=rate_hz, control_rate_tolerance=s["control_rate_tolerance"],
             prestream_timeout_s=t["prestream_s"], offboard_timeout_s=t["offboard_s"], arm_timeout_s=t["arm_s"],
             fly_margin_s=t["fly_margin_s"], land_timeout_s=t["land_s"], disarm_timeout_s=t["disarm_s"],
             failsafe_command_timeout_s=t["failsafe_command_s"], ack_timeout_s=t["ack_s"],

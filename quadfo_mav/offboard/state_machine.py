@@ -118,6 +118,11 @@ class SequenceConfig:
     rates_timeout_s: float = 5.0
     prestream_s: float = 1.0
     prestream_min_rate_hz: float = 2.0
+    control_rate_hz: float | None = None
+    """The rate the controller was built for (its fixed step): the measured state-sample rate must be within
+    ``control_rate_tolerance`` of it, or the controller's integrators and fractional operators would run on
+    the wrong time scale."""
+    control_rate_tolerance: float = 0.1
     prestream_timeout_s: float = 10.0
     offboard_timeout_s: float = 5.0
     arm_timeout_s: float = 5.0
@@ -433,9 +438,14 @@ class FlightSequence:
             span = t_s - self._prestream_first
             if span >= self.cfg.prestream_s:
                 rate = (self._prestream_count - 1) / span
+                want = self.cfg.control_rate_hz
                 if rate <= self.cfg.prestream_min_rate_hz:
                     self._fail(now, EXIT_FAILED, f"setpoint stream only {rate:.2f} Hz (telemetry too slow); "
                                                  f"OFFBOARD needs more than {self.cfg.prestream_min_rate_hz:g} Hz")
+                elif want and abs(rate - want) > self.cfg.control_rate_tolerance * want:
+                    self._fail(now, EXIT_FAILED, f"the vehicle's state samples come at {rate:.1f} Hz (vehicle time), "
+                                                 f"the controller steps at {want:g} Hz: fly with --rate "
+                                                 f"{max(1, round(rate)):d} (or raise the vehicle's stream rates)")
                 else:
                     self._log(f"streamed setpoints for {span:.2f} s of vehicle time at {rate:.1f} Hz")
                     self._enter(Phase.OFFBOARD, now)
