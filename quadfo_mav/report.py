@@ -341,7 +341,7 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
         m, g = ctl.get(n), _gains(config, n)
         if m is None or g is None:
             continue
-        s_ok = s_tot = e_ok = e_tot = l_ok = l_tot = 0
+        s_ok = s_tot = e_ok = e_tot = l_ok = l_tot = a_ok = 0
         s_late, e_late, l_late = [], [], []
         residual = []  # sigma_steady / sigma_peak of the channel-steps counted
         for ch in CHANNELS:
@@ -349,9 +349,12 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
             if times is None:
                 continue
             tc, td = times
+            landed = m.get("on_ground_at_step_end") or []
             for k, amp in enumerate(m[ch].get("step_amplitude", [])):
                 if amp is None or abs(amp) <= 1e-9:
                     continue  # only the channel's own steps (other channels' steps barely move its σ)
+                if ch in _ANG and k < len(landed) and landed[k]:
+                    continue  # held level by the ground at the window's end: not attitude tracking
                 ss, peak = m[ch]["sigma_settling_s"][k], m[ch]["sigma_peak"][k]
                 if peak:
                     s_tot += 1
@@ -363,6 +366,8 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                     else:
                         s_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(ss)} > Td = {td:g} s")
                 es = m[ch]["settling_s"][k]
+                ea = m[ch]["settling_abs_s"][k]
+                a_ok += ea is not None and ea <= td + tc
                 e_tot += 1
                 if es is not None and es <= td + tc:
                     e_ok += 1
@@ -393,7 +398,7 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                 _verdict(e_ok, e_tot),
                 f"e entered and stayed in the 2 % band within Td + Tc in {e_ok} of {e_tot} steps"
                 + (f"; late: {', '.join(e_late[:6])}{' ...' if len(e_late) > 6 else ''}" if e_late else "")
-                + "." + note))
+                + f". With the absolute band (1 cm, 0.01 rad) instead: {a_ok} of {e_tot}." + note))
         if l_tot:
             out.append(Claim(
                 f"{label(n)}: once σ has settled, the tracking error settles within Tc (Theorem 1's manifold time)",
@@ -418,8 +423,9 @@ def caveat_table(metrics: Mapping[str, Any], config: Mapping[str, Any] | None) -
             if times is None:
                 continue
             tc, td = times
+            landed = m.get("on_ground_at_step_end") or []
             for k, amp in enumerate(m[ch].get("step_amplitude", [])):
-                if amp is None or abs(amp) <= 1e-9:
+                if amp is None or abs(amp) <= 1e-9 or (ch in _ANG and k < len(landed) and landed[k]):
                     continue
                 ss, es = m[ch]["sigma_settling_s"][k], m[ch]["settling_s"][k]
                 lag = es - ss if es is not None and ss is not None else None
@@ -567,7 +573,8 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                   "Theorem 1 promises σ = 0 within Td and then e = 0 within Tc. On σ = 0, PTFSMC's error obeys "
                   "ë + γė + Φ(e) = 0, a second-order equation with no predefined settling time; PTTSMM's manifold "
                   "ė + Φ(e) = 0 is first order. The table shows, for every step of a channel, when σ and e "
-                  "actually settled ('ns': not within the step's window).", "", cav, ""]
+                  "actually settled ('ns': not within the step's window; angle steps that end with the vehicle on the ground "
+                  "are left out).", "", cav, ""]
     lines += ["## Metrics", "", metrics_tables(metrics), ""]
     if figures:
         lines += ["## Figures (the paper's figures 3–11, all controllers overlaid)", ""]
