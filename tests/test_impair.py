@@ -337,3 +337,29 @@ def test_arrival_taps_and_filters():
     c, got, arrivals = run(go())
     assert arrivals == [99] + list(range(10))
     assert got == [0, 2, 4, 6, 8] and c["dropped_filter"] == 5 and c["dropped_cut"] == 1
+
+
+def test_transform_removes_one_message_kind_from_batched_datagrams():
+    from quadfo_mav.mavlink.codec import Codec
+    from quadfo_mav.testing.impair import without_msgids
+
+    tx, rx = Codec(1, 1), Codec(255, 190)
+    att = tx.encode(tx.mav.attitude_encode(1, 0, 0, 0, 0, 0, 0))
+    pos = tx.encode(tx.mav.local_position_ned_encode(1, 0, 0, 0, 0, 0, 0))
+    tf = without_msgids(30)
+    assert [m.get_type() for m in rx.decode(tf("to_controller", att + pos + att))] == ["LOCAL_POSITION_NED"]
+    assert tf("to_controller", att) is None
+    assert tf("to_controller", pos) == pos
+
+    async def go():
+        relay, (ctr, _), (vtr, vsink) = await rig()
+        relay.transforms.append(tf)
+        ctr.sendto(att + pos, relay.controller_address)
+        ctr.sendto(att, relay.controller_address)
+        await settle(vsink, 1)
+        c = relay.counters["to_vehicle"]
+        relay.close(), ctr.close(), vtr.close()
+        return c, [d for _t, d, _a in vsink.got]
+
+    c, got = run(go())
+    assert got == [pos] and c["transformed"] == 1 and c["dropped_filter"] == 1

@@ -30,11 +30,12 @@ class InvariantError(AssertionError):
 
 
 class SitlHarness:
-    def __init__(self, *, signing_key: Optional[bytes] = None, seed: int = 0, params: Optional[dict] = None) -> None:
+    def __init__(self, *, signing_key: Optional[bytes] = None, seed: int = 0, params: Optional[dict] = None,
+                 scenario: Optional[str] = None) -> None:
         from sitl.server import Sitl, SitlOptions  # the SITL is the code under test
 
         self.opts = SitlOptions(links=("udpin:127.0.0.1:0",), seed=seed, signing_key=signing_key,
-                                params=dict(params or {}), status_interval_s=1.0)
+                                params=dict(params or {}), status_interval_s=1.0, scenario=scenario)
         self.sitl = Sitl(self.opts)
         self.companion = Codec(1, 191)
         if signing_key is not None:

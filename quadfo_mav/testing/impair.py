@@ -52,7 +52,9 @@ that arrived later), ``held_back`` (explicit reorder), ``send_errors``, ``inject
 
 Hooks: ``relay.arrival_taps`` are called ``(direction, data, t)`` for every datagram received (cut or not),
 ``relay.taps`` for every datagram sent; ``relay.filters`` are ``(direction, data) -> bool`` predicates, a
-datagram any of them refuses is dropped (e.g. only the ATTITUDE messages, for a one-stream outage). :meth:`stats` adds the measured
+datagram any of them refuses is dropped; ``relay.transforms`` are ``(direction, data) -> bytes | None``,
+applied in turn (None or empty: dropped, counted ``dropped_filter``; changed: counted ``transformed``), e.g.
+:func:`without_msgids` to take one message kind out of batched datagrams (a one-stream outage). :meth:`stats` adds the measured
 one-way delay added by the relay (mean, min, max, standard deviation, in seconds) and the loss ratio.
 
 Run by hand: ``python -m quadfo_mav.testing.impair --help``.
@@ -229,6 +231,7 @@ class ImpairmentRelay:
         self.taps: list[Callable[[str, bytes, float], None]] = []  # called for every datagram *sent*
         self.arrival_taps: list[Callable[[str, bytes, float], None]] = []  # for every datagram *received*
         self.filters: list[Callable[[str, bytes], bool]] = []  # False: drop it (counted dropped_filter)
+        self.transforms: list[Callable[[str, bytes], Optional[bytes]]] = []  # new bytes, or None: drop
 
     # ------------------------------------------------------------------ lifecycle
     async def start(self) -> "ImpairmentRelay":
@@ -392,6 +395,14 @@ class ImpairmentRelay:
         if self.filters and not all(f(d.name, data) for f in self.filters):
             c["dropped_filter"] += 1
             return
+        for tf in self.transforms:
+            out = tf(d.name, data)
+            if out is None or not out:
+                c["dropped_filter"] += 1
+                return
+            if out != data:
+                c["transformed"] += 1
+            data = bytes(out)
         if lost:
             c["dropped_loss"] += 1
             return
@@ -458,6 +469,29 @@ class ImpairmentRelay:
         for tap in self.taps:
             tap(d.name, data, now)
         return True
+
+
+def without_msgids(*msgids: int) -> Callable[[str, bytes], Optional[bytes]]:
+    """A transform removing the MAVLink 2 frames of the given message ids from datagrams (any direction);
+    bytes that do not parse as frames are kept as they are."""
+    drop = frozenset(msgids)
+
+    def tf(_direction: str, data: bytes) -> Optional[bytes]:
+        out = bytearray()
+        i, n = 0, len(data)
+        while i < n:
+            if data[i] == 0xFD and n - i >= 12:
+                flen = 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+                msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+                if msgid not in drop:
+                    out += data[i:i + flen]
+                i += flen
+            else:
+                out += data[i:]
+                break
+        return bytes(out) or None
+
+    return tf
 
 
 # ====================================================================== command line
