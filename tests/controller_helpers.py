@@ -49,3 +49,26 @@ def step_metrics(log):
     settle = (outside[-1] + 1) * DT
     return settle, (log[:, 1:4] - 0.6).max(), np.abs(e[-1000:]).max(), np.abs(log[:, 4:6]).max(), \
         np.abs(log[1000:, 6] - 0.001).max(), (log[:, 7] > 0).mean()
+
+
+STEPS = ((0.0, (0.6, 0.6, 0.6)), (10.0, (0.3, 0.6, 0.6)), (20.0, (0.3, 0.3, 0.6)), (30.0, (0.6, 0.3, 0.6)),
+         (40.0, (0.6, 0.6, 0.6)), (50.0, (0.6, 0.6, 0.0)))
+"""SPEC §7, Table 3: (time, position reference)."""
+
+
+def fly_paper(ctrl, T):
+    """The paper scenario (steps of Table 3, disturbances of eq. 50) for T s: arrays t, position error (n, 3),
+    saturation flags."""
+    plant = Plant(P)
+    x = plant.initial_state()
+    n = int(round(T / DT))
+    t = np.arange(n) * DT
+    err, sat = np.zeros((n, 3)), np.zeros(n, dtype=int)
+    for k in range(n):
+        ref_pos = [p for ts, p in STEPS if t[k] >= ts][-1]
+        out = ctrl.update(plant.to_vehicle_state(t[k], x), Reference(t[k], ref_pos, yaw_rad=0.001))
+        w, _ = allocate(P, out.command.thrust_n, out.command.torque_flu_nm)
+        err[k] = (x[6] - ref_pos[0], x[8] - ref_pos[1], x[10] - ref_pos[2])
+        sat[k] = out.command.saturation
+        x = plant.step(x, w, paper_disturbance(t[k]), DT)
+    return t, err, sat

@@ -21,7 +21,7 @@ from quadfo_mav.model import Coefficients, allocate
 from quadfo_mav.plant import NO_DISTURBANCE, Plant
 from quadfo_mav.state import Reference, VehicleState
 
-from controller_helpers import fly_step, paper_disturbance, step_metrics
+from controller_helpers import fly_paper, fly_step, paper_disturbance, step_metrics
 
 P = load_vehicle()
 C = Coefficients.of(P)
@@ -206,6 +206,20 @@ def test_full_plant_step():
     assert tilt < 0.2
     assert yaw < 1e-5
     assert sat < 0.005
+
+
+def test_paper_preset_fails_where_the_tuned_one_flies():
+    """Why ptfsmc.yaml defaults to the tuned preset: 20 s of the paper scenario. Measured: paper preset tilt- or
+    torque-saturated 98 % of the time with errors up to 26 cm where the reference holds; tuned 0.5 %, 0.3 mm."""
+    results = {}
+    for preset in ("paper", "tuned"):
+        ctrl = build_controller("ptfsmc", P, DT, gains=load_gains("ptfsmc", {"preset": preset}),
+                                disturbance=paper_disturbance, duration_s=80.0)
+        t, err, sat = fly_paper(ctrl, 20.0)
+        hold = (t % 10.0) > 7.0  # the last 3 s before each reference step
+        results[preset] = ((sat > 0).mean(), np.abs(err[hold]).max())
+    assert results["paper"][0] > 0.8 and results["paper"][1] > 0.05
+    assert results["tuned"][0] < 0.02 and results["tuned"][1] < 0.001
 
 
 _state = st.floats(allow_nan=False, allow_infinity=False)

@@ -5,7 +5,8 @@
 
 preset: tuned          # which entry of `presets` runs: paper (Table 2 as printed) | tuned (see below).
                        # Default tuned: with the paper's values the closed loop on config/vehicle.yaml (20 ms
-                       # motor lag) limit-cycles with tilt saturated ~99 % of the paper scenario (see tuned).
+                       # motor lag) chatters with the tilt saturated 98 % of the paper scenario's first 50 s,
+                       # errors up to 26 cm, no step settling to 1 cm (also with the paper's Oustaloup method).
 
 presets:
   paper:
@@ -32,9 +33,11 @@ presets:
       Tc: 2.0          # s, Table 2
       Td: 4.0          # s, CHANGED from 1.0: with Td = 1 the reaching law's sig^(1-qs) term, whose gain grows
                        #   without bound as sigma -> 0, limit-cycles against the attitude loop's lag (motor
-                       #   20 ms + command filter): +/-0.03 rad at 3.6 Hz in still air, loss of control with
-                       #   disturbances. Td = 4 cuts the gain k_s = pi/(2 qs Td) by 4; 0.3 m steps still settle
-                       #   to 1 cm in ~2.5 s, well inside the 10 s between reference steps.
+                       #   20 ms + command filter). Paper scenario, first 50 s, this preset but Td = 1: tilt
+                       #   or torque saturated 12.6 % of the time, attitude total variation 1.22 rad/s, and
+                       #   with a 20 rad/s command filter it flies away; with Td = 4: 0.6 %, 0.39 rad/s.
+                       #   Td = 4 cuts k_s = pi/(2 qs Td) by 4; 0.3 m steps still settle to 1 cm in ~2.4 s,
+                       #   well inside the 10 s between reference steps.
       gamma: 5.0       # 1/s, Table 2
       alpha: 0.4       # Table 2
       q: 0.5           # SPEC §5 default
@@ -42,10 +45,11 @@ presets:
       h: auto          # SPEC §5 default
       h_jump_window_s: 1.0   # s, CHANGED from 0: eq. 50's disturbances jump, and at a jump D^(1-alpha) d is
                              #   singular (sampled: ~60x the jump at 1 ms), so the plain supremum gives
-                             #   h = 26..43 (position), 39..128 (attitude), a relay that chatters the tilt at
-                             #   its limit. Leaving 1 s after each jump out of the supremum gives h = 0.16..0.26
-                             #   (position), 0.41..0.84 (attitude): the reaching condition holds again 1 s after
-                             #   each jump.
+                             #   h = 26..43 (position), 39..128 (attitude): a relay that holds the tilt at its
+                             #   limit (this preset without the window: saturated 95 % of the first 50 s,
+                             #   errors up to 21 cm). Leaving 1 s after each jump out of the supremum gives
+                             #   h = 0.16..0.26 (position), 0.41..0.84 (attitude), the same at any controller
+                             #   step; the reaching condition holds again 1 s after each jump.
     attitude:
       Tc: 0.8851       # s, Table 2
       Td: 0.5715       # s, Table 2

@@ -12,10 +12,15 @@ command). Gains come from ``config/controllers/<name>.yaml`` through :func:`load
 (unknown keys, ranges) and stops with a :class:`~quadfo_mav.config.ConfigError` naming file, key, value and
 the allowed range.
 
-``config/controllers/ptfsmc.yaml`` holds two presets, ``paper`` (Table 2 as printed) and ``tuned``; the
-top-level key ``preset`` picks one, and :func:`load_gains` returns the picked preset's ``position`` and
-``attitude`` sections merged with the shared keys (a user's ``--config`` may override any of them, e.g.
+``config/controllers/ptfsmc.yaml`` holds two presets, ``paper`` (Table 2 as printed, SPEC §5 defaults for what
+the paper does not give) and ``tuned`` (the default: the paper's values with the two changes explained in the
+file); the top-level key ``preset`` picks one, and :func:`load_gains` returns the picked preset's ``position``
+and ``attitude`` sections merged with the shared keys (a user's ``--config`` may override any of them, e.g.
 ``ptfsmc: {preset: paper}``).
+
+Modules: :mod:`.predefined` (Φ, Φ', settling time), :mod:`.thrust_vector` (SPEC §3 and torque limits),
+:mod:`.attitude_reference` (command filter), :mod:`.switching_gain` (``auto`` gains), :mod:`.ptfsmc`,
+:mod:`.pttsmm`, :mod:`.pid` (whose ``AttitudeLoop`` and ``PositionLoop`` also work alone).
 """
 from __future__ import annotations
 

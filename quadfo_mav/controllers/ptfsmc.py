@@ -13,18 +13,31 @@ its derivatives come from the reference. The attitude channels φ, θ, ψ (``b1 
 N) and τψ (N m); the command carries physical torques ``(l τφ, l τθ, τψ)`` clamped to what the rotors can
 produce at the commanded thrust (``SAT_TORQUE``).
 
-Fractional operators (``quadfo_mav.fractional``) are batched per loop and stage: stage 1 is one bank of six
-(``I^α`` on Φ(e) for the three channels, ``D^(1−α)`` on ``γe + ė``), stage 2 one bank of three
-(``I^(1−α)`` on the reaching term): four ``step`` calls per tick. The derivative is Caputo (the operators
-start from the first sample), so no ``t^(α−1)`` start-up spike reaches σ.
+Fractional operators (``quadfo_mav.fractional``), batched across both loops: stage 1 is one bank of twelve
+(``I^α`` on Φ(e) for x, y, z, φ, θ, ψ, then ``D^(1−α)`` on ``γe + ė`` for the same six; linearity turns the
+paper's ``γ D^(1−α) e + D^(1−α) ė`` into one operator, exactly for these linear schemes), stage 2 one bank of
+six (``I^(1−α)`` on the reaching term): two ``step`` calls per tick. Both loops fit in one bank because the
+attitude references at a tick are the command filter's state, which depends on the position loop's output of
+earlier ticks only (the filter's ``φ̈d``, which does use this tick's output, enters τ_eq, not an operator);
+this is the same arithmetic as one bank per loop, with half the per-call overhead. The derivative is Caputo
+(the operators start from the first sample), so no ``t^(α−1)`` start-up spike reaches σ; σ(0) = 0.
+
+Recorded errors (``ControlOutput.error``) are ``e = y − yd`` as the law uses them: for φ and θ relative to the
+filtered references ``Command.euler_sp_rad``, not the raw thrust-vector angles.
 
 Errors entering Φ and the operators are limited to ``±ERROR_LIMIT`` (1e3 m or rad, m/s or rad/s): far beyond any
 meaningful flight error, it keeps every value finite for any finite input (and for non-finite ones).
 The yaw error is wrapped to [−π, π).
 
 Switching gain ``h``: per channel from the config, or ``auto`` (``switching_gain.py``): ``h_margin`` times the
-largest |D^(1−α) d| of the disturbance profile over the scenario, with the controller's own method and step;
-0 when no profile is given. The values used are in :attr:`PTFSMC.switching_gain` (x, y, z, φ, θ, ψ).
+largest |D^(1−α) d| of the disturbance profile over the scenario, with the controller's own method and step,
+optionally leaving ``h_jump_window_s`` out after each jump of the profile; 0 when no profile is given. The
+values used are in :attr:`PTFSMC.switching_gain` (x, y, z, φ, θ, ψ).
+
+Known limitation: nothing here knows about the ground. Resting on it (the plant holds the vehicle level and
+still) the fractional integrals keep integrating the errors they cannot remove, so after a landing the
+attitude setpoint walks to the tilt limit and the torques saturate (harmless in the plant, which keeps the
+vehicle on the ground; a real vehicle needs a landed state that stops the controller).
 """
 from __future__ import annotations
 
