@@ -151,11 +151,21 @@ def _spread(rec: dict | None, key: str = "wall") -> tuple[str, str]:
         return "", ""
     w = rec[key]
     n = f"{rec.get('repeats', w.get('n'))}x{rec['items_per_repeat']}" if "items_per_repeat" in rec else f"{w['n']}"
-    return f"{_fmt(w['q1'])}-{_fmt(w['q3'])} [{_fmt(w['min'])}-{_fmt(w['max'])}]", n
+    return _range(w), n
+
+
+def _range(w: dict | None) -> str:
+    if not w:
+        return ""
+    return f"{_fmt(w['q1'])}-{_fmt(w['q3'])} [{_fmt(w['min'])}-{_fmt(w['max'])}]"
+
+
+def _cpu(rec: dict | None, key: str = "cpu") -> str:
+    return _fmt(rec[key]["median"]) if rec and rec.get(key) else ""
 
 
 def format_table(r: dict) -> str:
-    rows: list[tuple[str, str, str, str, str]] = []
+    rows: list[tuple[str, str, str, str, str, str]] = []  # figure, median, cpu median, spread, n, notes
     nm = r.get("not_measured", {})
     det = r.get("details", {})
 
@@ -163,7 +173,7 @@ def format_table(r: dict) -> str:
         reason = nm.get(key)
         if reason is None or reason.startswith("not requested"):
             return
-        rows.append((label, "-", "", "", f"not measured: {reason}"))
+        rows.append((label, "-", "", "", "", f"not measured: {reason}"))
 
     fd = det.get("fractional", {}).get("methods", {})
     if fd:
@@ -172,18 +182,18 @@ def format_table(r: dict) -> str:
                 acc = rec.get("accuracy") or {}
                 note = "rel. err at t: " + ", ".join(f"{k} {_fmt(v['rel_err_at_t'])}" for k, v in acc.items())
                 sp, n = _spread(rec)
-                rows.append((f"fractional {m} @{h} history [us/sample/channel]", _fmt(rec["wall"]["median"]), sp,
-                             n, note))
+                rows.append((f"fractional {m} @{h} history [us/sample/channel]", _fmt(rec["wall"]["median"]),
+                             _cpu(rec), sp, n, note))
     else:
         missing("fractional_us_per_sample", "fractional operators [us/sample/channel]")
     bd = det.get("baselines", {}).get("packages", {})
     for name, b in (r.get("baselines") or {}).items():
         if "not_measured" in b:
-            rows.append((f"baseline {name}", "-", "", "", f"not measured: {b['not_measured']}"))
+            rows.append((f"baseline {name}", "-", "", "", "", f"not measured: {b['not_measured']}"))
             continue
         for h, rec in bd.get(name, {}).get("by_history", {}).items():
             sp, n = _spread(rec)
-            rows.append((f"baseline {name} @{h} history [us/sample]", _fmt(rec["wall"]["median"]), sp, n,
+            rows.append((f"baseline {name} @{h} history [us/sample]", _fmt(rec["wall"]["median"]), _cpu(rec), sp, n,
                          f"{_fmt(rec['ratio_vs_24ch'])}x ours (sumexp 24-ch), {_fmt(rec['ratio_vs_1ch'])}x ours 1-ch; "
                          f"rel. err {_fmt(rec['rel_err_at_t'])}"))
     if "baselines" in nm:
@@ -194,13 +204,14 @@ def format_table(r: dict) -> str:
             missing(f"controller_step_us.{name}", f"controller {name} step [us]")
         else:
             sp, n = _spread(cd.get(name))
-            rows.append((f"controller {name} step [us]", _fmt(v), sp, n, "update(state, ref), replayed flight"))
+            rows.append((f"controller {name} step [us]", _fmt(v), _cpu(cd.get(name)), sp, n,
+                         "update(state, ref), replayed flight"))
     if not r.get("controller_step_us"):
         missing("controller_step_us", "controller steps [us]")
     pd = det.get("plant", {}).get("plant_step_us")
     if r.get("plant_step_us") is not None:
         sp, n = _spread(pd)
-        rows.append(("plant step [us]", _fmt(r["plant_step_us"]), sp, n, "RK4, 1 ms"))
+        rows.append(("plant step [us]", _fmt(r["plant_step_us"]), _cpu(pd), sp, n, "RK4, 1 ms"))
     else:
         missing("plant_step_us", "plant step [us]")
     ip = det.get("inprocess", {})
@@ -209,8 +220,8 @@ def format_table(r: dict) -> str:
             continue
         w = rec["rtf"]
         rows.append((f"in-process {rec['simulated_s_per_repeat']:g} s scenario, {name} [x real time]",
-                     _fmt(w["median"]), f"{_fmt(w['q1'])}-{_fmt(w['q3'])} [{_fmt(w['min'])}-{_fmt(w['max'])}]",
-                     str(w["n"]), "headline" if name == "ptfsmc" else ""))
+                     _fmt(w["median"]), _fmt((rec.get("rtf_cpu") or {}).get("median")), _range(w), str(w["n"]),
+                     "headline; cpu column: simulated s / CPU s" if name == "ptfsmc" else ""))
     for k, label in (("rtf_inprocess", "in-process scenario [x real time]"),):
         if r.get(k) is None:
             missing(k, label)
@@ -220,43 +231,45 @@ def format_table(r: dict) -> str:
             missing(k, label)
         else:
             rec = det.get("lockstep" if k.startswith("rtf") else "latency", {})
-            rows.append((label, _fmt(r[k]), rec.get("spread_text", ""), str(rec.get("samples", "")), rec.get("note", "")))
+            rows.append((label, _fmt(r[k]), "", rec.get("spread_text", ""), str(rec.get("samples", "")),
+                         rec.get("note", "")))
     ss = det.get("lockstep", {}).get("sitl_side")
     if ss:
         if "not_measured" in ss:
-            rows.append(("SITL cost per lockstep period [us CPU]", "-", "", "", f"not measured: {ss['not_measured']}"))
+            rows.append(("SITL cost per lockstep period [us]", "-", "", "", "", f"not measured: {ss['not_measured']}"))
         else:
             w = ss["sitl_cpu_us_per_period"]
-            rows.append(("SITL cost per lockstep period [us CPU]", _fmt(w["median"]),
-                         f"{_fmt(w['q1'])}-{_fmt(w['q3'])} [{_fmt(w['min'])}-{_fmt(w['max'])}]",
+            rows.append(("SITL cost per lockstep period [us]", "", _fmt(w["median"]), _range(w),
                          f"{ss['repeats']}x{min(ss['periods_measured'])}+",
-                         f"minimal client at 250 Hz; its loop ran {_fmt(ss['realtime_factor_minimal_client']['median'])}x "
-                         "real time"))
+                         f"CPU of the SITL process; minimal client at 250 Hz, its loop ran "
+                         f"{_fmt(ss['realtime_factor_minimal_client']['median'])}x real time"))
     md = det.get("memory", {})
     if r.get("peak_rss_mb") is not None:
         lp = md["loop"]
-        rows.append(("peak RSS, long run [MiB]", _fmt(r["peak_rss_mb"]), "", f"{len(lp['rss_samples_mb'])} samples",
+        rows.append(("peak RSS, long run [MiB]", _fmt(r["peak_rss_mb"]), "", "", f"{len(lp['rss_samples_mb'])} samples",
                      f"{lp['simulated_s']:g} s simulated; growth after the first tenth {_fmt(lp['growth_after_warmup_mb'])} MiB, "
                      f"over the second half {_fmt(lp['growth_second_half_mb'])} MiB"))
         if "simulate" in md:
             sm = md["simulate"]
-            rows.append(("simulate() holds [MiB per simulated s]", _fmt(sm["held_mb_per_sim_s"]), "", "1",
+            rows.append(("simulate() holds [MiB per simulated s]", _fmt(sm["held_mb_per_sim_s"]), "", "", "1",
                          f"records the whole series by design; allocation peak {_fmt(sm['traced_peak_mb_per_sim_s'])} "
                          f"MiB per simulated s ({sm['simulated_s']:g} s run)"))
     else:
         missing("peak_rss_mb", "peak RSS [MiB]")
 
-    head = ("figure", "median", "q1-q3 [min-max]", "n", "notes")
-    widths = [max(len(x[i]) for x in rows + [head]) for i in range(4)]
+    head = ("figure", "median", "cpu", "q1-q3 [min-max]", "n", "notes")
+    k = len(head) - 1
+    widths = [max(len(x[i]) for x in rows + [head]) for i in range(k)]
     lines = [
         f"quadfo-mav bench ({r['mode']}, {r['repeats']} repeats, loops {r['loop_repeats']}) {r['date']}",
         f"machine: {r['machine'].get('processor')}, {r['machine'].get('cpus')} cpus, Python {r['machine'].get('python')}, "
         f"numpy {r['machine'].get('numpy')}; load average {r.get('load_average_start')} -> {r.get('load_average_end')}",
-        "times are wall-clock medians over repeats; n = repeats x items per repeat",
+        "median: wall-clock median over repeats (spread and n = repeats x items per repeat beside it); cpu: the "
+        "median of this thread's CPU time over the same blocks (a large gap = the run waited for a core)",
         "",
-        "  ".join(h.ljust(widths[i]) if i < 4 else h for i, h in enumerate(head)),
-        "  ".join("-" * widths[i] for i in range(4)) + "  -----",
+        "  ".join(h.ljust(widths[i]) if i < k else h for i, h in enumerate(head)),
+        "  ".join("-" * widths[i] for i in range(k)) + "  -----",
     ]
     for row in rows:
-        lines.append("  ".join(c.ljust(widths[i]) if i < 4 else c for i, c in enumerate(row)))
+        lines.append("  ".join(c.ljust(widths[i]) if i < k else c for i, c in enumerate(row)))
     return "\n".join(lines)

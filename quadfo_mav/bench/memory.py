@@ -10,7 +10,7 @@ every ``every`` simulated seconds.
 Reported: the peak RSS of the child (VmHWM) at the end of the flight, RSS at each sample, and the growth
 from the end of the first tenth of the flight (after start-up allocations) to the end, and over the second
 half of the flight. Then, in the same
-child and separately, the RSS that :func:`quadfo_mav.simulate.simulate` adds for the 80 s scenario, since it
+child and separately, the memory that :func:`quadfo_mav.simulate.simulate` adds for 20 s of the scenario, since it
 keeps the whole time series in memory by design: the bytes it holds and its allocation peak, per simulated
 second (tracemalloc), so a reader can size long runs.
 """
@@ -117,7 +117,7 @@ def run(ctx: dict, quick: bool, duration_s: float | None = None) -> dict:
         return {"peak_rss_mb": None, "details": {}, "not_measured": {"peak_rss_mb": missing}}
     duration = duration_s if duration_s is not None else (5.0 if quick else 600.0)
     every = max(duration / 60.0, 0.25)
-    simulate_s = 1.0 if quick else 80.0
+    simulate_s = 1.0 if quick else 20.0
     cmd = [sys.executable, "-m", "quadfo_mav.bench.memory", "--duration", str(duration), "--every", str(every),
            "--simulate", str(simulate_s)]
     env = dict(os.environ)
