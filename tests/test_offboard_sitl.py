@@ -225,3 +225,30 @@ def test_client_requiring_signatures_ignores_an_unsigned_vehicle(tmp_path):
     r, sitl = _signed_flight(tmp_path, bytes(range(32)), None, True, "offboard: {timeouts: {heartbeat_s: 1.0}}\n")
     assert r.code != EXIT_OK and "no HEARTBEAT" in r.reason
     assert r.summary["link_counters"].get("sig_unsigned_rejected", 0) > 0
+
+
+def test_two_lockstep_flights_are_identical_up_to_the_release(tmp_path):
+    """Everything the client sends between frames goes with its next answer (docs/sitl.md, lockstep ordering):
+    the same flight twice gives the same vehicle messages and setpoints, byte for byte, until the clock is handed
+    back for the landing."""
+    def frames(run_dir):
+        out = []
+        for rec in read_tlog(run_dir / "flight.tlog"):
+            m = rec.msg
+            if m is None:
+                continue
+            if m.get_type() == "COMMAND_LONG" and m.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL and m.param2 == -1 \
+                    and int(m.param1) == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
+                break
+            if m.get_type() != "HEARTBEAT" or m.get_srcComponent() == 1:
+                out.append((m.get_srcComponent(), m.get_type(), bytes(rec.frame[10:10 + rec.frame[1]])))
+        return out
+
+    a_dir, b_dir = tmp_path / "a", tmp_path / "b"
+    a_dir.mkdir()
+    b_dir.mkdir()
+    ra, _ = fly(a_dir, duration=1.5)
+    rb, _ = fly(b_dir, duration=1.5)
+    assert ra.code == rb.code == EXIT_OK
+    fa, fb = frames(ra.out), frames(rb.out)
+    assert len(fa) > 1000 and fa == fb

@@ -104,7 +104,8 @@ class Client:
     async def _heartbeat(self, period: float) -> None:
         msg = self.pilot.heartbeat_message()
         while True:
-            self._send([msg])
+            if not self.pilot.heartbeat_on_vehicle_time:  # lockstep streaming: the pilot sends it with its answers
+                self._send([msg])
             await asyncio.sleep(period)
 
     async def _watchdog(self) -> None:

@@ -107,6 +107,10 @@ class Pilot:
         self._now = 0.0
         self._watch_from: float | None = None
         self._released = False
+        self._deferred: list = []
+        """Lockstep: commands produced between two frames, sent with the next answer (before its setpoint)."""
+        self._hb_due_us: int | None = None
+        self._hb_period_us = int(round(1e6 / ident["heartbeat_hz"]))
         """Wall time the stream (re)started: telemetry staleness counts from no earlier than this."""
         self.status_text: list[tuple[int, str]] = []
 
@@ -135,6 +139,27 @@ class Pilot:
     @property
     def finished(self) -> Finish | None:
         return self.seq.finished
+
+    @property
+    def heartbeat_on_vehicle_time(self) -> bool:
+        """Lockstep and streaming: the companion HEARTBEAT goes out with the answers, on vehicle time (the shell's
+        wall-clock heartbeat task stands aside), so that a lockstep run depends on nothing but the messages."""
+        return self.setup.lockstep and self.seq.stream != Stream.NONE and self.sent_setpoints > 0
+
+    def _between_frames(self, out: list, mark: int) -> None:
+        """Lockstep, while streaming: hold back what was produced since ``out[mark]`` for the next answer.
+
+        docs/sitl.md, lockstep ordering: a client that sends everything in response to frames, the acknowledging
+        setpoint last, gets a bit-identical run; a command sent when an ack or heartbeat arrives would land at t
+        or t + P depending on scheduling."""
+        if not self.setup.lockstep:
+            return
+        if self.seq.stream != Stream.NONE and self.sent_setpoints:
+            self._deferred.extend(out[mark:])
+            del out[mark:]
+        elif self._deferred:
+            out[mark:mark] = self._deferred
+            self._deferred = []
 
     def _release_lockstep(self, out: list) -> None:
         if self.setup.lockstep and not self._released and self.sent_setpoints and self.seq.stream == Stream.NONE:
@@ -170,6 +195,7 @@ class Pilot:
                 self._run(seq.on_fault(f"telemetry lost: no new state for {now - last:.2f} s "
                                        f"(limit {self.stale_timeout_s:g} s)", now), out)
         self._run(seq.on_timer(now), out)
+        self._between_frames(out, 0)
         self._answer_pending(out)
         self._release_lockstep(out)
         return out
@@ -179,6 +205,7 @@ class Pilot:
         self._now = now
         out: list = []
         self._run(self.seq.on_fault(reason, now), out)
+        self._between_frames(out, 0)
         self._release_lockstep(out)
         return out
 
@@ -186,6 +213,7 @@ class Pilot:
         self._now = now
         out: list = []
         self._run(self.seq.on_interrupt(now), out)
+        self._between_frames(out, 0)
         self._answer_pending(out)
         self._release_lockstep(out)
         return out
@@ -208,6 +236,7 @@ class Pilot:
             self._run(seq.take(), out)
             if stream != Stream.NONE:
                 self._answer(stream, out)
+            self._between_frames(out, len(out))
             self._release_lockstep(out)
             return out
         if name == "HEARTBEAT":
@@ -233,6 +262,7 @@ class Pilot:
             self._run(seq.on_statustext(int(msg.severity), text, now), out)
         else:
             return out
+        self._between_frames(out, 0)
         self._answer_pending(out)
         self._release_lockstep(out)
         return out
@@ -263,6 +293,13 @@ class Pilot:
                           out)
         if ok:
             self.guard.last_safe = sp
+        if self.setup.lockstep:
+            if self._deferred:
+                out.extend(self._deferred)
+                self._deferred = []
+            if self._hb_due_us is None or stamp >= self._hb_due_us:
+                out.append(self.heartbeat_message())
+                self._hb_due_us = stamp + self._hb_period_us
         out.append(sp.message(*self.target))
         self.sent_setpoints += 1
         self._record(state, stream, sp, row)
