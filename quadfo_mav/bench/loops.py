@@ -40,7 +40,7 @@ def inprocess(ctx: dict, repeats: int, quick: bool) -> dict:
 
     vehicle = load_vehicle()
     scenario = load_scenario("paper")
-    duration = min(2.0, scenario.duration_s) if quick else scenario.duration_s
+    duration = min(1.0, scenario.duration_s) if quick else scenario.duration_s
     details: dict = {}
     not_measured: dict = {}
     headline = None
@@ -113,11 +113,14 @@ def _sitl_side(repeats: int, quick: bool) -> dict:
         from sitl.server import measure_lockstep_cost
     except Exception as e:
         return {"not_measured": f"sitl.server.measure_lockstep_cost is not available ({type(e).__name__}: {e})"}
+    if quick:
+        return {"not_measured": "skipped with --quick: each sitl.server.measure_lockstep_cost call waits about 5 s "
+                                "for its client to time out after measuring"}
     periods = 600 if quick else 2500
     runs = []
     # Each call also waits ~5 s for its client process to time out after the measurement: few repeats.
     try:
-        for _ in range(1 if quick else min(repeats, 3)):
+        for _ in range(min(repeats, 3)):
             runs.append(measure_lockstep_cost(periods=periods, period_us=4000, mode="actuator"))
     except Exception as e:
         return {"not_measured": f"the SITL lockstep measurement failed to run: {type(e).__name__}: {e}"}
@@ -155,7 +158,7 @@ def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
         return {"rtf_mavlink_lockstep": None, "details": details, "not_measured": {"rtf_mavlink_lockstep": why}}
     duration = LOCKSTEP_S[quick]
     runs, errors = [], []
-    for _ in range(repeats):
+    for _ in range(1 if quick else repeats):
         try:
             r = f(duration_s=duration, rate_hz=250.0, controller="ptfsmc", repeats=1)
         except Exception as e:

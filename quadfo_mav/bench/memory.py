@@ -115,9 +115,9 @@ def run(ctx: dict, quick: bool, duration_s: float | None = None) -> dict:
     missing = _missing(("quadfo_mav.controllers", "quadfo_mav.scenario"))
     if missing:
         return {"peak_rss_mb": None, "details": {}, "not_measured": {"peak_rss_mb": missing}}
-    duration = duration_s if duration_s is not None else (5.0 if quick else 600.0)
-    every = max(duration / 60.0, 0.25)
-    simulate_s = 1.0 if quick else 20.0
+    duration = duration_s if duration_s is not None else (3.0 if quick else 600.0)
+    every = max(duration / 60.0, 0.2)
+    simulate_s = 0.5 if quick else 20.0
     cmd = [sys.executable, "-m", "quadfo_mav.bench.memory", "--duration", str(duration), "--every", str(every),
            "--simulate", str(simulate_s)]
     env = dict(os.environ)
