@@ -248,7 +248,7 @@ def format_table(r: dict) -> str:
         lp = md["loop"]
         rows.append(("peak RSS, long run [MiB]", _fmt(r["peak_rss_mb"]), "", "", f"{len(lp['rss_samples_mb'])} samples",
                      f"{lp['simulated_s']:g} s simulated; growth after the first tenth {_fmt(lp['growth_after_warmup_mb'])} MiB, "
-                     f"over the second half {_fmt(lp['growth_second_half_mb'])} MiB"))
+                     f"over the second half {_fmt(lp['growth_second_half_mb'])} MiB (the 1 h soak: robustness issue)"))
         if "simulate" in md:
             sm = md["simulate"]
             rows.append(("simulate() holds [MiB per simulated s]", _fmt(sm["held_mb_per_sim_s"]), "", "", "1",
