@@ -164,6 +164,18 @@ def _cpu(rec: dict | None, key: str = "cpu") -> str:
     return _fmt(rec[key]["median"]) if rec and rec.get(key) else ""
 
 
+TARGETS = {
+    "fractional sumexp": "target <= 1 us/sample/channel",
+    "controller ptfsmc": "target <= 25 us",
+    "plant": "target <= 10 us",
+    "in-process ptfsmc": "target >= 50x",
+    "lockstep": "target >= 20x",
+    "latency p99": "target <= 1000 us",
+    "differint": "target: ours >= 1000x faster at 80 s",
+}
+"""Issue 5's targets, quoted in the table's notes (text only: no figure is judged here)."""
+
+
 def format_table(r: dict) -> str:
     rows: list[tuple[str, str, str, str, str, str]] = []  # figure, median, cpu median, spread, n, notes
     nm = r.get("not_measured", {})
@@ -181,6 +193,8 @@ def format_table(r: dict) -> str:
             for h, rec in info["by_history"].items():
                 acc = rec.get("accuracy") or {}
                 note = "rel. err at t: " + ", ".join(f"{k} {_fmt(v['rel_err_at_t'])}" for k, v in acc.items())
+                if m == "sumexp":
+                    note += "; " + TARGETS["fractional sumexp"]
                 sp, n = _spread(rec)
                 rows.append((f"fractional {m} @{h} history [us/sample/channel]", _fmt(rec["wall"]["median"]),
                              _cpu(rec), sp, n, note))
@@ -195,7 +209,7 @@ def format_table(r: dict) -> str:
             sp, n = _spread(rec)
             rows.append((f"baseline {name} @{h} history [us/sample]", _fmt(rec["wall"]["median"]), _cpu(rec), sp, n,
                          f"{_fmt(rec['ratio_vs_24ch'])}x ours (sumexp 24-ch), {_fmt(rec['ratio_vs_1ch'])}x ours 1-ch; "
-                         f"rel. err {_fmt(rec['rel_err_at_t'])}"))
+                         f"rel. err {_fmt(rec['rel_err_at_t'])}" + (f"; {TARGETS['differint']}" if name == "differint" else "")))
     if "baselines" in nm:
         missing("baselines", "baselines")
     cd = det.get("controller", {}).get("controller_step_us", {})
@@ -205,13 +219,13 @@ def format_table(r: dict) -> str:
         else:
             sp, n = _spread(cd.get(name))
             rows.append((f"controller {name} step [us]", _fmt(v), _cpu(cd.get(name)), sp, n,
-                         "update(state, ref), replayed flight"))
+                         "update(state, ref), replayed flight" + ("; " + TARGETS["controller ptfsmc"] if name == "ptfsmc" else "")))
     if not r.get("controller_step_us"):
         missing("controller_step_us", "controller steps [us]")
     pd = det.get("plant", {}).get("plant_step_us")
     if r.get("plant_step_us") is not None:
         sp, n = _spread(pd)
-        rows.append(("plant step [us]", _fmt(r["plant_step_us"]), _cpu(pd), sp, n, "RK4, 1 ms"))
+        rows.append(("plant step [us]", _fmt(r["plant_step_us"]), _cpu(pd), sp, n, "RK4, 1 ms; " + TARGETS["plant"]))
     else:
         missing("plant_step_us", "plant step [us]")
     ip = det.get("inprocess", {})
@@ -221,7 +235,7 @@ def format_table(r: dict) -> str:
         w = rec["rtf"]
         rows.append((f"in-process {rec['simulated_s_per_repeat']:g} s scenario, {name} [x real time]",
                      _fmt(w["median"]), _fmt((rec.get("rtf_cpu") or {}).get("median")), _range(w), str(w["n"]),
-                     "headline; cpu column: simulated s / CPU s" if name == "ptfsmc" else ""))
+                     "headline; cpu column: simulated s / CPU s; " + TARGETS["in-process ptfsmc"] if name == "ptfsmc" else ""))
     for k, label in (("rtf_inprocess", "in-process scenario [x real time]"),):
         if r.get(k) is None:
             missing(k, label)
@@ -231,8 +245,9 @@ def format_table(r: dict) -> str:
             missing(k, label)
         else:
             rec = det.get("lockstep" if k.startswith("rtf") else "latency", {})
+            target = TARGETS["lockstep"] if k.startswith("rtf") else TARGETS["latency p99"] if k.endswith("p99") else ""
             rows.append((label, _fmt(r[k]), "", rec.get("spread_text", ""), str(rec.get("samples", "")),
-                         rec.get("note", "")))
+                         rec.get("note", "") + (f"; {target}" if target else "")))
     ss = det.get("lockstep", {}).get("sitl_side")
     if ss:
         if "not_measured" in ss:
