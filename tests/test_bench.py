@@ -79,6 +79,7 @@ def test_fractional_figures_and_accuracy(quick):
                 assert math.isfinite(err) and err >= 0
         # the headline is the longest history's median
         assert v == pytest.approx(hist["5s"]["wall"]["median"], rel=1e-3)
+        assert quick["fractional_rel_err"][m] == {k: hist["5s"]["accuracy"][k]["rel_err_at_t"] for k in ("D", "I")}
     # the accurate default is accurate (a correctness property, not a timing)
     acc = methods["sumexp"]["by_history"]["5s"]["accuracy"]
     assert acc["D"]["rel_err_at_t"] < 2e-3 and acc["I"]["rel_err_at_t"] < 1e-4

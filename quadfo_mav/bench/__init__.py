@@ -20,7 +20,7 @@ SECTIONS = ("fractional", "baselines", "controller", "plant", "inprocess", "lock
 """What ``--only`` accepts, in the order they run."""
 
 SECTION_KEYS = {
-    "fractional": ("fractional_us_per_sample",),
+    "fractional": ("fractional_us_per_sample", "fractional_rel_err"),
     "baselines": ("baselines",),
     "controller": ("controller_step_us",),
     "plant": ("plant_step_us",),
@@ -58,7 +58,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
         "timer_overhead_ns": timing.timer_overhead_ns(),
     }
     for k in REQUIRED_KEYS:
-        out[k] = {} if k in ("fractional_us_per_sample", "controller_step_us", "baselines") else None
+        out[k] = {} if k in ("fractional_us_per_sample", "fractional_rel_err", "controller_step_us", "baselines") else None
     not_measured: dict = {}
     details: dict = {}
     elapsed: dict = {}

@@ -172,6 +172,7 @@ def history_label(history_s: float) -> str:
 def run(ctx: dict, histories: tuple[float, ...], repeats: int, variants=tuple(VARIANTS)) -> dict:
     """The fractional section: figures at the longest history, every history in details."""
     figures: dict = {}
+    errors: dict = {}
     details: dict = {
         "what": "µs per sample per channel, 24-channel bank (kinds D and I, orders 0.2-0.8), 1 kHz; "
                 "headline figure at the longest history",
@@ -194,10 +195,12 @@ def run(ctx: dict, histories: tuple[float, ...], repeats: int, variants=tuple(VA
             per_h[history_label(h)] = rec
         longest = max(histories)
         figures[v] = _sig4(store[(v, longest)].timing.median_us)
+        acc = store[(v, longest)].accuracy or {}
+        errors[v] = {kind: a["rel_err_at_t"] for kind, a in acc.items()}
         details["methods"][v] = {"method": method, "options": {k: v2 for k, v2 in options.items()},
                                  "headline_history_s": longest, "by_history": per_h}
     ctx["fractional_histories"] = histories
-    return {"fractional_us_per_sample": figures, "details": details}
+    return {"fractional_us_per_sample": figures, "fractional_rel_err": errors, "details": details}
 
 
 def _sig4(x: float) -> float:
