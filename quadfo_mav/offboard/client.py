@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import signal
 import time
 from dataclasses import dataclass, field
@@ -139,6 +140,7 @@ class Client:
         loop = asyncio.get_running_loop()
         tasks: list[asyncio.Task] = []
         installed: list[int] = []
+        frozen = False
         self._t_start = time.monotonic()
         try:
             if self.link is None:
@@ -152,6 +154,11 @@ class Client:
                 with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
                     loop.add_signal_handler(sig, self._on_signal)
                     installed.append(sig)
+            # everything built so far (modules, controller, config) lives for the whole flight: move it out of the
+            # collector's reach, so that a full collection in flight does not walk it (a latency spike)
+            gc.collect()
+            gc.freeze()
+            frozen = True
             self._send(pilot.start(time.monotonic()))
             tasks = [asyncio.create_task(self._heartbeat(1.0 / ident["heartbeat_hz"]), name="heartbeat"),
                      asyncio.create_task(self._watchdog(), name="watchdog")]
@@ -165,6 +172,8 @@ class Client:
             for sig in installed:
                 with contextlib.suppress(Exception):
                     loop.remove_signal_handler(sig)
+            if frozen:
+                gc.unfreeze()
             counters = dict(self.link.counters) if self.link is not None else {}
             if self.link is not None:
                 self.link.close()
