@@ -579,6 +579,8 @@ def measure_lockstep_cost(periods: int = 2500, period_us: int = 4000, mode: str 
     """
     import multiprocessing as mp
 
+    from . import bench_client
+
     async def main() -> dict:
         opts = SitlOptions(links=("udpin:127.0.0.1:0",), lockstep=True, lockstep_timeout_s=10.0,
                            params={"COM_DISARM_PRFLT": -1.0})
@@ -588,12 +590,13 @@ def measure_lockstep_cost(periods: int = 2500, period_us: int = 4000, mode: str 
         runner = asyncio.create_task(sitl.run())
         ctx = mp.get_context("spawn")
         if client == "process":
-            proc = ctx.Process(target=_bench_client_proc, args=(port, periods, period_us, mode, telemetry), daemon=True)
+            proc = ctx.Process(target=bench_client.run_in_process, args=(port, periods, period_us, mode, telemetry),
+                               daemon=True)
             proc.start()
         else:
             proc = None
             loop = asyncio.get_running_loop()
-            fut = loop.run_in_executor(None, _bench_client, port, periods, period_us, mode, telemetry)
+            fut = loop.run_in_executor(None, bench_client.run, port, periods, period_us, mode, telemetry)
         # wait for engagement + warm-up
         t_end = time.monotonic() + 60
         while sitl.ls_periods < 200 and time.monotonic() < t_end:
@@ -604,16 +607,15 @@ def measure_lockstep_cost(periods: int = 2500, period_us: int = 4000, mode: str 
             await asyncio.sleep(0.01)
         p1, c1, b1, w1 = sitl.ls_periods, time.process_time(), sitl.ls_busy_s, time.perf_counter()
         n = max(1, p1 - p0)
+        if proc is not None:
+            proc.terminate()  # done measuring: do not wait for the client to notice
+            proc.join(2)
         sitl.request_stop()
         await runner
         await sitl.aclose()
-        if proc is not None:
-            proc.join(5)
-            if proc.is_alive():
-                proc.terminate()
-        else:
+        if proc is None:
             try:
-                await asyncio.wait_for(fut, 5)
+                await asyncio.wait_for(fut, 6)
             except Exception:
                 pass
         return {
@@ -632,60 +634,59 @@ def measure_lockstep_cost(periods: int = 2500, period_us: int = 4000, mode: str 
     return asyncio.run(main())
 
 
-def _bench_client_proc(port, periods, period_us, mode, telemetry) -> None:
-    try:
-        _bench_client(port, periods, period_us, mode, telemetry)
-    except Exception:  # pragma: no cover
-        import traceback
+def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: str = "actuator",
+                             reps: int = 5) -> dict:
+    """In-process cost of one lockstep period, without sockets (best of ``reps``, CPU time, µs).
 
-        traceback.print_exc()
+    ``plant_us``: the plant's RK4 steps alone (``quadfo_mav/plant.py``); ``period_us_total``: applying a
+    setpoint (``mode`` as in :func:`measure_lockstep_cost`), the physics steps with the autopilot and the
+    schedulers, and building + encoding the frame (ATTITUDE, LOCAL_POSITION_NED) — everything but the two
+    socket calls and the decode; ``decode_us``: decoding the setpoint frame; ``sitl_overhead_us`` = total −
+    plant.
+    """
+    from quadfo_mav.mavlink.codec import Codec as _Codec
 
+    steps = period_us // DT_US
+    s = Sitl(SitlOptions(links=(), params={"COM_DISARM_PRFLT": -1.0}))
+    ap = s.autopilot
+    ap.arm(force=True)
+    peer = _Codec(255, 190)
+    if mode == "actuator":
+        ap.actuator_setpoint(0, 0, (0.0, 0.0, 0.0, 0.5))
+        frame = peer.encode(peer.mav.set_actuator_control_target_encode(0, 0, 1, 1, [0, 0, 0, 0.5, 0, 0, 0, 0]))
+    else:
+        ap.attitude_setpoint(0, 7, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
+        frame = peer.encode(peer.mav.set_attitude_target_encode(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.5))
+    ap.set_mode(px4.MAIN_OFFBOARD, 0)
+    codec = _Codec(1, 1)
+    b = s.builders
 
-def _bench_client(port: int, periods: int, period_us: int, mode: str, telemetry: str) -> None:
-    """A blocking, minimal lockstep client (the other side of the protocol, for the benchmark)."""
-    import socket
+    def period():
+        t = s.vehicle.t_us
+        if mode == "actuator":
+            ap.actuator_setpoint(t, 0, (0.0, 0.0, 0.0, 0.5))
+        else:
+            ap.attitude_setpoint(t, 7, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
+        for _ in range(steps):
+            s._step()
+        codec.encode(b.attitude())
+        codec.encode(b.local_position_ned())
 
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.settimeout(5.0)
-    addr = ("127.0.0.1", port)
-    c = Codec(255, 190)
-    mav = c.mav
+    def best(fn, n):
+        out = float("inf")
+        for _ in range(reps):
+            t0 = time.process_time()
+            for _ in range(n):
+                fn()
+            out = min(out, (time.process_time() - t0) / n)
+        return out * 1e6
 
-    def send(msg):
-        sock.sendto(c.encode(msg), addr)
-
-    def cmd(command, *p):
-        p = list(p) + [0.0] * (7 - len(p))
-        send(mav.command_long_encode(1, 1, command, 0, *p))
-
-    send(mav.heartbeat_encode(px4.MAV_TYPE_ONBOARD_CONTROLLER, px4.MAV_AUTOPILOT_INVALID, 0, 0, 0))
-    if telemetry == "lockstep":
-        for name in STREAMABLE:
-            if name not in LOCKSTEP_MSGS:
-                cmd(px4.MAV_CMD_SET_MESSAGE_INTERVAL, getattr(m, "MAVLINK_MSG_ID_" + name), -1)
-    cmd(px4.MAV_CMD_SET_MESSAGE_INTERVAL, m.MAVLINK_MSG_ID_ATTITUDE, period_us)
-    hover = 0.5
-    acts = [0.0, 0.0, 0.0, hover, 0.0, 0.0, 0.0, 0.0]
-    n = 0
-    armed = False
-    while n < periods:
-        try:
-            data, _ = sock.recvfrom(65536)
-        except socket.timeout:
-            return
-        for msg in c.decode(data):
-            if msg.get_msgId() != m.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-                continue
-            t_ms = msg.time_boot_ms
-            if n == 2 and not armed:
-                cmd(px4.MAV_CMD_COMPONENT_ARM_DISARM, 1, px4.ARM_FORCE_MAGIC)
-                armed = True
-            if mode == "actuator":
-                send(mav.set_actuator_control_target_encode(t_ms * 1000, 0, 1, 1, acts))
-            else:
-                send(mav.set_attitude_target_encode(t_ms, 1, 1, px4.ATT_MASK_ATTITUDE_THRUST, [1, 0, 0, 0], 0, 0, 0,
-                                                    hover))
-            if n == 4:
-                cmd(px4.MAV_CMD_DO_SET_MODE, 1, px4.MAIN_OFFBOARD, 0)
-            n += 1
-    sock.close()
+    total = best(period, periods)
+    plant, x = s.vehicle.plant, s.vehicle.x
+    w = s.vehicle.omega_cmd
+    d = (0.0,) * 6
+    plant_us = best(lambda: [plant.step(x, w, d, DT_US * 1e-6) for _ in range(steps)], periods)
+    rx = _Codec(1, 1)
+    decode_us = best(lambda: rx.decode(frame), periods)
+    return {"mode": mode, "period_us_total": total, "plant_us": plant_us, "sitl_overhead_us": total - plant_us,
+            "decode_us": decode_us, "steps_per_period": steps}

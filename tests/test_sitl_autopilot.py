@@ -254,3 +254,20 @@ def test_physics_never_blows_up(seq):
         assert all(math.isfinite(v) for v in x)
         assert x[10] >= 0.0
     assert s.vehicle.counters["physics_guard"] == 0
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.0])
+def test_scenario_disturbance_acts_from_offboard_entry(scale):
+    s = Sitl(SitlOptions(links=(), scenario="paper", params={"SIM_DIST_SCALE": scale}))
+    ap = s.autopilot
+    ap.arm()
+    ap.actuator_setpoint(0, 0, (0.0, 0.0, 0.0, 0.55))
+    s.step(500)
+    assert s.vehicle.dist_t0_us is None  # not before OFFBOARD
+    ap.set_mode(*A.OFFBOARD)
+    for _ in range(100):
+        ap.actuator_setpoint(s.vehicle.t_us, 0, (0.0, 0.0, 0.0, 0.55))
+        s.step(20)
+    assert s.vehicle.dist_t0_us is not None
+    moved = abs(s.vehicle.x[8]) + abs(s.vehicle.x[0]) + abs(s.vehicle.x[4])
+    assert (moved > 1e-3) if scale else (moved < 1e-9)
