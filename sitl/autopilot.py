@@ -484,10 +484,11 @@ class Autopilot:
         """SET_ACTUATOR_CONTROL_TARGET. Group 0 only: roll, pitch, yaw (FRD, −1..1), thrust (0..1)."""
         if group != px4.ACTUATOR_GROUP_FLIGHT_CONTROL:
             return "invalid"
-        c = tuple(controls[:4])
-        if not all(math.isfinite(v) for v in c):
+        c0, c1, c2, c3 = controls[0], controls[1], controls[2], controls[3]
+        if not math.isfinite(c0 + c1 + c2 + c3):  # one test: inf/nan propagate through the sum
             return "nonfinite"
-        if any(abs(v) > 1.0 + 1e-3 for v in c[:3]) or not (-1e-3 <= c[3] <= 1.0 + 1e-3):
+        c = (c0, c1, c2, c3)
+        if not (-1.001 <= c0 <= 1.001 and -1.001 <= c1 <= 1.001 and -1.001 <= c2 <= 1.001 and -1e-3 <= c3 <= 1.001):
             self.counters["actuator_clamped"] += 1
         sp = Setpoint("actuator", t_us, controls=c, type_mask=0)
         sp.omega = self._actuator_omega(c)

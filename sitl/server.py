@@ -354,7 +354,8 @@ class Sitl:
     def _step(self) -> None:
         v = self.vehicle
         ap = self.autopilot
-        omega = ap.update(v.t_us, self._pub_state, v.on_ground(), v.x[10])
+        x = v.x
+        omega = ap.update(v.t_us, self._pub_state, x[10] <= 0.0 and x[11] <= 0.0, x[10])  # = plant.on_ground
         v.armed = ap.armed
         if v.dist_t0_us is None and v.disturbance is not None:
             if (self.opts.dist_start == "offboard" and ap.mode == OFFBOARD) or (self.opts.dist_start == "armed" and ap.armed):
