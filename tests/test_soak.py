@@ -5,14 +5,15 @@
 
 ``quadfo-mav`` flies a generated scenario against its embedded lockstep SITL: the four Table 3 positions
 cycled every 10 s with minimum-jerk transitions, and a sinusoidal disturbance on every channel for the whole
-run. While it flies, the process's RSS is sampled every 2 s. Then:
+run. While it flies, the process's RSS and CPU time are sampled every 0.5 s. Then:
 
 - flat memory: the RSS growth over the middle 80 % of the flight, minus what the per-tick record the run
   directory is built from must hold (``ticks.npz`` uncompressed: the record grows by design), stays under
   ``LEAK_MB``;
 - no drift of the control rate: every tick is one control period after the previous one in vehicle time
-  (none skipped or decimated, late in the run as early), and the wall time per simulated second in the last
-  tenth of the run is within 25 % of the first tenth's (no cost that grows with the flight's length);
+  (none skipped or decimated, late in the run as early), and the CPU time per simulated second late in the
+  run (80-90 %) is within 25 % of that early on (5-15 %): no cost that grows with the flight's length (CPU
+  time, not wall time, so that other load on the machine does not count);
 - the tlog replays identically: ``quadfo-mav replay RUN`` re-feeds the recorded vehicle messages through a
   fresh controller and finds every setpoint bit for bit.
 
@@ -27,6 +28,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -66,6 +68,14 @@ def _cmd() -> list[str]:
     return [exe] if exe else [sys.executable, "-m", "quadfo_mav.cli"]
 
 
+def _cpu_s(pid: int) -> float | None:
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def _rss_mb(pid: int) -> float | None:
     try:
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
@@ -99,13 +109,16 @@ def test_soak_lockstep(tmp_path, request):
     p = subprocess.Popen(_cmd() + ["--scenario", str(scn), "--out", str(run), "--quiet"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
     samples: list[tuple[float, float]] = []
+    cpu: list[tuple[float, float]] = []  # (time.time(), CPU seconds of the process)
 
     def sample():
         while p.poll() is None:
-            r = _rss_mb(p.pid)
+            r, c = _rss_mb(p.pid), _cpu_s(p.pid)
             if r is not None:
                 samples.append((time.monotonic() - t0, r))
-            time.sleep(2.0)
+            if c is not None:
+                cpu.append((time.time(), c))
+            time.sleep(0.5)
 
     th = threading.Thread(target=sample, daemon=True)
     th.start()
@@ -129,8 +142,20 @@ def test_soak_lockstep(tmp_path, request):
     tv = np.array([v for _, v in recs]) / 1000.0
     n = len(tw)
     a, b = slice(n // 20, n // 10), slice(n - n // 10, n - n // 20)
-    cost_first = (tw[a][-1] - tw[a][0]) / (tv[a][-1] - tv[a][0])
-    cost_last = (tw[b][-1] - tw[b][0]) / (tv[b][-1] - tv[b][0])
+    wall_first = (tw[a][-1] - tw[a][0]) / (tv[a][-1] - tv[a][0])
+    wall_last = (tw[b][-1] - tw[b][0]) / (tv[b][-1] - tv[b][0])
+    # CPU seconds per simulated second (robust to other load on the machine), early vs late in the flight
+    cw = np.array([w for w, _ in cpu])
+    cc = np.array([c for _, c in cpu])
+    sim_at = np.interp(cw, tw, tv)
+
+    def cpu_cost(v0, v1):
+        k = (sim_at >= v0) & (sim_at <= v1)
+        return (cc[k][-1] - cc[k][0]) / (sim_at[k][-1] - sim_at[k][0]) if k.sum() >= 3 else float("nan")
+
+    span = tv[-1] - tv[0]
+    cost_first = cpu_cost(tv[0] + 0.05 * span, tv[0] + 0.15 * span)
+    cost_last = cpu_cost(tv[0] + 0.80 * span, tv[0] + 0.90 * span)
 
     # memory over the middle 80 % of the flight (start/end: controller build, report and plots)
     fly0 = summary["phases_wall_s"]["FLY"]
@@ -150,7 +175,8 @@ def test_soak_lockstep(tmp_path, request):
         "rss_peak_mb": round(max(r for _t, r in samples), 1) if samples else None,
         "rss_growth_mid80_mb": round(growth, 1), "record_mb_total": round(record_mb, 1),
         "leak_estimate_mb": round(growth - expected, 1),
-        "wall_per_sim_s_first": round(cost_first, 4), "wall_per_sim_s_last": round(cost_last, 4),
+        "cpu_per_sim_s_first": round(cost_first, 4), "cpu_per_sim_s_last": round(cost_last, 4),
+        "wall_per_sim_s_first": round(wall_first, 4), "wall_per_sim_s_last": round(wall_last, 4),
         "telemetry_counters": summary.get("telemetry_counters"), "latency": summary.get("latency"),
         "replay": (rep.stdout + rep.stderr).strip().splitlines()[-1:] if (rep.stdout + rep.stderr).strip() else [],
         "replay_rc": rep.returncode,
@@ -158,6 +184,9 @@ def test_soak_lockstep(tmp_path, request):
     report(request, figures)
     assert figures["ticks_off_period"] == 0, "ticks not one control period apart"
     assert summary.get("telemetry_counters", {}).get("ticks_decimated", 0) <= 1
-    assert cost_last <= 1.25 * cost_first, "the loop gets slower as the flight gets longer"
+    if not (cost_first == cost_first and cost_last == cost_last):  # NaN: a run too short for 3 CPU samples a window
+        warnings.warn("soak too short to compare the CPU cost early and late (QUADFO_SOAK_S >= 600 does)")
+    else:
+        assert cost_last <= 1.25 * cost_first, "the loop gets slower as the flight gets longer"
     assert growth - expected < LEAK_MB, f"RSS grew {growth:.0f} MB beyond the {expected:.0f} MB of the record"
     assert rep.returncode == 0 and "identical" in rep.stdout + rep.stderr, rep.stdout[-500:] + rep.stderr[-500:]
