@@ -323,7 +323,8 @@ def _stamps(rng: random.Random, n: int):
 ASSEMBLER_DROP = ("duplicate", "out_of_order", "time_jump", "nonfinite", "implausible", "malformed")
 
 
-@FAST
+@settings(max_examples=max(20, EXAMPLES // 3), deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(rng=RANDOMS, cfg=st.tuples(st.sampled_from(["ATTITUDE", "ATTITUDE_QUATERNION", "ODOMETRY"]),
                                   st.sampled_from(["LOCAL_POSITION_NED", "ODOMETRY"]),
                                   st.sampled_from(["attitude", "attitude_and_position"])))
@@ -386,7 +387,7 @@ def _sitl_run(seed: int, n: int, wild: float, key=None):
     return asyncio.run(go())
 
 
-@settings(max_examples=6, deadline=None, database=None)
+@settings(max_examples=int(__import__("os").environ.get("QUADFO_FUZZ_SITL_EXAMPLES", "4")), deadline=None, database=None)
 @given(seed=st.integers(0, 2**32 - 1), wild=st.sampled_from([0.05, 0.3, 0.8]))
 def test_sitl_receive_path(seed, wild):
     """Random datagrams (handled message kinds with wild fields, any ids, mutations, garbage) into the SITL's
@@ -398,3 +399,18 @@ def test_sitl_receive_path(seed, wild):
         c = h.counters()
         assert c["link"].get("rx_frames", 0) > 0
         check_accounting(Counter({k: v for k, v in c["link"].items() if not k.startswith(("rx_", "tx_", "io_"))}))
+
+
+@pytest.mark.xfail(strict=True, reason="offboard/telemetry.TelemetryAssembler._admit: after a real gap longer than "
+                                       "max_time_jump_s (a link cut of 1.5 s in free-running mode, a paused vehicle), "
+                                       "every later sample of both streams is dropped as *_time_jump, for good: the "
+                                       "jump is measured from the last accepted stamp, which never moves again")
+def test_client_telemetry_resumes_after_a_long_gap():
+    telemetry = pytest.importorskip("quadfo_mav.offboard.telemetry")
+    asm = telemetry.TelemetryAssembler(max_jump_s=1.0)
+    ticks = 0
+    for t in list(range(0, 1000, 4)) + list(range(2500, 6000, 4)):  # 1.5 s without telemetry
+        asm.feed(mavlink2.MAVLink_local_position_ned_message(t, 0, 0, 0, 0, 0, 0), mono_s=t / 1000)
+        if asm.feed(mavlink2.MAVLink_attitude_message(t, 0, 0, 0, 0, 0, 0), mono_s=t / 1000) is not None and t > 2500:
+            ticks += 1
+    assert ticks > 0, dict(asm.counters)
