@@ -514,7 +514,9 @@ class FlightSequence:
 
     def _timeout(self, now: float, reason: str) -> None:
         if self.phase == Phase.FAILSAFE:
-            self._finish(self._fail_code, f"{self._fail_reason}; {reason}")
+            what = self._pending.cmd.label if self._pending is not None else "the failsafe command"
+            self._finish(self._fail_code, f"{self._fail_reason}; no answer to {what} "
+                                          f"within {self.cfg.failsafe_command_timeout_s:g} s")
         elif self.phase == Phase.DISARM:
             self._finish(EXIT_FAILED, f"landed but not disarmed: {reason}")
         elif self.phase == Phase.LAND and self.stream == Stream.NONE:
