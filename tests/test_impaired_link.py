@@ -329,14 +329,20 @@ def test_attitude_only_outage_triggers_the_controller_failsafe(tmp_path, request
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "sitl autopilot: with --output torque, a cut leaves the last SET_ACTUATOR_CONTROL_TARGET torques applied "
-    "for all of COM_OF_LOSS_T (1 s): the vehicle tumbles before the LAND failsafe, touches down ~1 s after the "
-    "cut, 1.4-2 m from where it was (and trips physics_guard); a stale torque should decay to a level attitude"))
+    "for all of COM_OF_LOSS_T (1 s): the vehicle tumbles and hits the ground ~1 s after the cut, before the "
+    "LAND failsafe starts, 1.1-2 m from where it was (physics_guard tripped in 2 of 3 runs); a stale torque "
+    "setpoint should decay to a level attitude well before the offboard-loss timeout"))
 def test_cut_in_torque_mode_lands_in_place(tmp_path, request):
     r = _cut_flight(tmp_path, output="torque", name="cut-torque")
     tc = r.events["cut"]
+    f = _failsafe_figures(r)
     pos = [(t - tc, d) for t, d in r.of("LOCAL_POSITION_NED")]
     at_cut = [d for t, d in pos if t <= 0][-1]
     horiz = max(math.hypot(d[1] - at_cut[1], d[2] - at_cut[2]) for t, d in pos if t > 0)
-    report(request, "cut_torque", {**_failsafe_figures(r), "max_horizontal_excursion_m": round(horiz, 3),
+    before_fs = [-d[3] for t, d in pos if 0 < t < (f["sitl_failsafe_after_cut_s"] or COM_OF_LOSS_T)]
+    report(request, "cut_torque", {**f, "max_horizontal_excursion_m": round(horiz, 3),
+                                   "altitude_at_cut_m": round(-at_cut[3], 3),
+                                   "min_altitude_before_sitl_failsafe_m": round(min(before_fs), 3),
                                    "sitl_summary": r.sitl_stderr.strip()[-200:]})
-    assert horiz < 1.0 and "physics_guard" not in r.sitl_stderr
+    # still flying (at least half its height) when the vehicle's own failsafe takes over, and no tumble
+    assert min(before_fs) >= 0.5 * -at_cut[3] and "physics_guard" not in r.sitl_stderr
