@@ -31,6 +31,8 @@ class Plant:
         c = self.coefficients
         ixx, iyy, izz = params.inertia_kg_m2
         self._k = (c.lam, 1.0 / ixx, 1.0 / iyy, 1.0 / izz, 1.0 / params.mass_kg, params.gravity_m_s2)
+        self._rotor_range = (params.rotor_speed_min_rad_s, params.rotor_speed_max_rad_s)
+        self._lag_dt = self._lag = 0.0
 
     def initial_state(self, pos_nwu_m: Vec3 = (0.0, 0.0, 0.0), yaw_rad: float = 0.0,
                       rotor_speed_rad_s: float | None = None) -> PlantState:
@@ -69,7 +71,7 @@ class Plant:
         must reject such setpoints before they reach the physics).
         """
         p = self.params
-        lo, hi = p.rotor_speed_min_rad_s, p.rotor_speed_max_rad_s
+        lo, hi = self._rotor_range
         c1, c2, c3, c4 = omega_cmd_rad_s
         if not (math.isfinite(c1) and math.isfinite(c2) and math.isfinite(c3) and math.isfinite(c4)):
             raise ValueError(f"rotor speed command {tuple(omega_cmd_rad_s)} is not finite")
@@ -77,7 +79,9 @@ class Plant:
         c2 = lo if c2 < lo else hi if c2 > hi else c2
         c3 = lo if c3 < lo else hi if c3 > hi else c3
         c4 = lo if c4 < lo else hi if c4 > hi else c4
-        a = math.exp(-0.5 * dt / p.motor_time_constant_s)
+        if dt != self._lag_dt:
+            self._lag_dt, self._lag = dt, math.exp(-0.5 * dt / p.motor_time_constant_s)
+        a = self._lag
         aa = a * a
         w0 = (x[12], x[13], x[14], x[15])
         wh = (c1 + (w0[0] - c1) * a, c2 + (w0[1] - c2) * a, c3 + (w0[2] - c3) * a, c4 + (w0[3] - c4) * a)

@@ -9,7 +9,6 @@ a -> -a, i.e. ``g_j(-a) = Gamma(j + a)/(Gamma(a) j!) > 0`` (reusing the derivati
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import oaconvolve
 
 _FULL_CAPACITY = 1024
 
@@ -73,6 +72,7 @@ class GLBank:
 
     def run(self, x: np.ndarray) -> np.ndarray:
         """Whole signal (n, channels) from zero state, by FFT convolution per distinct (kind, order)."""
+        from scipy.signal import oaconvolve  # lazy: streaming users skip its 1 s import
         n = x.shape[0]
         y = np.zeros((n, self.channels))
         if n == 0:

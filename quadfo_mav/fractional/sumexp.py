@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 DEFAULT_TOL = 1e-10
 DEFAULT_HORIZON_S = 86400.0
@@ -208,6 +207,7 @@ class ExpBank:
 
         Channels with equal parameters are filtered together, one ``lfilter`` call per exponential.
         """
+        from scipy.signal import lfilter  # lazy: streaming users skip its 1 s import
         n = x.shape[0]
         y = np.zeros((n, self.channels))
         if n == 0:
