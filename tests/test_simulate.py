@@ -176,17 +176,18 @@ def test_nominal_allocation_with_a_different_plant(paper):
 
 # ---------------------------------------------------------------------------------------------------------
 # The paper scenario (80 s, 1 ms) with each of the project's controllers. Bounds were measured on a full run
-# of each controller with the bundled gains (PTFSMC preset "tuned") and set about 20-30 % above the measured
-# values, so a real regression fails while run-to-run noise (there is none: the loop is deterministic) cannot.
-# Measured: RMSE x/y/z ptfsmc 0.073/0.073/0.069 m, pttsmm 0.061/0.060/0.063 m, pid 0.086/0.093/0.075 m;
-# worst steady error (last second of every step) ptfsmc 0.011 m / 0.0059 rad, pttsmm 0.029 m / 0.077 rad,
-# pid 0.041 m / 0.106 rad; max airborne angle error ptfsmc 0.091, pttsmm 0.090, pid 0.164 rad.
-# max |e| of the positions after the first second cannot be below 0.6 m (the 0.6 m z step at 50 s).
-# If gains change on purpose, re-measure and update these numbers together with the reason.
+# of each controller with the bundled gains (controllers at ecf4855, PTFSMC preset "tuned") and set about 25 %
+# above the measured values, so a real regression fails (the loop is deterministic: there is no run-to-run
+# noise to allow for). Measured: RMSE x/y/z ptfsmc 0.068/0.068/0.070 m, pttsmm 0.058/0.058/0.065 m,
+# pid 0.085/0.094/0.075 m; worst steady error (last second of every step; angles only for steps that end in
+# the air) ptfsmc 0.0109 m / 0.0059 rad, pttsmm 0.0071 m / 0.0097 rad, pid 0.0414 m / 0.0396 rad; max
+# airborne angle error after 1 s ptfsmc 0.090, pttsmm 0.016, pid 0.059 rad. max |e| of the positions after
+# the first second cannot be below 0.6 m (the 0.6 m z step at 50 s); above 0.62 m would mean an excursion
+# beyond a step. If gains change on purpose, re-measure and update these numbers with the reason.
 PAPER_BOUNDS = {
-    "ptfsmc": {"rmse_pos": 0.09, "steady_pos": 0.015, "steady_ang": 0.008, "max_ang": 0.11},
-    "pttsmm": {"rmse_pos": 0.08, "steady_pos": 0.04, "steady_ang": 0.10, "max_ang": 0.11},
-    "pid": {"rmse_pos": 0.11, "steady_pos": 0.05, "steady_ang": 0.13, "max_ang": 0.20},
+    "ptfsmc": {"rmse_pos": 0.085, "steady_pos": 0.014, "steady_ang": 0.0075, "max_ang": 0.11},
+    "pttsmm": {"rmse_pos": 0.075, "steady_pos": 0.009, "steady_ang": 0.012, "max_ang": 0.02},
+    "pid": {"rmse_pos": 0.115, "steady_pos": 0.052, "steady_ang": 0.05, "max_ang": 0.075},
 }
 
 
