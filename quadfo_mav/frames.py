@@ -66,6 +66,23 @@ def quat_to_euler(q: Quat) -> Vec3:
     )
 
 
+def rotate_body_to_world(q: Quat, v: Vec3) -> Vec3:
+    """A body-frame vector expressed in the world frame of the attitude ``q`` (normalised here).
+
+    A pure rotation within one frame pair: NED with FRD, or NWU with FLU."""
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    vx, vy, vz = v
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)  # t = 2 q⃗ × v
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
+
+
+def rotate_world_to_body(q: Quat, v: Vec3) -> Vec3:
+    """A world-frame vector expressed in the body frame of the attitude ``q``: the inverse rotation."""
+    return rotate_body_to_world((q[0], -q[1], -q[2], -q[3]), v)
+
+
 def quat_ned_to_nwu(q: Quat) -> Quat:
     """A NED→FRD attitude quaternion as the NWU→FLU one; also the inverse."""
     return (q[0], q[1], -q[2], -q[3])

@@ -75,7 +75,7 @@ class Published:
     def accel_frd(self):
         if self._acc is None:
             q_nwu = frames.quat_ned_to_nwu(self.q_ned)
-            self._acc = frames.flu_to_frd(_rotate_world_to_body(q_nwu, self._f_world))
+            self._acc = frames.flu_to_frd(frames.rotate_world_to_body(q_nwu, self._f_world))
         return self._acc
 
     @property
@@ -204,12 +204,3 @@ class SimVehicle:
         self._pub = p
         return p
 
-
-def _rotate_world_to_body(q, v):
-    """v expressed in body axes, for a quaternion mapping body vectors to the world."""
-    w, x, y, z = q
-    # R^T v with R from q
-    r00 = 1 - 2 * (y * y + z * z); r01 = 2 * (x * y - w * z); r02 = 2 * (x * z + w * y)
-    r10 = 2 * (x * y + w * z); r11 = 1 - 2 * (x * x + z * z); r12 = 2 * (y * z - w * x)
-    r20 = 2 * (x * z - w * y); r21 = 2 * (y * z + w * x); r22 = 1 - 2 * (x * x + y * y)
-    return (r00 * v[0] + r10 * v[1] + r20 * v[2], r01 * v[0] + r11 * v[1] + r21 * v[2], r02 * v[0] + r12 * v[1] + r22 * v[2])

@@ -67,3 +67,19 @@ def test_hovering_vehicle_tilted_by_known_quaternion():
     assert s.pos_nwu_m == (1.0, -2.0, 3.0)
     assert close(s.euler_rad, (0.1, 0.2, -0.3))
     assert close(s.euler_rate_rad_s, (0.0, 0.0, 0.0))
+
+
+@given(st.tuples(angle, pitch, angle), vec)
+def test_body_world_rotations_are_inverse_and_match_the_euler_matrix(e, v):
+    q = frames.euler_to_quat(e)
+    assert close(frames.rotate_world_to_body(q, frames.rotate_body_to_world(q, v)), v, 1e-9)
+    # First column of R = Rz(ψ) Ry(θ) Rx(φ): the body x axis in the world.
+    phi, theta, psi = e
+    x_axis = (math.cos(psi) * math.cos(theta), math.sin(psi) * math.cos(theta), -math.sin(theta))
+    assert close(frames.rotate_body_to_world(q, (1.0, 0.0, 0.0)), x_axis, 1e-9)
+
+
+def test_body_to_world_known_rotation():
+    q = frames.euler_to_quat((0.0, 0.0, math.pi / 2))  # heading +90°: body x points along world y
+    assert close(frames.rotate_body_to_world(q, (1.0, 0.0, 0.0)), (0.0, 1.0, 0.0), 1e-12)
+    assert close(frames.rotate_world_to_body(q, (0.0, 1.0, 0.0)), (1.0, 0.0, 0.0), 1e-12)

@@ -13,7 +13,7 @@ from quadfo_mav.offboard.settings import load_offboard
 from quadfo_mav.offboard.setpoints import (
     ActuatorSetpoint, AttitudeSetpoint, SetpointGuard, actuator_setpoint, attitude_setpoint, idle_actuator,
     idle_attitude, limit_tilt)
-from quadfo_mav.offboard.telemetry import TelemetryAssembler, _rotate
+from quadfo_mav.offboard.telemetry import TelemetryAssembler
 from quadfo_mav.offboard.thrust_model import ThrustModel, ThrustModelConfig
 
 VEHICLE = load_vehicle()
@@ -240,20 +240,6 @@ def test_odometry_with_body_velocity_and_quaternion_attitude():
     a2.feed(pos(0))
     s = a2.feed(mavlink2.MAVLink_attitude_quaternion_message(4, *frames.euler_to_quat((0.1, 0.2, 0.3)), 0, 0, 0))
     assert close(s.euler_rad, (0.1, -0.2, -0.3), 1e-6)
-
-
-@given(st.tuples(angle, angle, st.floats(-3, 3)), st.tuples(*[st.floats(-10, 10)] * 3))
-def test_rotate_matches_the_euler_rotation(e, v):
-    q = frames.euler_to_quat(e)
-    r = _rotate(q, v)
-    assert abs(math.sqrt(sum(x * x for x in r)) - math.sqrt(sum(x * x for x in v))) < 1e-9
-    back = _rotate((q[0], -q[1], -q[2], -q[3]), r)
-    assert close(back, v, 1e-9)
-
-
-def test_quaternion_rotation_of_known_case():
-    q = frames.euler_to_quat((0.0, 0.0, math.pi / 2))
-    assert close(_rotate(q, (1.0, 0.0, 0.0)), (0.0, 1.0, 0.0), 1e-12)
 
 
 # ---------------------------------------------------------------- settings

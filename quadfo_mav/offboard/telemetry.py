@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 
-from ..frames import quat_to_euler, state_from_ned
+from ..frames import quat_to_euler, rotate_body_to_world, state_from_ned
 from ..state import VehicleState
 
 MAV_FRAME_BODY_FRD = 12
@@ -61,22 +61,6 @@ def _finite(*vals: float) -> bool:
         if not math.isfinite(v):
             return False
     return True
-
-
-def _rotate(q: tuple[float, float, float, float], v: tuple[float, float, float]) -> tuple[float, float, float]:
-    """``v`` rotated by the unit quaternion ``q`` (w, x, y, z): a body vector expressed in the world frame.
-
-    Only for ODOMETRY velocities given in the body frame; a pure rotation, no frame convention involved
-    (both vectors stay NED/FRD; conversion to NWU/FLU is :func:`state_from_ned`'s)."""
-    w, x, y, z = q
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / n, x / n, y / n, z / n
-    vx, vy, vz = v
-    # t = 2 q_vec × v ; v' = v + w t + q_vec × t
-    tx = 2.0 * (y * vz - z * vy)
-    ty = 2.0 * (z * vx - x * vz)
-    tz = 2.0 * (x * vy - y * vx)
-    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
 
 
 class TelemetryAssembler:
@@ -218,7 +202,7 @@ class TelemetryAssembler:
             if msg.child_frame_id == MAV_FRAME_BODY_FRD:
                 if not self._quat_ok(q):
                     return att_new, False
-                vel = _rotate(q, vel)
+                vel = rotate_body_to_world(q, vel)
             pos_new = self._position(stamp, (msg.x, msg.y, msg.z), vel)
         return att_new, pos_new
 
