@@ -34,7 +34,7 @@ Per channel (``x, y, z, phi, theta, psi``):
 Per control signal (``thrust``, ``tau_phi``, ``tau_theta``, ``tau_psi``: the commanded thrust in N and the
 body torques in N m): ``effort`` = ∫u² dt and ``total_variation`` = Σ|u_{k+1} − u_k| (chattering).
 
-``saturation_s``: for each flag of :data:`~quadfo_mav.timeseries.SATURATION_NAMES` (and ``any``), the
+``saturation_s``: for each flag of :data:`~quadfo_mav.state.SAT_NAMES` (and ``any``), the
 time it was active (sum of the sample intervals that start with the flag set).
 
 ``ground_contact_s`` (and ``ground_contact_by_step_s``, per step window): time with z ≤ ``ground_z_m``
@@ -51,7 +51,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .timeseries import CHANNELS, SATURATION_NAMES, TimeSeries
+from .state import SAT_NAMES
+from .timeseries import CHANNELS, TimeSeries
 
 CONTROL_SIGNALS = ("thrust", "tau_phi", "tau_theta", "tau_psi")
 _ANGLE = {"phi", "theta", "psi"}
@@ -207,7 +208,7 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
 
     dt = np.diff(t)
     sat = series.saturation[:-1]
-    sat_s = {nm: _num(np.sum(dt[(sat & bit) != 0])) for bit, nm in sorted(SATURATION_NAMES.items())}
+    sat_s = {nm: _num(np.sum(dt[(sat & bit) != 0])) for bit, nm in sorted(SAT_NAMES.items())}
     sat_s["any"] = _num(np.sum(dt[sat != 0]))
     out["saturation_s"] = sat_s
 

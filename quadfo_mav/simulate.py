@@ -31,8 +31,8 @@ import numpy as np
 from .model import VehicleParams, allocate
 from .plant import Plant
 from .scenario import Scenario
-from .state import Reference, VehicleState
-from .timeseries import SAT_ROTOR, TimeSeries
+from .state import SAT_ROTOR, Reference, VehicleState
+from .timeseries import TimeSeries
 
 
 class Controller(Protocol):

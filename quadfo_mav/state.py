@@ -55,7 +55,10 @@ SAT_VERTICAL = 4
 """The vertical specific force Uc was raised to its positive minimum."""
 SAT_TORQUE = 8
 """Torques were clamped to what the rotors can produce at this thrust."""
-SAT_NAMES = {SAT_TILT: "tilt", SAT_THRUST: "thrust", SAT_VERTICAL: "vertical", SAT_TORQUE: "torque"}
+SAT_ROTOR = 16
+"""A rotor speed was clamped by the allocation, so the produced wrench differs from the command. Set by
+the shell that allocates (simulation, SITL), not by controllers."""
+SAT_NAMES = {SAT_TILT: "tilt", SAT_THRUST: "thrust", SAT_VERTICAL: "vertical", SAT_TORQUE: "torque", SAT_ROTOR: "rotor"}
 
 
 @dataclass(frozen=True, slots=True)

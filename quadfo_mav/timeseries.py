@@ -21,11 +21,6 @@ import numpy as np
 
 from .state import SAT_NAMES
 
-SAT_ROTOR = 256
-"""Saturation bit recorded by the simulation (not a controller flag): ``allocate()`` clamped a rotor speed."""
-SATURATION_NAMES: dict[int, str] = {**SAT_NAMES, SAT_ROTOR: "rotor"}
-"""Bit → name of every saturation flag a series may carry (the controller's SAT_* flags plus SAT_ROTOR)."""
-
 CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 """Order of the six tracked channels in ``error`` and ``sigma`` columns (SPEC: ControlOutput order)."""
 
@@ -52,7 +47,7 @@ class TimeSeries:
     - ``euler_sp_rad`` (N, 3): the attitude setpoint (φd, θd, ψd) the controller produced.
     - ``thrust_n`` (N,), ``torque_flu_nm`` (N, 3): the commanded total thrust and body torques
       (physical torques l(T1 − T3), l(T2 − T4), τψ, as in :class:`~quadfo_mav.state.Command`).
-    - ``saturation`` (N,) int: OR of the flags in :data:`SATURATION_NAMES` active at each sample.
+    - ``saturation`` (N,) int: OR of the flags in :data:`~quadfo_mav.state.SAT_NAMES` active at each sample.
 
     Optional (``None`` when unknown):
 

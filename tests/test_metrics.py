@@ -7,7 +7,8 @@ import pytest
 
 from quadfo_mav.metrics import compute_metrics, definitions
 from quadfo_mav.state import SAT_TILT
-from quadfo_mav.timeseries import SAT_ROTOR, TimeSeries
+from quadfo_mav.state import SAT_ROTOR
+from quadfo_mav.timeseries import TimeSeries
 
 DT = 1e-3
 TAU = 0.5          # first-order step response time constant (x)

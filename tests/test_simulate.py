@@ -11,7 +11,7 @@ from quadfo_mav.plant import Plant
 from quadfo_mav.scenario import load_scenario
 from quadfo_mav.simulate import check_steps, simulate
 from quadfo_mav.state import Command, ControlOutput
-from quadfo_mav.timeseries import SAT_ROTOR
+from quadfo_mav.state import SAT_ROTOR
 
 VEHICLE = load_vehicle()
 
