@@ -7,7 +7,7 @@ processes rebuild an :class:`Experiment` from its plain-data :meth:`Experiment.s
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 from .config import ConfigError, load_overrides, load_vehicle
@@ -129,7 +129,7 @@ class Experiment:
             ctl.setdefault(n, {})["switching_gain_used"] = [float(v) for v in h]
         return {
             "sim": _plain(self.run_facts()),
-            "vehicle": _plain(asdict(self.vehicle)),
+            "vehicle": _plain(self.vehicle.as_config()),
             "scenario": _plain(self.scenario.to_dict()),
             "controllers": ctl,
         }

@@ -15,7 +15,7 @@ left/back rotors produce +x/+y torques. Ω̄ = Ω1 − Ω2 + Ω3 − Ω4 is the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 from .state import Vec3
 
@@ -36,15 +36,17 @@ class VehicleParams:
     thrust_to_weight: float
     rotor_speed_min_rad_s: float
     motor_time_constant_s: float
+    rotor_speed_max_rad_s: float = field(init=False)
+    """Ω_max such that four rotors at full speed lift ``thrust_to_weight`` times the weight (derived;
+    stored because allocation needs it at every step)."""
+
+    def __post_init__(self) -> None:
+        w_max = math.sqrt(self.thrust_to_weight * self.weight_n / (4.0 * self.thrust_coeff_n_s2))
+        object.__setattr__(self, "rotor_speed_max_rad_s", w_max)
 
     @property
     def weight_n(self) -> float:
         return self.mass_kg * self.gravity_m_s2
-
-    @property
-    def rotor_speed_max_rad_s(self) -> float:
-        """Ω_max such that four rotors at full speed lift ``thrust_to_weight`` times the weight."""
-        return math.sqrt(self.thrust_to_weight * self.weight_n / (4.0 * self.thrust_coeff_n_s2))
 
     @property
     def hover_rotor_speed_rad_s(self) -> float:
@@ -68,10 +70,12 @@ class VehicleParams:
             self.rotor_speed_max_rad_s**2 - self.rotor_speed_min_rad_s**2)
         return (self.arm_length_m * span, self.arm_length_m * span, yaw)
 
+    def as_config(self) -> dict[str, float | Vec3]:
+        """The values config/vehicle.yaml gives (derived fields left out): what a run records."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.init}
+
     def replace(self, **changes: float) -> "VehicleParams":
-        values = {f.name: getattr(self, f.name) for f in fields(self)}
-        values.update(changes)
-        return VehicleParams(**values)
+        return VehicleParams(**{**self.as_config(), **changes})
 
 
 @dataclass(frozen=True, slots=True)

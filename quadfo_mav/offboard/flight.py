@@ -53,7 +53,7 @@ class FlightPlan:
         out = {
             "flight": {**asdict(self.setup), "controller": self.controller,
                        "fractional_method": self.fractional_method, **self.facts},
-            "vehicle": asdict(self.vehicle),
+            "vehicle": self.vehicle.as_config(),
             "scenario": self.scenario.to_dict(),
             "controllers": {self.controller: gains},
             "offboard": dict(self.settings.raw),
@@ -133,7 +133,7 @@ def plan_from_config(config: Mapping[str, Any], source: str, overrides: Mapping[
     if name not in GAIN_SCHEMAS:
         raise ConfigError(f"{source}: key 'flight.controller' = {name!r} is not a known controller")
     # Keys that a schema gained after the recording take today's bundled defaults; recorded values win.
-    vehicle = vehicle_from_dict(deep_merge(deep_merge(asdict(load_vehicle()), config["vehicle"]), ov.get("vehicle", {})),
+    vehicle = vehicle_from_dict(deep_merge(deep_merge(load_vehicle().as_config(), config["vehicle"]), ov.get("vehicle", {})),
                                 source)
     scn = deep_merge(config["scenario"], ov.get("scenario", {}))
     sc = scenario_from_dict(scn, source)
