@@ -180,6 +180,9 @@ def test_soak_lockstep(tmp_path, request):
         "telemetry_counters": summary.get("telemetry_counters"), "latency": summary.get("latency"),
         "replay": (rep.stdout + rep.stderr).strip().splitlines()[-1:] if (rep.stdout + rep.stderr).strip() else [],
         "replay_rc": rep.returncode,
+        "phases_wall_s": {k: round(v, 1) for k, v in summary.get("phases_wall_s", {}).items()},
+        # (s since start, RSS MB) about every 10 s: where the memory goes (flight, then report and plots)
+        "rss_trace": [(round(t, 1), round(r, 1)) for t, r in samples[::20]],
     }
     report(request, figures)
     assert figures["ticks_off_period"] == 0, "ticks not one control period apart"
