@@ -49,6 +49,16 @@ def _by_overrides(module: str, fn: str):
     return make
 
 
+def _by_section(module: str, fn: str):
+    """Loaders of a single bundled file that take only a ``--config`` section (the mutated file)."""
+
+    def make(bundled: Path):
+        f = getattr(importlib.import_module(module), fn)
+        return lambda tmp: f(overrides=load_yaml(tmp))
+
+    return make
+
+
 def _by_path(module: str, fn: str):
     def make(bundled: Path):
         return getattr(importlib.import_module(module), fn)
@@ -62,6 +72,7 @@ LOADERS: dict[str, list[tuple[str, str, Callable]]] = {
     "scenarios": [("quadfo_mav.scenario", "load_scenario", _by_path)],
     "controllers": [("quadfo_mav.controllers", "load_gains", _by_overrides)],
     "offboard": [("quadfo_mav.offboard.settings", "load_offboard", _by_path)],
+    "land_detector": [("quadfo_mav.land_detector", "load_land_detector", _by_section)],
 }
 
 
