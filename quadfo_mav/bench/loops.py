@@ -186,7 +186,8 @@ def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
                 "one flight per repeat (quadfo_mav.offboard.bench.measure_lockstep)",
         "unit": "x real time",
         "repeats": len(runs),
-        "scenario_s": duration,
+        "scenario_s_requested": duration,
+        "scenario_s_flown": [r.get("scenario_s") for r in runs],
         "setpoints_per_repeat": [r.get("setpoints") for r in runs],
         "rtf": rtf,
         "rtf_whole_run": sp("real_time_factor_whole_run"),
@@ -200,7 +201,13 @@ def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
     })
     details["spread_text"] = f"{_sig(rtf['q1'])}-{_sig(rtf['q3'])} [{_sig(rtf['min'])}-{_sig(rtf['max'])}]"
     details["samples"] = len(runs)
-    details["note"] = f"{duration:g} s scenario, ptfsmc torque"
+    flown = [r.get("scenario_s") for r in runs if isinstance(r.get("scenario_s"), (int, float))]
+    flown_text = f"{min(flown):g} s" if flown and min(flown) == max(flown) else (
+        f"{min(flown):g}-{max(flown):g} s" if flown else "? s")
+    details["note"] = f"{flown_text} of the {duration:g} s scenario flown, ptfsmc torque"
+    if flown and min(flown) < duration - 1.0:
+        details["warning"] = (f"the client flew {flown_text} of the requested {duration:g} s scenario "
+                              "(exit code 0); the real-time factor is of what was flown")
     return {"rtf_mavlink_lockstep": rtf["median"], "details": details, "not_measured": {}}
 
 
@@ -227,11 +234,13 @@ def mavlink_latency(ctx: dict, repeats: int, quick: bool) -> dict:
         "samples": lat["count"],
         "p50_us": _sig(lat["p50_us"]), "p90_us": _sig(lat["p90_us"]), "p99_us": _sig(lat["p99_us"]),
         "max_us": _sig(lat["max_us"]), "mean_us": _sig(lat["mean_us"]),
-        "scenario_s": duration,
+        "scenario_s_requested": duration,
+        "flight_ticks_s_at_250hz": round(lat["count"] / 250.0, 2),
         "load_avg": r.get("load_avg"),
         "tracking_rmse_m_xyz": r.get("metrics_rmse_m"),
         "spread_text": f"p90 {_sig(lat['p90_us'])}, max {_sig(lat['max_us'])}",
-        "note": f"one {duration:g} s flight at real time; n = control ticks",
+        "note": f"one flight at real time ({duration:g} s scenario requested; {lat['count']} ticks = "
+                f"{lat['count'] / 250.0:.1f} s at 250 Hz incl. take-off and landing); n = control ticks",
     }
     return {"latency_us_p50": _sig(lat["p50_us"]), "latency_us_p99": _sig(lat["p99_us"]), "details": details,
             "not_measured": {}}
