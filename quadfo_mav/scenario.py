@@ -370,7 +370,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str) -> Scenario:
     # Disturbance segments: ordered, non-overlapping, from < to.
     chans = []
     for c in CHANNELS:
-        raw = _check_list(dist.get(c, []) or [], source, f"disturbance.{c}") if isinstance(dist, Mapping) else []
+        raw = _check_list([] if dist.get(c) is None else dist[c], source, f"disturbance.{c}") if isinstance(dist, Mapping) else []
         segs: list[Segment] = []
         for i, s in enumerate(raw):
             name = f"disturbance.{c}[{i}]"

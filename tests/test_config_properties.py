@@ -242,8 +242,6 @@ def test_wrong_type_is_named(path, data):
     where = data.draw(st.sampled_from(paths(cfg)), label="path")
     old = get(cfg, where)
     new = data.draw(wrong_type_for(old), label="value")
-    # known bug, pinned by test_scenario_falsy_disturbance_channel below: `disturbance.<ch>: false/0/""` loads
-    assume(not (kind_of(path) == "scenarios" and len(where) == 2 and where[0] == "disturbance" and not new))
     bad = copy.deepcopy(cfg)
     put(bad, where, new)
     msg = outcome(load, bad, path.name, path)
@@ -464,8 +462,6 @@ def test_scenario_disturbance_segments_must_be_ordered(path, data):
 
 
 @pytest.mark.skipif(not SCENARIOS, reason="no bundled scenarios")
-@pytest.mark.xfail(strict=True, reason="scenario.scenario_from_dict: `dist.get(c, []) or []` turns a falsy non-list "
-                                       "channel (false, 0, '') into 'no disturbance' instead of a ConfigError")
 @pytest.mark.parametrize("value", [False, 0, ""])
 def test_scenario_falsy_disturbance_channel(value):
     from quadfo_mav.scenario import load_scenario
