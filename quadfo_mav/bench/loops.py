@@ -167,7 +167,8 @@ def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
         best = r.get("best", {})
         if best.get("exit_code") != 0 or not best.get("real_time_factor"):
             errors.append(f"the lockstep flight ended with exit code {best.get('exit_code')!r} "
-                          f"(real-time factor {best.get('real_time_factor')!r})")
+                          f"({best.get('reason') or 'no reason returned'}; real-time factor "
+                          f"{best.get('real_time_factor')!r})")
             break
         runs.append({**best, "load_avg": r.get("load_avg"), "what": r.get("what")})
     if errors:
@@ -225,7 +226,7 @@ def mavlink_latency(ctx: dict, repeats: int, quick: bool) -> dict:
     lat = r.get("latency") or {}
     if r.get("exit_code") != 0 or not lat.get("count"):
         why = (f"the free-running flight ended with exit code {r.get('exit_code')!r} after {lat.get('count', 0)} "
-               "setpoints")
+               f"setpoints ({r.get('reason') or 'no reason returned'}; load average {r.get('load_avg')})")
         return {**{k: None for k in keys}, "details": {"error": why, "raw": r}, "not_measured": {k: why for k in keys}}
     details = {
         "what": f"{r.get('what')}: telemetry datagram received -> setpoint datagram sent, wall clock, percentiles "
