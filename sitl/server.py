@@ -126,6 +126,7 @@ class Sitl:
         self.counters: Counter = Counter()  # SITL-level counters (setpoints, acks, targets...)
         self.links: list[LinkState] = []
         self.statustexts: deque = deque(maxlen=1000)  # (t_us, severity, text) of everything said
+        self._text_id = 0  # STATUSTEXT.id of the last chunked (longer than 50 bytes) text
         self.tlog: Optional[TlogWriter] = None
         self.epoch_us = LOCKSTEP_EPOCH_US if opts.lockstep else int(time.time() * 1e6)
         self.params.on_change(self._on_param)
@@ -253,7 +254,18 @@ class Sitl:
         for sev, text in ev:
             log.info("STATUSTEXT %d: %s", sev, text)
             self.statustexts.append((self.vehicle.t_us, sev, text))
-            self.broadcast(m.MAVLink_statustext_message(sev, text.encode('ascii', 'replace')[:50], 0, 0))
+            raw = text.encode('ascii', 'replace')
+            if len(raw) <= 50:
+                self.broadcast(m.MAVLink_statustext_message(sev, raw, 0, 0))
+                continue
+            # longer than one STATUSTEXT: MAVLink 2 chunks (id != 0, chunk_seq 0..), as PX4 sends them; a
+            # chunk shorter than 50 bytes (NUL-padded) ends the text, so a full last chunk gets an empty one
+            self._text_id = self._text_id % 0xFFFF + 1
+            chunks = [raw[k:k + 50] for k in range(0, len(raw), 50)]
+            if len(chunks[-1]) == 50:
+                chunks.append(b"")
+            for seq, chunk in enumerate(chunks):
+                self.broadcast(m.MAVLink_statustext_message(sev, chunk, self._text_id, seq))
         ev.clear()
 
     def broadcast(self, msg) -> None:
@@ -528,8 +540,17 @@ class Sitl:
         d = self.drop_summary()
         if d and d != self._last_status_counts:
             self._last_status_counts = d
-            text = "rx drops: " + " ".join(f"{k}={v}" for k, v in sorted(d.items()))
-            self.say(px4.MAV_SEVERITY_NOTICE, text[:50])
+            # one STATUSTEXT holds 50 characters: split the report over as many as needed, each readable
+            # alone ("rx drops 1/2: ...", never a k=v cut in two; a lone item too long goes out chunked)
+            items = [f"{k}={v}" for k, v in sorted(d.items())]
+            lines: list[list[str]] = [[]]
+            for it in items:
+                if lines[-1] and len(" ".join(lines[-1] + [it])) > 50 - len("rx drops 99/99: "):
+                    lines.append([])
+                lines[-1].append(it)
+            for n, line in enumerate(lines, 1):
+                head = "rx drops: " if len(lines) == 1 else f"rx drops {n}/{len(lines)}: "
+                self.say(px4.MAV_SEVERITY_NOTICE, head + " ".join(line))
 
     def battery(self) -> tuple[float, float, float]:
         v = self.vehicle

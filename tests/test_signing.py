@@ -97,8 +97,6 @@ def test_key_special_files_refused(tmp_path):
         load_key(fifo)  # must not block reading a pipe
 
 
-@pytest.mark.xfail(strict=True, reason="signing.load_key reads at most 4096 bytes and reports that as the size "
-                                       "('got 4096 bytes' for a 100000-byte file); st_size would be right")
 def test_big_file_size_reported_truthfully(tmp_path):
     p = keyfile(tmp_path, b"0" * 100_000)
     with pytest.raises(SigningKeyError) as e:
@@ -228,12 +226,18 @@ def test_sitl_accepts_signed_and_ignores_unsigned_bad_and_replayed_setpoints():
     assert "rx drops" in said
 
 
-@pytest.mark.xfail(strict=True, reason="sitl/server.Sitl._status_report cuts its 'rx drops: k=v ...' STATUSTEXT at "
-                                       "50 characters, so with several drop kinds the signing rejections "
-                                       "(sig_*) are not all reported over MAVLink (no STATUSTEXT chunking)")
 def test_sitl_reports_every_signing_rejection_kind_over_mavlink():
     async def go():
         h = await _sitl(KEY).start()
+        wire = []  # the STATUSTEXT text fields actually sent
+        broadcast = h.sitl.broadcast
+
+        def record(msg):
+            if msg.get_type() == "STATUSTEXT":
+                wire.append(msg.text if isinstance(msg.text, bytes) else msg.text.encode())
+            broadcast(msg)
+
+        h.sitl.broadcast = record
         try:
             h.take_off_in_offboard()
             plain, other = Codec(1, 191), Codec(1, 191)
@@ -246,13 +250,16 @@ def test_sitl_reports_every_signing_rejection_kind_over_mavlink():
                 h.push(f, steps=1)
             for _ in range(300):
                 h.send(h.setpoint(0.6), steps=4)
-            return " ".join(t for _t, _s, t in h.sitl.statustexts)
+            return " ".join(t for _t, _s, t in h.sitl.statustexts), wire
         finally:
             await h.close()
 
-    said = _run(go())
+    said, wire = _run(go())
+    assert all(len(t) <= 50 for t in wire)
+    sent = " ".join(t.decode() for t in wire if t.startswith(b"rx drops"))
     for k in ("sig_unsigned_rejected", "sig_bad", "sig_replayed"):
         assert k in said, said
+        assert f" {k}=" in sent, sent  # whole k=v items, each in one STATUSTEXT
 
 
 def test_sitl_unsigned_stream_only_is_an_offboard_loss():

@@ -46,6 +46,9 @@ def load_key(path: str | os.PathLike) -> bytes:
     try:
         with open(p, "rb") as f:
             data = f.read(4096)
+            # the size is reported from the open file, not the capped read (nor the stat above, a
+            # file may be replaced in between)
+            size = max(len(data), os.fstat(f.fileno()).st_size)
     except OSError as e:
         raise SigningKeyError(f"signing key file '{p}' cannot be read: {e.strerror}") from None
     if len(data) == KEY_LEN:
@@ -54,7 +57,7 @@ def load_key(path: str | os.PathLike) -> bytes:
     if len(text) == 2 * KEY_LEN and all(chr(ch) in _HEX for ch in text):
         return bytes.fromhex(text.decode("ascii"))
     raise SigningKeyError(
-        f"signing key file '{p}' must hold exactly 32 raw bytes or 64 hex characters, got {len(data)} bytes"
+        f"signing key file '{p}' must hold exactly 32 raw bytes or 64 hex characters, got {size} bytes"
     )
 
 
