@@ -198,11 +198,11 @@ def deep_merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str
     return out
 
 
-OVERRIDE_SECTIONS = ("vehicle", "ptfsmc", "pttsmm", "pid", "scenario", "offboard")
+OVERRIDE_SECTIONS = ("vehicle", "ptfsmc", "pttsmm", "pid", "scenario", "offboard", "land_detector")
 
 
 def load_overrides(path: Path | str | None) -> dict[str, dict[str, Any]]:
-    """A user's ``--config`` file: partial sections (vehicle, a controller, scenario, offboard) that
+    """A user's ``--config`` file: partial sections (vehicle, a controller, scenario, offboard, land_detector) that
     replace the bundled values key by key. Each section is validated later against its full schema."""
     if path is None:
         return {}

@@ -76,6 +76,9 @@ class Experiment:
     scenario_ref: str = "paper"
     config_file: str | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
+    land_detector: Any = None
+    """:class:`~quadfo_mav.land_detector.LandDetectorConfig` (``config/land_detector.yaml``); None: no land
+    detection (the controller flies to the end of the run, also on the ground)."""
 
     @property
     def duration_s(self) -> float:
@@ -102,7 +105,7 @@ class Experiment:
         plant = Plant(self.vehicle if plant_vehicle is None else plant_vehicle)
         return simulate(ctrl, plant, self.scenario if scenario is None else scenario, dt_s=self.dt_s,
                         control_dt_s=self.control_dt_s, seed=self.seed, alloc_params=self.vehicle,
-                        progress=progress, meta={"controller": name})
+                        progress=progress, meta={"controller": name}, land_detector=self.land_detector)
 
     def run_facts(self) -> dict[str, Any]:
         """The ``run`` block of metrics.json: what was run, nothing about when or how fast."""
@@ -132,6 +135,7 @@ class Experiment:
             "vehicle": _plain(self.vehicle.as_config()),
             "scenario": _plain(self.scenario.to_dict()),
             "controllers": ctl,
+            **({"land_detector": _plain(self.land_detector.as_config())} if self.land_detector is not None else {}),
         }
 
     def metrics_doc(self, results: Mapping[str, SimResult]) -> dict[str, Any]:
@@ -175,6 +179,8 @@ def prepare(scenario: str = "paper", controllers: Sequence[str] | None = None, c
         raise ConfigError(str(e)) from None
     vehicle = load_vehicle(overrides=overrides.get("vehicle"))
     gains = {n: load_gains(n, overrides.get(n)) for n in names}
-    return Experiment(scenario=sc, vehicle=vehicle, controllers=names, gains=gains, dt_s=dt, control_dt_s=cdt,
+    from .land_detector import load_land_detector
+    land = load_land_detector(overrides.get("land_detector"))
+    return Experiment(land_detector=land, scenario=sc, vehicle=vehicle, controllers=names, gains=gains, dt_s=dt, control_dt_s=cdt,
                       seed=seed, fractional_method=fractional_method, scenario_ref=str(scenario),
                       config_file=None if config_file is None else str(config_file), overrides=overrides)

@@ -216,6 +216,10 @@ def compute_metrics(series: TimeSeries, step_times_s: Sequence[float] | None = N
     out["ground_contact_s"] = _num(np.sum(dt[ground]))
     out["ground_contact_by_step_s"] = [_num(np.sum(dt[i0:i1][ground[i0:i1]])) for _, i0, i1 in windows]
     out["on_ground_at_step_end"] = [bool(series.pos_nwu_m[i1 - 1, 2] <= o.ground_z_m) for _, i0, i1 in windows]
+    if series.landed is not None:  # the land detector's verdict (simulation and flights that record it)
+        landed = series.landed != 0
+        out["landed_s"] = _num(np.sum(dt[landed[:-1]]))
+        out["landed_at_s"] = _num(t[np.argmax(landed)]) if landed.any() else None
     return out
 
 
@@ -248,5 +252,8 @@ def definitions(options: MetricOptions = MetricOptions()) -> dict[str, Any]:
         "saturation_s": "time each saturation flag was active; 'rotor' is the allocation clamping a rotor speed",
         "ground_contact_s": "time with z <= ground_z_m (on the ground: held level, angle errors meaningless); "
                             "ground_contact_by_step_s per step window; on_ground_at_step_end per step",
+        "landed": "landed_s: time the land detector had declared the vehicle landed (rotors idle, controller "
+                  "frozen: no command, no saturation, angle setpoint = the vehicle's attitude); landed_at_s: first "
+                  "such sample (null: never); absent when the source has no land detector",
         "airborne": "max_abs_err_airborne, iae_airborne (angles): over samples with z > ground_z_m only",
     }

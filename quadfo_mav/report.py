@@ -553,6 +553,12 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                   + ". While on the ground the vehicle is held level, so angle errors there measure the setpoint "
                   "the controller asked for, not attitude tracking (the paper's last reference is z = 0; its "
                   "model has no ground). Angle verdicts below use airborne samples.", ""]
+    landed = [(n, m.get("landed_at_s"), m.get("landed_s")) for n, m in ctl.items() if m.get("landed_at_s") is not None]
+    if landed:
+        lines += ["Land detector: " + ", ".join(f"{label(n)} landed at {a:.2f} s ({d:.1f} s on the ground, rotors "
+                                                f"idle)" for n, a, d in landed)
+                  + ". Once landed the controller is reset and no longer stepped (config/land_detector.yaml), "
+                  "so nothing winds up against the ground; position errors there are where the vehicle landed.", ""]
     claims = evaluate_claims(metrics, config)
     lines += ["## Which of the paper's claims held in this run", ""]
     if not claims:

@@ -16,6 +16,15 @@ The loop is written for speed (plain floats; rows copied into a preallocated num
 references, disturbances and noise evaluated with numpy a block of samples at a time, so memory does not
 grow with the flight beyond the recorded series, which ``record_every`` can thin).
 
+With a land detector (``land_detector``, :mod:`quadfo_mav.land_detector`), checked at every control tick on
+the state and the reference of that tick and the thrust the controller demanded last: once the vehicle is
+landed the rotors are commanded to idle (``rotor_speed_min_rad_s``, zero thrust and torques), the controller
+is ``reset()`` once and not stepped while landed (its integrators cannot wind up against the ground), and the
+recorded command is the idle one: thrust and torques 0, the attitude setpoint the vehicle's own attitude (no
+attitude is asked for), the controller's angle errors and σ 0, no saturation; ``landed`` is 1 and
+``meta.landed_at_s`` says when (the first landing). If the reference leaves the ground again the controller
+flies on from its reset state.
+
 A run that blows up (non-finite state or command, or the vehicle more than ``escape_m`` from the origin)
 stops there; the series is truncated and ``SimResult.diverged_at_s`` says when.
 """
@@ -28,6 +37,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from .land_detector import LandDetector, LandDetectorConfig
 from .model import VehicleParams, allocate
 from .plant import Plant
 from .scenario import Scenario
@@ -67,7 +77,8 @@ _SAT = 23
 _OMEGA_CMD = slice(24, 28)
 _ERR = slice(28, 34)
 _SIGMA = slice(34, 40)
-_NCOL = 40
+_LANDED = 40
+_NCOL = 41
 _CHUNK = 1024
 _BLOCK = 8192
 
@@ -98,16 +109,16 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
              control_dt_s: float | None = None, duration_s: float | None = None, seed: int = 0,
              alloc_params: VehicleParams | None = None, escape_m: float = 1e3, record_every: int = 1,
              progress: Callable[[int, int], None] | None = None, progress_every: int = 2000,
-             meta: dict | None = None) -> SimResult:
+             meta: dict | None = None, land_detector: LandDetectorConfig | None = None) -> SimResult:
     """Fly ``controller`` on ``plant`` through ``scenario``; see the module docstring.
 
     ``duration_s`` defaults to the scenario's; ``seed`` seeds the sensor noise (unused when the scenario
     has none); ``record_every`` keeps every k-th sample (and the last) in the series, for long flights;
     ``progress(k, N)`` is called every ``progress_every`` samples and at the end; ``meta`` is merged into
-    the series' meta.
+    the series' meta; ``land_detector`` enables the land detector (None: the controller flies to the end).
 
     Memory: references, disturbances and noise are prepared a block of ``_BLOCK`` samples at a time, so
-    what a run holds beyond its fixed size is the recorded series (40 floats per recorded sample plus the
+    what a run holds beyond its fixed size is the recorded series (41 floats per recorded sample plus the
     references and disturbances recomputed for those samples at the end).
     """
     wall0 = time.perf_counter()
@@ -130,6 +141,13 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
 
     x = plant.initial_state(scenario.start_pos_nwu_m, scenario.start_yaw_rad)
     controller.reset()
+    ld = None if land_detector is None else LandDetector(land_detector, ap.mass_kg, ap.gravity_m_s2,
+                                                          x[10])
+    landed = False
+    landed_at: float | None = None
+    last_thrust = math.inf  # no demand yet: not "low thrust" before the controller has run
+    w_idle = plant.params.rotor_speed_min_rad_s
+    idle_omega = (w_idle, w_idle, w_idle, w_idle)
     update, step, VS, REF = controller.update, plant.step, VehicleState, Reference
     isfinite = math.isfinite
     diverged_at, reason = None, ""
@@ -162,12 +180,28 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
                     else:
                         vs = VS(ti, (x[6], x[8], x[10]), (x[7], x[9], x[11]), (x[0], x[2], x[4]),
                                 (x[1], x[3], x[5]), x[12] - x[13] + x[14] - x[15])
-                    out = update(vs, REF(ti, rp[j], rv[j], ra[j], ry[j], ryr[j], rya[j]))
-                    cmd = out.command
-                    omega, clamped = allocate(ap, cmd.thrust_n, cmd.torque_flu_nm)
-                    ctrl = (*cmd.euler_sp_rad, cmd.thrust_n, *cmd.torque_flu_nm,
-                            cmd.saturation | SAT_ROTOR if clamped else cmd.saturation,
-                            *omega, *out.error, *out.sigma)
+                    if ld is not None:
+                        now_landed = ld.update(ti, vs.pos_nwu_m, vs.vel_nwu_m_s, rp[j][2], rv[j][2], last_thrust)
+                        if now_landed and not landed:
+                            controller.reset()  # forget what was integrated against the ground
+                            if landed_at is None:
+                                landed_at = ti
+                        landed = now_landed
+                    if landed:
+                        rpj = rp[j]
+                        omega = idle_omega
+                        ctrl = (*vs.euler_rad, 0.0, 0.0, 0.0, 0.0, 0, *omega,
+                                vs.pos_nwu_m[0] - rpj[0], vs.pos_nwu_m[1] - rpj[1], vs.pos_nwu_m[2] - rpj[2],
+                                0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1)
+                        last_thrust = 0.0
+                    else:
+                        out = update(vs, REF(ti, rp[j], rv[j], ra[j], ry[j], ryr[j], rya[j]))
+                        cmd = out.command
+                        omega, clamped = allocate(ap, cmd.thrust_n, cmd.torque_flu_nm)
+                        ctrl = (*cmd.euler_sp_rad, cmd.thrust_n, *cmd.torque_flu_nm,
+                                cmd.saturation | SAT_ROTOR if clamped else cmd.saturation,
+                                *omega, *out.error, *out.sigma, 0)
+                        last_thrust = cmd.thrust_n
                     j += 1
                 if i % 100 == 0 and not (isfinite(sum(x)) and -escape_m < x[6] < escape_m
                                          and -escape_m < x[8] < escape_m and x[10] < escape_m):
@@ -203,6 +237,9 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
     info = {"dt_s": dt_s, "control_dt_s": dt_s * every, "duration_s": duration, "seed": seed,
             "scenario": scenario.name, "step_times_s": [s for s in scenario.step_times_s if s < duration],
             "diverged_at_s": diverged_at, "diverged_reason": reason}
+    if ld is not None:
+        info["landed_at_s"] = landed_at
+        info["land_detector"] = land_detector.as_config()
     if record_every > 1:
         info["recorded_every"] = record_every
     info.update(meta or {})
@@ -216,7 +253,8 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
         saturation=r[:, _SAT].astype(np.int64),
         ctrl_error=r[:, _ERR], sigma=r[:, _SIGMA],
         rotor_speed_rad_s=r[:, 12:16], rotor_cmd_rad_s=r[:, _OMEGA_CMD],
-        disturbance=scenario.disturbance_array(t), meta=info,
+        disturbance=scenario.disturbance_array(t), landed=None if ld is None else r[:, _LANDED].astype(np.int64),
+        meta=info,
     )
     return SimResult(series=series, diverged_at_s=diverged_at, reason=reason,
                      wall_s=time.perf_counter() - wall0, steps=max(m - 1, 0))

@@ -30,6 +30,7 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "ref_pos_nwu_m": (3,), "ref_vel_nwu_m_s": (3,), "ref_acc_nwu_m_s2": (3,), "ref_yaw_rad": (),
     "euler_sp_rad": (3,), "thrust_n": (), "torque_flu_nm": (3,), "saturation": (),
     "ctrl_error": (6,), "sigma": (6,), "rotor_speed_rad_s": (4,), "rotor_cmd_rad_s": (4,), "disturbance": (6,),
+    "landed": (),
 }
 
 
@@ -55,6 +56,8 @@ class TimeSeries:
       x, y, z, φ, θ, ψ (``sigma`` is all zeros for controllers without one).
     - ``rotor_speed_rad_s`` (N, 4): actual rotor speeds; ``rotor_cmd_rad_s`` (N, 4): commanded ones.
     - ``disturbance`` (N, 6): the additive accelerations applied (dx, dy, dz, dφ, dθ, dψ).
+    - ``landed`` (N,) int: 1 where the land detector (:mod:`quadfo_mav.land_detector`) had declared the
+      vehicle landed (rotors idle, controller frozen), else 0.
 
     ``meta``: JSON-serialisable facts about the series (``controller``, ``scenario``, ``step_times_s``,
     ``dt_s``, ``diverged_at_s``...). Metrics use ``meta["step_times_s"]`` when it is given.
@@ -78,6 +81,7 @@ class TimeSeries:
     rotor_speed_rad_s: np.ndarray | None = None
     rotor_cmd_rad_s: np.ndarray | None = None
     disturbance: np.ndarray | None = None
+    landed: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -88,7 +92,7 @@ class TimeSeries:
             a = getattr(self, f.name)
             if a is None:
                 continue
-            a = np.asarray(a, dtype=np.int64 if f.name == "saturation" else np.float64)
+            a = np.asarray(a, dtype=np.int64 if f.name in ("saturation", "landed") else np.float64)
             want = _SHAPES[f.name]
             if a.ndim != 1 + len(want) or a.shape[1:] != want:
                 raise ValueError(f"TimeSeries.{f.name} has shape {a.shape}, expected (N{''.join(', ' + str(w) for w in want)})")

@@ -52,12 +52,12 @@ def sim_rmse(controller: str, duration: float = DURATION_S):
 
 
 def fly(tmp_path, *, controller="ptfsmc", output="torque", duration=DURATION_S, knob=None, at_s=None, plots=False,
-        extra_links=(), dry_run=False, timeout=60.0):
+        extra_links=(), dry_run=False, timeout=60.0, config_file=None):
     """One flight against the embedded SITL; ``knob(sitl, client, marks)`` runs once ``at_s`` s of the scenario
     have been flown (vehicle time)."""
     async def main():
         plan = plan_from_options(connect=None, controller=controller, output=output, duration_s=duration,
-                                 dry_run=dry_run)
+                                 dry_run=dry_run, config_file=config_file)
         marks: dict = {}
 
         def on_client(client, sitl):
@@ -120,6 +120,38 @@ def test_shortened_scenario_with_each_controller_and_output(tmp_path, controller
     # and the flight replays bit for bit
     rep = replay(r.out / "flight.tlog")
     assert rep.identical, rep.difference
+
+
+LANDING_SCENARIO = """scenario:
+  duration_s: 12.0
+  reference:
+    waypoints:
+      - {t_s: 0.0, pos_nwu_m: [0.0, 0.0, 0.5]}
+      - {t_s: 5.0, pos_nwu_m: [0.0, 0.0, 0.0]}
+"""
+
+
+@pytest.mark.parametrize("controller,output", [("ptfsmc", "torque"), ("pid", "attitude"), ("ptfsmc", "attitude")])
+def test_touchdown_under_our_setpoints_ends_the_scenario_landed_and_disarmed(tmp_path, controller, output):
+    """A scenario whose reference goes to the ground (z = 0 from 5 s of 12 s): the land detector sees the
+    vehicle landed within its hold time (1 s) of touching down, the scenario stops there (not at 12 s), no
+    controller setpoint pushes the grounded vehicle afterwards, and the sequence lands and disarms it."""
+    cfg = tmp_path / "land.yaml"
+    cfg.write_text(LANDING_SCENARIO)
+    r, marks = fly(tmp_path, controller=controller, output=output, duration=None, config_file=str(cfg))
+    assert r.code == EXIT_OK, r.reason
+    sitl = marks["sitl"]
+    assert not sitl.autopilot.armed and sitl.vehicle.on_ground()
+    log = (r.out / "flight.log").read_text()
+    assert "land detector: landed at scenario time" in log and "landed and disarmed" in log
+    t_land = float(log.split("land detector: landed at scenario time ")[1].split(" s")[0])
+    assert 5.0 + 1.0 <= t_land <= 9.0, t_land
+    assert "scenario complete" not in log
+    ticks = np.load(r.out / "ticks.npz")
+    t = ticks["t_scenario_s"] if "t_scenario_s" in ticks.files else None
+    if t is not None:
+        assert np.nanmax(t) <= t_land + 1e-6
+    assert replay(r.out / "flight.tlog").identical
 
 
 def test_sitl_going_silent_makes_the_client_land_and_exit_within_the_timeout(tmp_path):

@@ -184,10 +184,16 @@ def test_nominal_allocation_with_a_different_plant(paper):
 # airborne angle error after 1 s ptfsmc 0.090, pttsmm 0.016, pid 0.059 rad. max |e| of the positions after
 # the first second cannot be below 0.6 m (the 0.6 m z step at 50 s); above 0.62 m would mean an excursion
 # beyond a step. If gains change on purpose, re-measure and update these numbers with the reason.
+# With the land detector (config/land_detector.yaml; measured on the same run): landed at 51.55 / 52.20 /
+# 52.87 s (ptfsmc / pttsmm / pid), after which nothing saturates (total saturation ptfsmc 27.9 s -> 0.45 s,
+# pttsmm 0.07 s, pid 0). The PID used to hover 0.3-17 mm above the ground to the end while its y error decayed;
+# now it is landed (rotors idle) where it is, 0.177 m off in y (it descends slowly and was still recovering
+# from the dy sign change at 50 s): its y RMSE rose 0.094 -> 0.137 m and the landed window's final error is
+# bounded by "landed_pos" (airborne windows keep "steady_pos"). PTFSMC/PTTSMM land within 1.1 cm / 0.6 cm.
 PAPER_BOUNDS = {
     "ptfsmc": {"rmse_pos": 0.085, "steady_pos": 0.014, "steady_ang": 0.0075, "max_ang": 0.11},
     "pttsmm": {"rmse_pos": 0.075, "steady_pos": 0.009, "steady_ang": 0.012, "max_ang": 0.02},
-    "pid": {"rmse_pos": 0.115, "steady_pos": 0.052, "steady_ang": 0.05, "max_ang": 0.075},
+    "pid": {"rmse_pos": 0.17, "steady_pos": 0.052, "steady_ang": 0.05, "max_ang": 0.075, "landed_pos": 0.22},
 }
 
 
@@ -220,7 +226,13 @@ def test_paper_scenario_tracks_within_measured_bounds(paper_runs, name):
     for c in ("x", "y", "z"):
         assert m[c]["rmse"] <= b["rmse_pos"], (c, m[c]["rmse"])
         assert m[c]["max_abs_err"] <= 0.62, (c, m[c]["max_abs_err"])
-        assert max(m[c]["steady_abs_err"]) <= b["steady_pos"], (c, m[c]["steady_abs_err"])
+        assert max(m[c]["steady_abs_err"][k] for k in airborne_steps) <= b["steady_pos"], (c, m[c]["steady_abs_err"])
+        assert m[c]["steady_abs_err"][5] <= b.get("landed_pos", b["steady_pos"]), (c, m[c]["steady_abs_err"])
+    # landed (land detector) within a few seconds of the z = 0 step, and from then on no saturation at all
+    assert 50.5 <= m["landed_at_s"] <= 54.0 and m["landed_s"] >= 26.0, (m["landed_at_s"], m["landed_s"])
+    k = int(np.searchsorted(s.t_s, m["landed_at_s"]))
+    assert np.all(s.landed[k:] == 1) and not np.any(s.saturation[k:]), name
+    assert m["saturation_s"]["any"] <= 0.6, m["saturation_s"]
     for c in ("phi", "theta", "psi"):
         assert m[c]["max_abs_err_airborne"] <= b["max_ang"], (c, m[c]["max_abs_err_airborne"])
         assert max(m[c]["steady_abs_err"][k] for k in airborne_steps) <= b["steady_ang"], c

@@ -34,10 +34,11 @@ largest |D^(1−α) d| of the disturbance profile over the scenario, with the co
 optionally leaving ``h_jump_window_s`` out after each jump of the profile; 0 when no profile is given. The
 values used are in :attr:`PTFSMC.switching_gain` (x, y, z, φ, θ, ψ).
 
-Known limitation: nothing here knows about the ground. Resting on it (the plant holds the vehicle level and
-still) the fractional integrals keep integrating the errors they cannot remove, so after a landing the
-attitude setpoint walks to the tilt limit and the torques saturate (harmless in the plant, which keeps the
-vehicle on the ground; a real vehicle needs a landed state that stops the controller).
+Nothing here knows about the ground. Resting on it (the plant holds the vehicle level and still) the fractional
+integrals would keep integrating the errors they cannot remove (the attitude setpoint walking to the tilt limit,
+the torques saturating): the shells stop the controller once the land detector (:mod:`quadfo_mav.land_detector`)
+declares the vehicle landed (the simulation resets it and idles the rotors; the offboard client ends the scenario
+and lands/disarms).
 """
 from __future__ import annotations
 

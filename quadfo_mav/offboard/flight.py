@@ -36,6 +36,8 @@ class FlightPlan:
     setup: PilotSetup
     facts: dict[str, Any] = field(default_factory=dict)
     """Non-shaping facts for the record (URL, SITL or not, version)."""
+    land_detector: Any = None
+    """:class:`~quadfo_mav.land_detector.LandDetectorConfig` (``config/land_detector.yaml``); None: off."""
 
     def build_controller(self):
         from ..controllers import build_controller
@@ -45,7 +47,8 @@ class FlightPlan:
 
     def build_pilot(self, log=None, controller=None) -> Pilot:
         ctrl = self.build_controller() if controller is None else controller
-        return Pilot(self.setup, self.settings, self.vehicle, ctrl, self.scenario, log=log)
+        return Pilot(self.setup, self.settings, self.vehicle, ctrl, self.scenario, log=log,
+                     land_detector=self.land_detector)
 
     def resolved_config(self, controller=None) -> dict[str, Any]:
         gains = copy.deepcopy(self.gains)
@@ -58,6 +61,8 @@ class FlightPlan:
             "controllers": {self.controller: gains},
             "offboard": dict(self.settings.raw),
         }
+        if self.land_detector is not None:
+            out["land_detector"] = self.land_detector.as_config()
         if h is not None:
             out["controllers"][self.controller]["switching_gain_used"] = [float(v) for v in h]
         return out
@@ -93,6 +98,8 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
     if duration_s is not None:
         sc = sc.replace(duration_s=_number("--duration", duration_s, 0.01, 1e5, "s"))
     gains = load_gains(controller, overrides.get(controller))
+    from ..land_detector import load_land_detector
+    land = load_land_detector(overrides.get("land_detector"))
     rate = settings.rate_hz if rate_hz is None else _number("--rate", rate_hz, RATE_MIN_HZ, RATE_MAX_HZ, "Hz")
     ctl = settings["control"]
     if output is None:
@@ -111,7 +118,7 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
                        allow_takeover=takeover or settings["sequence"]["allow_takeover"], lockstep=connect is None)
     return FlightPlan(vehicle, sc, controller, gains, fractional_method, settings, setup,
                       facts={"connect": connect or "embedded SITL", "scenario_source": scenario,
-                             "config_file": config_file})
+                             "config_file": config_file}, land_detector=land)
 
 
 def plan_from_config(config: Mapping[str, Any], source: str, overrides: Mapping[str, Any] | None = None) -> FlightPlan:
@@ -143,6 +150,10 @@ def plan_from_config(config: Mapping[str, Any], source: str, overrides: Mapping[
                      f"{source} ({name} gains)")
     settings = offboard_from_dict(deep_merge(deep_merge(dict(load_offboard().raw), config["offboard"]),
                                              ov.get("offboard", {})), source)
+    from ..land_detector import land_detector_from_dict, load_land_detector
+    land = land_detector_from_dict(deep_merge(deep_merge(load_land_detector().as_config(),
+                                                         config.get("land_detector") or {}),
+                                              ov.get("land_detector", {})), source)
     try:
         setup = PilotSetup(output=f["output"], rate_hz=float(f["rate_hz"]), duration_s=float(f["duration_s"]),
                            hover_thrust=float(f["hover_thrust"]), dry_run=bool(f.get("dry_run", False)),
@@ -150,4 +161,5 @@ def plan_from_config(config: Mapping[str, Any], source: str, overrides: Mapping[
     except (KeyError, TypeError, ValueError) as e:
         raise ConfigError(f"{source}: key 'flight' is incomplete or invalid ({e})") from None
     return FlightPlan(vehicle, sc, name, gains, f.get("fractional_method"), settings, setup,
-                      facts={k: f[k] for k in ("connect", "scenario_source", "config_file") if k in f})
+                      facts={k: f[k] for k in ("connect", "scenario_source", "config_file") if k in f},
+                      land_detector=land)

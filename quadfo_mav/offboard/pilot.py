@@ -18,6 +18,9 @@ reproduces every setpoint bit for bit (:mod:`.replay`):
 - each setpoint carries the vehicle stamp of the state it answers (the SITL's lockstep needs exactly that);
 - the scenario starts at the first sample after the vehicle armed, at the position (and heading) the vehicle
   has then, and its time is the vehicle time since then;
+- with a land detector (:mod:`quadfo_mav.land_detector`), checked at every sample of the flight on the state, the
+  reference and the thrust the controller demanded last: a landed vehicle ends the scenario there (the sequence
+  streams idle setpoints, lands and disarms, as at the scenario's end) instead of being pushed into the ground;
 - while the sequence streams, the latest state sample is answered exactly once (also when streaming starts
   between two samples: a lockstep vehicle waits for that answer before it steps again).
 
@@ -67,7 +70,7 @@ class PilotSetup:
 
 class Pilot:
     def __init__(self, setup: PilotSetup, settings: OffboardConfig, vehicle: VehicleParams, controller: Any,
-                 scenario: Any, log: Callable[[str, str], None] | None = None):
+                 scenario: Any, log: Callable[[str, str], None] | None = None, land_detector: Any = None):
         if setup.output not in ("attitude", "torque"):
             raise ValueError(f"output {setup.output!r}: expected 'attitude' or 'torque'")
         self.setup = setup
@@ -99,6 +102,10 @@ class Pilot:
         self._scn = None
         self.origin_nwu_m: tuple[float, float, float] | None = None
         self.origin_yaw_rad: float | None = None
+        self.land_config = land_detector
+        """:class:`~quadfo_mav.land_detector.LandDetectorConfig`, or None (no land detection)."""
+        self.land = None
+        self._last_thrust_n = math.inf
         self.record = TickRecorder()
         """One row per answered sample (:mod:`.record`)."""
         self.sent_setpoints = 0
@@ -232,6 +239,8 @@ class Pilot:
             self._state = state
             self._stamp_us = self.telemetry.tick_stamp_us
             self._answered = False
+            if self.land is not None and seq.phase == Phase.FLY:
+                self._check_landed(state, now, out)
             stream = seq.on_tick(state.t_s, now)
             self._run(seq.take(), out)
             if stream != Stream.NONE:
@@ -266,6 +275,17 @@ class Pilot:
         self._answer_pending(out)
         self._release_lockstep(out)
         return out
+
+    def _check_landed(self, state: VehicleState, now: float, out: list) -> None:
+        t = state.t_s - self._t0
+        try:
+            ref = self._scn.reference(t)
+            landed = self.land.update(t, state.pos_nwu_m, state.vel_nwu_m_s, ref.pos_nwu_m[2], ref.vel_nwu_m_s[2],
+                                      self._last_thrust_n)
+        except Exception:  # noqa: BLE001 - the controller step reports a bad state; never land on an error
+            return
+        if landed:
+            self._run(self.seq.on_touchdown(t, now), out)
 
     # ------------------------------------------------------------------ setpoints
     def _answer_pending(self, out: list) -> None:
@@ -316,6 +336,10 @@ class Pilot:
             self._scn = self.scenario.relative_to(state.pos_nwu_m, state.euler_rad[2])
             self.controller.reset()
             self.thrust.reset()
+            if self.land_config is not None:
+                from ..land_detector import LandDetector
+                self.land = LandDetector(self.land_config, self.vehicle.mass_kg, self.vehicle.gravity_m_s2,
+                                         state.pos_nwu_m[2])
         t = state.t_s - self._t0
         local = VehicleState(t, state.pos_nwu_m, state.vel_nwu_m_s, state.euler_rad, state.euler_rate_rad_s,
                              state.rotor_residual_rad_s)
@@ -323,6 +347,7 @@ class Pilot:
             ref = self._scn.reference(t)
             co = self.controller.update(local, ref)
             cmd = co.command
+            self._last_thrust_n = cmd.thrust_n
             if self.torque_mode:
                 sp, _clip = actuator_setpoint(stamp, cmd.thrust_n, cmd.torque_flu_nm, self.vehicle, self._scales)
             else:

@@ -191,6 +191,8 @@ class FlightSequence:
     finished: Finish | None = None
     landed_state: int = px4.MAV_LANDED_STATE_UNDEFINED
     interrupted: bool = False
+    touchdown_s: float | None = None
+    """Scenario time at which the land detector ended the scenario (None: it did not)."""
     history: list[tuple[float, str]] = field(default_factory=list)
     """(wall time, phase name) of every phase entered."""
     _out: list = field(default_factory=list)
@@ -419,6 +421,18 @@ class FlightSequence:
         elif ph == Phase.FAILSAFE:
             word = "accepted" if accepted else f"refused (result {result})"
             self._finish(self._fail_code, f"{self._fail_reason}; {label} {word}")
+        return self._drain()
+
+    def on_touchdown(self, scenario_t_s: float, now: float) -> list:
+        """The land detector says the vehicle landed under our setpoints (the scenario asked for the ground):
+        the scenario ends here; land and disarm as at its end, streaming idle setpoints (zero thrust, level)
+        instead of the controller's until the vehicle takes over."""
+        if self.finished is None and self.phase == Phase.FLY:
+            self.touchdown_s = scenario_t_s
+            self._log(f"land detector: landed at scenario time {scenario_t_s:.3f} s; ending the scenario")
+            self._start_land(now)
+            if self.stream != Stream.NONE:
+                self.stream = Stream.IDLE
         return self._drain()
 
     def on_tick(self, t_s: float, now: float) -> Stream:
