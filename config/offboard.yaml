@@ -33,7 +33,10 @@ telemetry:
     - TIMESYNC
   stale_timeout_s: 0.5      # no new attitude/position sample for this long (wall clock) -> failsafe (issue 4)
   position_max_age_s: 0.5   # position older than the attitude by this much (vehicle time) -> failsafe
-  max_time_jump_s: 1.0      # a stamp further ahead than this of the previous one is dropped as corrupt
+  max_time_jump_s: 1.0      # a stamp further ahead than this of the previous one is dropped as corrupt (a
+                            # steady stream resuming beyond it after a real gap re-anchors after 8 samples)
+  max_missed_ticks: 50      # control periods in a row with no state sample (lost or out of order) that the
+                            # fixed-step controller steps on the held last state; more -> failsafe
 
 sequence:
   allowed_vehicle_types: [2]  # MAV_TYPE_QUADROTOR; the model and the torque allocation are a quad's
@@ -46,7 +49,7 @@ sequence:
 timeouts:                   # wall clock; each step fails with a clear message when it runs out
   heartbeat_s: 10.0
   precheck_s: 5.0
-  rates_s: 5.0
+  rates_s: 5.0               # per SET_MESSAGE_INTERVAL request (an unanswered one is a warning)
   prestream_s: 10.0
   offboard_s: 5.0
   arm_s: 5.0

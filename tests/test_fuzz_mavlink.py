@@ -401,10 +401,6 @@ def test_sitl_receive_path(seed, wild):
         check_accounting(Counter({k: v for k, v in c["link"].items() if not k.startswith(("rx_", "tx_", "io_"))}))
 
 
-@pytest.mark.xfail(strict=True, reason="offboard/telemetry.TelemetryAssembler._admit: after a real gap longer than "
-                                       "max_time_jump_s (a link cut of 1.5 s in free-running mode, a paused vehicle), "
-                                       "every later sample of both streams is dropped as *_time_jump, for good: the "
-                                       "jump is measured from the last accepted stamp, which never moves again")
 def test_client_telemetry_resumes_after_a_long_gap():
     telemetry = pytest.importorskip("quadfo_mav.offboard.telemetry")
     asm = telemetry.TelemetryAssembler(max_jump_s=1.0)
@@ -414,3 +410,59 @@ def test_client_telemetry_resumes_after_a_long_gap():
         if asm.feed(mavlink2.MAVLink_attitude_message(t, 0, 0, 0, 0, 0, 0), mono_s=t / 1000) is not None and t > 2500:
             ticks += 1
     assert ticks > 0, dict(asm.counters)
+
+
+def test_client_telemetry_gap_reanchor_is_counted_and_a_lone_far_future_stamp_moves_nothing():
+    """F2: a genuine gap re-anchors forward (counted) within a few samples; one corrupt far-future stamp (or a
+    few scattered ones) between steady samples is dropped and never moves the controller's time."""
+    telemetry = pytest.importorskip("quadfo_mav.offboard.telemetry")
+    asm = telemetry.TelemetryAssembler(max_jump_s=1.0)
+    times = []
+    for t in range(0, 4000, 4):
+        asm.feed(mavlink2.MAVLink_local_position_ned_message(t, 0, 0, 0, 0, 0, 0))
+        if t % 400 == 200:  # a corrupt far-future stamp every 100 samples, both streams
+            asm.feed(mavlink2.MAVLink_local_position_ned_message(t + 10**6, 0, 0, 0, 0, 0, 0))
+            st_ = asm.feed(mavlink2.MAVLink_attitude_message(t + 10**6, 0, 0, 0, 0, 0, 0))
+            assert st_ is None
+        st_ = asm.feed(mavlink2.MAVLink_attitude_message(t, 0, 0, 0, 0, 0, 0))
+        if st_ is not None:
+            times.append(st_.t_s)
+    assert max(times) < 4.0 and len(times) > 900, (max(times), len(times))
+    assert asm.counters["attitude_time_jump"] == 10 and not asm.counters["attitude_gap_reanchor_accepted"]
+    # a real gap of 2 s: the stream resumes after at most 8 samples per stream, counted
+    resumed = None
+    for t in range(6000, 7000, 4):
+        asm.feed(mavlink2.MAVLink_local_position_ned_message(t, 0, 0, 0, 0, 0, 0))
+        st_ = asm.feed(mavlink2.MAVLink_attitude_message(t, 0, 0, 0, 0, 0, 0))
+        if st_ is not None and resumed is None:
+            resumed = t
+    assert resumed is not None and resumed <= 6000 + 8 * 4, resumed
+    assert asm.counters["attitude_gap_reanchor_accepted"] == 1 and asm.counters["position_gap_reanchor_accepted"] == 1
+
+
+def test_client_telemetry_stream_rate_from_stamps_and_per_stream_staleness():
+    """F6: the vehicle's rate is judged on the stamps received (reordered, 20 % lost), not on how many arrive in
+    order; F3: a state is stale when either stream is."""
+    telemetry = pytest.importorskip("quadfo_mav.offboard.telemetry")
+    rng = random.Random(3)
+    asm = telemetry.TelemetryAssembler(control_period_s=0.004)
+    arrivals = sorted((t + 50 + rng.uniform(-20, 20), t) for t in range(0, 2000, 4) if rng.random() > 0.2)
+    ticks = 0
+    for a, t in arrivals:
+        asm.feed(mavlink2.MAVLink_local_position_ned_message(t, 0, 0, 0, 0, 0, 0), mono_s=a / 1000)
+        ticks += asm.feed(mavlink2.MAVLink_attitude_message(t, 0, 0, 0, 0, 0, 0), mono_s=a / 1000) is not None
+    assert ticks < 0.6 * len(arrivals)  # most arrive behind a newer one
+    assert asm.stream_rate_hz() == pytest.approx(250.0)
+    assert telemetry.TelemetryAssembler(control_period_s=0.004).stream_rate_hz() is None
+    fast = telemetry.TelemetryAssembler(control_period_s=0.004)
+    for t in range(0, 200, 2):  # 500 Hz vehicle, decimated to 250 Hz ticks
+        fast.feed(mavlink2.MAVLink_attitude_message(t, 0, 0, 0, 0, 0, 0))
+    assert fast.stream_rate_hz() == pytest.approx(250.0)
+    last = asm.last_attitude_mono
+    assert asm.stale_stream(last + 0.4, 0.5) is None
+    for k in range(1, 100):  # positions keep coming, attitude is gone
+        asm.feed(mavlink2.MAVLink_local_position_ned_message(2000 + 4 * k, 0, 0, 0, 0, 0, 0), mono_s=last + 0.004 * k)
+    assert asm.stale_stream(last + 0.396, 0.5) is None
+    name, age = asm.stale_stream(last + 0.5, 0.5)
+    assert name == "attitude" and age == pytest.approx(0.5)
+    assert asm.stale_stream(last + 0.5, 0.5, since=last + 0.2) is None

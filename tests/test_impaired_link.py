@@ -121,19 +121,15 @@ def test_short_impaired_flight_completes_or_fails_safe(short_pair):
     assert "physics_guard" not in imp.sitl_stderr and "nonfinite_command" not in imp.sitl_stderr
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "offboard client (5de0012, fixed-rate check): with 50 ± 20 ms of jitter the in-order state samples the "
-    "assembler keeps come at ~95 Hz of 250 (54 of 100 with --rate 100, 35 of 50 with --rate 50), so the client "
-    "refuses to fly (exit 1, 'fly with --rate 95'); the reordered samples are dropped as out_of_order"))
 def test_short_impaired_flight_completes(short_pair):
     _clean, imp = short_pair
     _check_flight(imp)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "position RMSE ratio impaired/clean: the impaired flight does not complete (see above); before the fixed-rate "
-    "check it did, at ~4-6x the clean RMSE (0.45-0.73 m clean, 2.9-3.1 m impaired, attitude output): the "
-    "fixed-step controller ran at ~40 % of its rate on the in-order samples"))
+@pytest.mark.xfail(strict=False, reason=(
+    "borderline, not fixed: since F6 the impaired flight completes with the controller stepped once per control "
+    "period of vehicle time, at 1.94-2.33x the clean RMSE over 4 runs (0.42 m clean, 0.82-0.98 m impaired, mostly "
+    "x): the 100 ms round trip, not the step; see docs/robustness.md F6"))
 def test_short_impaired_rmse_within_2x_of_clean(short_pair):
     clean, imp = short_pair
     assert imp.rc == 0 and _ratio(clean, imp) <= 2.0
@@ -255,8 +251,9 @@ def test_tlogs_are_whole_up_to_the_cut(cut_run, request):
 @pytest.mark.slow
 @pytest.mark.parametrize("output", [
     pytest.param("attitude", marks=pytest.mark.xfail(strict=True, reason=(
-        "offboard client fixed-rate check: the in-order samples come at ~95 Hz of 250 through the jittered link, "
-        "the client refuses to fly (see test_short_impaired_flight_completes)"))),
+        "attitude output over the relay's 100 ms round trip diverges horizontally (tilt-limited oscillation growing "
+        "from ~5 s: 253 m RMSE over the 80 s, exit 0; 50 ms of pure delay each way alone gives 17.7 m in 20 s), "
+        "the delay, not the F6 stepping; no tracking-error failsafe catches it"))),
     pytest.param("torque", marks=pytest.mark.xfail(strict=True, reason=(
         "a torque-level loop over the relay's 100 ms round trip is unstable: the vehicle tumbles "
         "(attitude_implausible), the SITL's offboard-loss failsafe lands it (exit 4); 25 ms of pure delay "
@@ -306,10 +303,6 @@ def test_cut_with_hold_action_holds_position(tmp_path, request):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "offboard pilot watchdog: Pilot.timer checks telemetry.last_accept_mono, which any accepted sample refreshes; "
-    "with ATTITUDE gone but LOCAL_POSITION_NED still arriving there are no ticks and no setpoints, yet the "
-    "controller's own failsafe never fires (the vehicle's offboard-loss failsafe acts instead, exit 4)"))
 def test_attitude_only_outage_triggers_the_controller_failsafe(tmp_path, request):
     from quadfo_mav.testing.impair import without_msgids
 

@@ -156,3 +156,59 @@ def test_lockstep_clock_is_handed_back_when_the_stream_stops():
     rel = [o for o in r.sent if o.get_type() == "COMMAND_LONG" and o.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL
            and o.param2 == -1 and int(o.param1) == m.MAVLINK_MSG_ID_ATTITUDE]
     assert len(rel) == 1 and r.p.seq.phase in (Phase.LAND, Phase.DISARM)
+
+
+class Clock(Stub):
+    """Records the scenario time and state of every step."""
+
+    def __init__(self):
+        super().__init__()
+        self.steps = []
+
+    def update(self, state, ref):
+        self.steps.append((round(state.t_s, 6), state.pos_nwu_m))
+        return super().update(state, ref)
+
+
+def test_missed_samples_step_the_fixed_step_controller_once_per_period_on_the_held_state():
+    """F6: one controller step per control period of vehicle time; periods no sample answered run on the
+    held state before the new sample's step, and only the new sample is answered."""
+    c = Clock()
+    r = Run(ctrl=c)
+    r.to_fly()
+    r.step(3)
+    n0 = len(c.steps)
+    r.t_ms += 8  # two samples lost
+    r.feed(rx(m.MAVLink_attitude_message(r.t_ms, 0, 0, 0, 0, 0, 0)))
+    out = r.feed(rx(m.MAVLink_local_position_ned_message(r.t_ms, 0, 0, -1, 0, 0, 0)))  # not in the tick (tick_on attitude)
+    new = c.steps[n0:]
+    assert [t for t, _ in new] == [round(new[0][0] + 0.004 * i, 6) for i in range(3)]
+    assert all(p == new[0][1] for _, p in new)  # held, then the new sample (same position here)
+    assert r.p.missed_ticks == 2 and r.p.counters["ticks_held"] == 2
+    assert len(setpoints(out)) <= 1 and r.p.finished is None
+
+
+def test_a_gap_longer_than_max_missed_ticks_is_a_failsafe():
+    r = Run()
+    r.to_fly()
+    r.step(3)
+    r.t_ms += 4 * 60  # 60 periods without a sample (limit 50)
+    r.step(1)
+    text = " ".join(t for _, _, t in r.p.logs)
+    assert "telemetry gap: 60 control periods" in text
+    assert r.p.seq.phase == Phase.FAILSAFE or r.p.finished.code == EXIT_FAILSAFE
+
+
+def test_attitude_lost_with_positions_still_coming_raises_the_failsafe():
+    """F3: the watchdog judges each stream: ATTITUDE gone, LOCAL_POSITION_NED still arriving -> failsafe."""
+    r = Run()
+    r.to_fly()
+    r.step(3)
+    for _ in range(150):  # 0.6 s of positions only
+        r.now += 0.004
+        r.feed(rx(m.MAVLink_local_position_ned_message(r.t_ms, 0, 0, 0, 0, 0, 0)))
+        r.t_ms += 4
+        r.sent += r.p.timer(r.now)
+    text = " ".join(t for _, _, t in r.p.logs)
+    assert "telemetry lost" in text and "no new attitude sample" in text
+    assert r.p.seq.phase == Phase.FAILSAFE

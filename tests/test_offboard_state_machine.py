@@ -402,3 +402,36 @@ def test_any_event_sequence_ends_or_stays_consistent(evs):
     d.wait(200.0, step=0.25)
     assert d.finish is not None
     assert sum(isinstance(a, Finish) for a in d.actions) == 1
+
+
+def test_an_unanswered_rate_request_is_a_warning_not_a_failure():
+    """A lossy link can lose a SET_MESSAGE_INTERVAL and all its retries: the sequence goes on (the stream-rate
+    check tells), and timeouts.rates_s runs per request."""
+    d = Driver(rate_requests=((30, 4000.0), (32, 20000.0)))
+    d.heartbeat()
+    assert d.seq.phase == Phase.REQUEST_RATES
+    d.wait(2.6)  # 4 attempts of the first request, no ACK
+    assert d.finish is None and d.seq.phase == Phase.REQUEST_RATES
+    assert any("no COMMAND_ACK after 4 attempts; continuing" in a.text for a in d.actions if hasattr(a, "text"))
+    d.wait(2.6)  # nor for the second: on to POSITION, still within rates_s per request
+    assert d.finish is None and d.seq.phase in (Phase.POSITION, Phase.PRESTREAM)
+
+
+def test_prestream_judges_the_vehicle_rate_from_its_stamps_when_given():
+    """F6: through a jittered link only ~95 of 250 samples a second arrive in order; the vehicle's stamps say
+    250 Hz, and that is what the fixed-step controller is checked against."""
+    d = Driver(control_rate_hz=250.0)
+    d.to_prestream()
+    for _ in range(100):
+        d.t += 0.0105
+        d.now += 0.0105
+        d.seq.on_tick(d.t, d.now, vehicle_rate_hz=250.0)
+        d._keep(d.seq.take())
+    assert d.seq.phase == Phase.OFFBOARD and d.finish is None
+    d = Driver(control_rate_hz=250.0)
+    d.to_prestream()
+    for _ in range(300):
+        d.t += 0.004
+        d.seq.on_tick(d.t, d.now, vehicle_rate_hz=125.0)
+        d._keep(d.seq.take())
+    assert d.finish.code == EXIT_FAILED and "--rate 125" in d.finish.reason

@@ -13,8 +13,11 @@ the asyncio shell (:mod:`.client`) and the replay (:mod:`.replay`) both drive it
 the received messages and their order alone, so feeding a recorded flight's vehicle messages again
 reproduces every setpoint bit for bit (:mod:`.replay`):
 
-- the controller steps once per state sample, inline with the message that completes it (no second task
-  that another message could overtake), at the fixed step ``1 / rate``;
+- the controller steps once per control period of vehicle time, inline with the message that completes a
+  state sample (no second task that another message could overtake), at the fixed step ``1 / rate``: when
+  samples were lost or dropped (a lossy, jittered link), the periods no sample answered are stepped first on
+  the last state the controller had (held, with the reference of their time), their output not sent; more than
+  ``telemetry.max_missed_ticks`` of them in a row is a failsafe;
 - each setpoint carries the vehicle stamp of the state it answers (the SITL's lockstep needs exactly that);
 - the scenario starts at the first sample after the vehicle armed, at the position (and heading) the vehicle
   has then, and its time is the vehicle time since then;
@@ -84,6 +87,14 @@ class Pilot:
         self.source = (ident["source_system"], ident["source_component"])
         tel = settings["telemetry"]
         self.stale_timeout_s = tel["stale_timeout_s"]
+        self.max_missed_ticks = tel["max_missed_ticks"]
+        self._period_us = int(round(1e6 / setup.rate_hz))
+        self._ctl_stamp_us: int | None = None
+        """Vehicle stamp of the last controller step (real or held)."""
+        self._ctl_local: VehicleState | None = None
+        """The state (scenario time) of the last controller step on a real sample: what missed periods hold."""
+        self.missed_ticks = 0
+        """Control periods stepped on a held state (no sample for them), over the flight."""
         self.telemetry = TelemetryAssembler(
             attitude_source=tel["attitude_source"], position_source=tel["position_source"], tick_on=tel["tick_on"],
             control_period_s=1.0 / setup.rate_hz, max_position_age_s=tel["position_max_age_s"],
@@ -194,13 +205,13 @@ class Pilot:
         out: list = []
         seq = self.seq
         if seq.finished is None and seq.phase not in (Phase.WAIT_HEARTBEAT, Phase.FAILSAFE, Phase.DONE):
-            last = self.telemetry.last_accept_mono
             streaming_phase = seq.stream != Stream.NONE or seq.phase in (Phase.OFFBOARD, Phase.ARM)
-            if last is not None and self._watch_from is not None:
-                last = max(last, self._watch_from)
-            if last is not None and streaming_phase and now - last >= self.stale_timeout_s:
-                self._run(seq.on_fault(f"telemetry lost: no new state for {now - last:.2f} s "
-                                       f"(limit {self.stale_timeout_s:g} s)", now), out)
+            # a state needs both streams: either one stale (ATTITUDE lost, positions still coming) is a lost state
+            stale = self.telemetry.stale_stream(now, self.stale_timeout_s, self._watch_from) \
+                if streaming_phase else None
+            if stale is not None:
+                self._run(seq.on_fault(f"telemetry lost: no new state for {stale[1]:.2f} s (no new {stale[0]} "
+                                       f"sample; limit {self.stale_timeout_s:g} s)", now), out)
         self._run(seq.on_timer(now), out)
         self._between_frames(out, 0)
         self._answer_pending(out)
@@ -241,7 +252,8 @@ class Pilot:
             self._answered = False
             if self.land is not None and seq.phase == Phase.FLY:
                 self._check_landed(state, now, out)
-            stream = seq.on_tick(state.t_s, now)
+            stream = seq.on_tick(state.t_s, now,
+                                 self.telemetry.stream_rate_hz() if seq.phase == Phase.PRESTREAM else None)
             self._run(seq.take(), out)
             if stream != Stream.NONE:
                 self._answer(stream, out)
@@ -343,7 +355,26 @@ class Pilot:
         t = state.t_s - self._t0
         local = VehicleState(t, state.pos_nwu_m, state.vel_nwu_m_s, state.euler_rad, state.euler_rate_rad_s,
                              state.rotor_residual_rad_s)
+        last, held = self._ctl_stamp_us, self._ctl_local
+        missed = 0 if last is None else (stamp - last + self._period_us // 2) // self._period_us - 1
+        if missed > self.max_missed_ticks:
+            return None, None, (f"telemetry gap: {missed} control periods without a state sample before vehicle "
+                                f"time {state.t_s:.3f} s (limit telemetry.max_missed_ticks = {self.max_missed_ticks})")
+        self._ctl_stamp_us, self._ctl_local = stamp, local
         try:
+            if missed > 0 and held is not None:
+                # fixed-step controllers: one step per control period of vehicle time; the periods no sample
+                # answered run on the held state (zero-order hold) with the reference of their own time
+                self.missed_ticks += missed
+                c = self.counters
+                c["ticks_held"] += missed
+                if missed > c["ticks_held_longest_run"]:
+                    c["ticks_held_longest_run"] = missed
+                for i in range(1, missed + 1):
+                    ti = (last + i * self._period_us) * 1e-6 - self._t0
+                    self.controller.update(VehicleState(ti, held.pos_nwu_m, held.vel_nwu_m_s, held.euler_rad,
+                                                        held.euler_rate_rad_s, held.rotor_residual_rad_s),
+                                           self._scn.reference(ti))
             ref = self._scn.reference(t)
             co = self.controller.update(local, ref)
             cmd = co.command

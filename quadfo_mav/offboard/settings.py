@@ -82,6 +82,7 @@ SCHEMA = {
         "stale_timeout_s": Num(0.01, 60.0, unit="s"),
         "position_max_age_s": Num(0.001, 60.0, unit="s"),
         "max_time_jump_s": Num(0.01, 3600.0, unit="s"),
+        "max_missed_ticks": Num(0, 100000, integer=True),
     },
     "sequence": {
         "allowed_vehicle_types": _IntList(Num(0, 255, integer=True)),

@@ -435,8 +435,12 @@ class FlightSequence:
                 self.stream = Stream.IDLE
         return self._drain()
 
-    def on_tick(self, t_s: float, now: float) -> Stream:
-        """A new state sample at vehicle time ``t_s``: what to answer it with (its actions: :meth:`take`)."""
+    def on_tick(self, t_s: float, now: float, vehicle_rate_hz: float | None = None) -> Stream:
+        """A new state sample at vehicle time ``t_s``: what to answer it with (its actions: :meth:`take`).
+
+        ``vehicle_rate_hz``: the rate the vehicle's own stamps say its samples are taken at (received ones, in
+        order or not: :meth:`.telemetry.TelemetryAssembler.stream_rate_hz`), checked against the controller's
+        rate at the end of PRESTREAM; without it, the rate of the samples answered is checked."""
         if self.finished is not None:
             return Stream.NONE
         self._offboard.ticks += 1
@@ -453,13 +457,14 @@ class FlightSequence:
             if span >= self.cfg.prestream_s:
                 rate = (self._prestream_count - 1) / span
                 want = self.cfg.control_rate_hz
+                vrate = rate if vehicle_rate_hz is None else vehicle_rate_hz
                 if rate <= self.cfg.prestream_min_rate_hz:
                     self._fail(now, EXIT_FAILED, f"setpoint stream only {rate:.2f} Hz (telemetry too slow); "
                                                  f"OFFBOARD needs more than {self.cfg.prestream_min_rate_hz:g} Hz")
-                elif want and abs(rate - want) > self.cfg.control_rate_tolerance * want:
-                    self._fail(now, EXIT_FAILED, f"the vehicle's state samples come at {rate:.1f} Hz (vehicle time), "
+                elif want and abs(vrate - want) > self.cfg.control_rate_tolerance * want:
+                    self._fail(now, EXIT_FAILED, f"the vehicle's state samples come at {vrate:.1f} Hz (vehicle time), "
                                                  f"the controller steps at {want:g} Hz: fly with --rate "
-                                                 f"{max(1, round(rate)):d} (or raise the vehicle's stream rates)")
+                                                 f"{max(1, round(vrate)):d} (or raise the vehicle's stream rates)")
                 else:
                     self._log(f"streamed setpoints for {span:.2f} s of vehicle time at {rate:.1f} Hz")
                     self._enter(Phase.OFFBOARD, now)
@@ -487,6 +492,14 @@ class FlightSequence:
         cfg = self.cfg
         if p is not None and now - p.sent_at >= cfg.ack_timeout_s and p.acked in (None, px4.MAV_RESULT_TEMPORARILY_REJECTED):
             if p.acked is None and p.attempts > cfg.command_retries:
+                if self.phase == Phase.REQUEST_RATES:
+                    # as a refusal: a lossy link can lose a request and all its retries (or their ACKs); the
+                    # stream-rate check at the end of PRESTREAM tells whether the telemetry came
+                    self._log(f"{p.cmd.label}: no COMMAND_ACK after {p.attempts} attempts; continuing, the rate "
+                              f"check will tell", "warning")
+                    self._pending = None
+                    self._next_rate(now)
+                    return self._drain()
                 self._timeout(now, f"{p.cmd.label}: no COMMAND_ACK after {p.attempts} attempts")
                 return self._drain()
             c = SendCommand(p.cmd.command, p.cmd.params, p.cmd.label, p.attempts)
@@ -567,6 +580,7 @@ class FlightSequence:
         if self._rate_index < len(reqs):
             msgid, interval_us = reqs[self._rate_index]
             self._rate_index += 1
+            self._entered = now  # timeouts.rates_s runs per request (each may need its retries on a lossy link)
             self._send(now, px4.MAV_CMD_SET_MESSAGE_INTERVAL, _params(msgid, interval_us),
                        f"set interval of message {msgid} to {interval_us:g} us")
             return

@@ -23,9 +23,21 @@ is dropped, so the controller's time never goes backwards; so is one that jumps 
 ahead (a corrupt stamp must not lock out every later sample), one with a non-finite or implausible field, and
 one from a vehicle reboot (time going back). Should the *first* sample of a stream carry the corrupt stamp,
 the steady stream behind it re-anchors the stream after ``_REANCHOR_AFTER`` samples, unless a tick already
-used that stamp (then only the stale-telemetry failsafe remains, by design). Every drop is counted by kind in :attr:`counters`. Staleness
-against the *wall* clock (telemetry stopped) is the watchdog's business (:attr:`last_accept_mono`); staleness
-of the position against the attitude, in vehicle time, is reported with each tick (:attr:`position_age_s`).
+used that stamp (then only the stale-telemetry failsafe remains, by design). A *genuine* gap longer than
+``max_jump_s`` (a link cut, a paused vehicle) is told from a lone corrupt stamp the same way: once
+``_REANCHOR_AFTER`` samples in a row all land beyond the jump, increasing and spaced like a stream (each within
+``max_jump_s`` of the one before), the stream re-anchors forward on them (``*_gap_reanchor_accepted``); a
+single far-future stamp between steady samples never gets there and never moves the controller's time. Every
+drop is counted by kind in :attr:`counters`. Staleness against the *wall* clock (telemetry stopped) is the
+watchdog's business, per stream (:attr:`last_attitude_mono`, :attr:`last_position_mono`: a state is stale
+when either stream is); staleness of the position against the attitude, in vehicle time, is reported with
+each tick (:attr:`position_age_s`).
+
+The vehicle's stream period is judged from the stamps of the attitude samples *received* (:meth:`stream_rate_hz`:
+the median spacing of the last ``_RATE_WINDOW`` distinct stamps, in order or not), not from how many of them
+arrive in order: through a jittered link most arrive behind a newer one and are dropped, yet the vehicle still
+samples at its rate (the pilot steps its fixed-step controller once per control period of vehicle time,
+holding the last state over the periods no kept sample answered: :mod:`.pilot`).
 """
 from __future__ import annotations
 
@@ -42,6 +54,9 @@ _REANCHOR_AFTER = 8
 themselves, was anchored on a corrupt stamp: it re-anchors on them (if no tick used the corrupt stamp)."""
 
 _PERIOD_SLACK_US = 250
+
+_RATE_WINDOW = 64
+"""Received attitude stamps kept to judge the vehicle's stream period (:meth:`TelemetryAssembler.stream_rate_hz`)."""
 """A tick is due when its stamp is at least one control period minus this much after the previous tick."""
 
 # Plausibility bounds for telemetry fields (beyond them a sample is dropped as 'implausible'): far above
@@ -89,11 +104,18 @@ class TelemetryAssembler:
         self.last_tick_us: int | None = None
         self.last_accept_mono: float | None = None
         """Wall (monotonic) time of the last accepted attitude or position sample, set by the caller's clock."""
+        self.last_attitude_mono: float | None = None
+        """Wall (monotonic) time of the last accepted attitude sample (the watchdog's, per stream)."""
+        self.last_position_mono: float | None = None
+        """Wall (monotonic) time of the last accepted position sample."""
+        self._rx_stamps: list[int] = []
         self.position_age_s = 0.0
         """Vehicle-time age of the position used in the last tick, relative to its attitude."""
         self.tick_stamp_us = 0
         self._behind: dict[str, tuple[int, int]] = {}
         """Per stream: (consecutive samples behind the anchor, stamp of the latest of them)."""
+        self._ahead: dict[str, tuple[int, int]] = {}
+        """Per stream: (consecutive samples beyond the allowed jump, stamp of the latest of them)."""
 
     # ------------------------------------------------------------------ per stream
     def _admit(self, last: tuple | None, stamp_us: int, kind: str) -> bool:
@@ -117,9 +139,20 @@ class TelemetryAssembler:
                 c[f"{kind}_out_of_order"] += 1
                 return False
             if stamp_us - prev > self.max_jump_us:
+                n, last_ahead = self._ahead.get(kind, (0, -1))
+                n = n + 1 if last_ahead < stamp_us <= last_ahead + self.max_jump_us else 1
+                self._ahead[kind] = (n, stamp_us)
+                if n >= _REANCHOR_AFTER:
+                    # a genuine gap (link cut, paused vehicle): a steady stream resumed beyond the jump; time
+                    # moves forward only, and a lone corrupt stamp never makes a run of these
+                    self._ahead.pop(kind, None)
+                    self._behind.pop(kind, None)
+                    c[f"{kind}_gap_reanchor_accepted"] += 1
+                    return True
                 c[f"{kind}_time_jump"] += 1
                 return False
         self._behind.pop(kind, None)
+        self._ahead.pop(kind, None)
         return True
 
     def _attitude(self, stamp_us: int, euler: tuple, rates: tuple) -> bool:
@@ -131,6 +164,10 @@ class TelemetryAssembler:
                 max(abs(rates[0]), abs(rates[1]), abs(rates[2])) > _MAX_RATE_RAD_S:
             c["attitude_implausible"] += 1
             return False
+        rx = self._rx_stamps
+        rx.append(stamp_us)
+        if len(rx) > _RATE_WINDOW:
+            del rx[0]
         if not self._admit(self.att, stamp_us, "attitude"):
             return False
         self.att = (stamp_us, euler, rates)
@@ -178,6 +215,10 @@ class TelemetryAssembler:
             return None
         if (att_new or pos_new) and mono_s is not None:
             self.last_accept_mono = mono_s
+            if att_new:
+                self.last_attitude_mono = mono_s
+            if pos_new:
+                self.last_position_mono = mono_s
         return self._tick(att_new, pos_new)
 
     def _quat_ok(self, q) -> bool:
@@ -226,6 +267,32 @@ class TelemetryAssembler:
         self.position_age_s = (stamp - pos[0]) * 1e-6
         self.counters["ticks"] += 1
         return state_from_ned(stamp * 1e-6, pos[1], pos[2], att[1], att[2])
+
+    def stale_stream(self, now: float, timeout_s: float, since: float | None = None) -> tuple[str, float] | None:
+        """(stream name, seconds without a new sample) of the first stream (attitude, then position) with no
+        accepted sample for ``timeout_s`` of wall time at ``now`` (counting from no earlier than ``since``), or
+        None. A stream that never delivered a sample is not judged here (the phases before streaming wait
+        for both)."""
+        for name, last in (("attitude", self.last_attitude_mono), ("position", self.last_position_mono)):
+            if last is None:
+                continue
+            if since is not None:
+                last = max(last, since)
+            if now - last >= timeout_s:
+                return name, now - last
+        return None
+
+    def stream_rate_hz(self) -> float | None:
+        """The rate ticks can come at from the vehicle's attitude stream, judged from the stamps received (the
+        median spacing of the last ``_RATE_WINDOW`` distinct ones, decimated to the control period as
+        :meth:`feed` does), or None before two distinct stamps came."""
+        st = sorted(set(self._rx_stamps))
+        d = sorted(b - a for a, b in zip(st, st[1:]))
+        if not d:
+            return None
+        spacing = d[len(d) // 2]
+        m = max(1, -(-(self.period_us - _PERIOD_SLACK_US) // spacing))
+        return 1e6 / (m * spacing)
 
     @property
     def position_stale(self) -> bool:
