@@ -262,10 +262,6 @@ def test_signed_codec_accepts_only_intact_signed_frames_once(rng):
 
 
 # ------------------------------------------------------------------------------------------- stream noise
-@pytest.mark.xfail(strict=True, reason="codec._parse: after a false frame start (a noise 0xFD byte, or a corrupted "
-                                       "length byte) the parser skips or waits for the whole claimed length "
-                                       "(up to 280 bytes) instead of resynchronising at the next magic byte, so "
-                                       "the good frames inside are lost (stream) or truncated (datagram)")
 def test_one_noise_byte_loses_at_most_one_frame():
     tx = Codec(1, 1)
     frames = [tx.encode(tx.mav.attitude_encode(i, 0.1, 0.2, 0.3, 0, 0, 0)) for i in range(12)]

@@ -243,3 +243,57 @@ def test_fast_encode_is_byte_identical_to_pymavlink():
     for i in range(300):  # wrap-around of seq
         ours.encode(att(ours, i))
     assert ours.mav.seq == (3 * len(_sample_messages(ours.mav)) + 300) % 256
+
+
+def _atts(n):
+    tx = Codec(1, 1)
+    return [tx.encode(att(tx, t)) for t in range(n)]
+
+
+@pytest.mark.parametrize("mode", ["stream", "bytewise", "datagram"])
+def test_resync_after_a_noise_magic_byte(mode):
+    """F1: one stray 0xFD between frames costs no frame, is counted once, and the stream does not wait for
+    the 265 bytes the false start claims."""
+    frames = _atts(12)
+    data = frames[0] + b"\xfd" + b"".join(frames[1:])
+    rx = Codec(255, 190)
+    if mode == "datagram":
+        got = rx.decode(data)
+    elif mode == "stream":
+        got = rx.feed(data)
+    else:
+        got = []
+        for k in range(len(frames[0]) + 1 + len(frames[1])):
+            got += rx.feed(data[k:k + 1])
+        assert [m.time_boot_ms for m in got] == [0, 1]  # frame 1 is out as soon as its last byte is in
+        got += rx.feed(data[k + 1:])
+    assert [m.time_boot_ms for m in got] == list(range(12))
+    c = rx.counters
+    assert sum(c[k] for k in ("bad_crc", "bad_incompat_flags", "unknown_id", "truncated", "garbage")) == 1
+    assert c["resync_bytes"] == 1 and c["rx_frames"] == 12
+
+
+@pytest.mark.parametrize("stream", [True, False])
+def test_resync_after_a_corrupted_length_byte(stream):
+    frames = _atts(12)
+    bad = bytearray(frames[1])
+    bad[1] = 250  # claims 262 bytes: frames 2.. lie inside
+    data = frames[0] + bytes(bad) + b"".join(frames[2:])
+    rx = Codec(255, 190)
+    got = rx.feed(data) if stream else rx.decode(data)
+    assert [m.time_boot_ms for m in got] == [0] + list(range(2, 12))
+    c = rx.counters
+    assert c["bad_crc"] == 1 and c["truncated"] == 0, dict(c)
+    assert c["resync_bytes"] == len(bad) and c["garbage"] == 0
+
+
+def test_resync_a_corrupted_frame_is_one_drop_and_the_next_frame_is_found():
+    frames = _atts(3)
+    bad = bytearray(frames[1])
+    bad[14] ^= 0x40
+    bad[20] = 0xFD  # a magic byte inside the broken payload is a false start too, not counted again
+    rx = Codec(255, 190)
+    got = rx.decode(frames[0] + bytes(bad) + frames[2])
+    assert [m.time_boot_ms for m in got] == [0, 2]
+    assert rx.counters["bad_crc"] == 1 and rx.counters["resync_bytes"] == len(bad)
+    assert sum(rx.counters[k] for k in ("garbage", "truncated", "unknown_id", "bad_incompat_flags")) == 0

@@ -78,7 +78,7 @@ def test_udpin_udpout_exchange_and_answer_last_peer():
         s.sendto(b"\xfd\x00junk", ("127.0.0.1", port))
         await asyncio.sleep(0.05)
         assert srv.peer == cli2.local_address
-        assert srv.counters["truncated"] + srv.counters["bad_crc"] + srv.counters["unknown_id"] >= 1
+        assert sum(srv.counters[k] for k in ("truncated", "bad_crc", "unknown_id", "bad_incompat_flags")) >= 1
         s.close()
         for l in (srv, cli, cli2):
             l.close()

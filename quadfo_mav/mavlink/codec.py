@@ -31,6 +31,14 @@ Framing is done here, one frame at a time, then each frame is decoded by pymavli
 
 Accepted frames are counted in ``rx_frames``; sent frames in ``tx_frames`` / ``tx_bytes``.
 
+Resynchronisation: a frame start that turns out not to be a frame (``bad_crc``, ``bad_incompat_flags``,
+``unknown_id``, ``truncated``, checked on the header first where it can be) drops one byte and the search
+for the next magic byte resumes right after it, so the good frames inside its claimed length (behind a
+noise 0xFD on a serial line, a corrupted length byte) are still delivered. It is counted once; the bytes
+dropped up to its claimed end or the next good frame are counted in ``resync_bytes`` (not ``garbage``),
+and false starts among them are not counted again. A frame whose CRC passed but that is refused
+(``mavlink1``, signing, ``malformed``) is skipped whole.
+
 MAVLink 1 policy: **dropped by default** (``accept_mavlink1=False``). The vehicle and the client
 speak MAVLink 2 only (signing, 24-bit ids and extension fields need it); MAVProxy/pymavlink start
 in MAVLink 1 and switch to 2 as soon as they hear a MAVLink 2 frame, so their first frames are
@@ -134,6 +142,8 @@ class Codec:
         self.accept_mavlink1 = accept_mavlink1
         self.counters: Counter = Counter()
         self._stream_buf = bytearray()
+        self._stream_skip = 0  # resync: end (in _stream_buf) of a bad frame being re-searched
+        self._ext_skip: dict = {}  # the same for caller buffers (feed(buf=...)): id -> (buf, end), rare
         # signing
         self._key: Optional[bytes] = None
         self._allow_unsigned: Optional[Callable[["Codec", int], bool]] = None
@@ -259,24 +269,47 @@ class Codec:
         ``buf`` is the reassembly buffer of one byte stream (default: the codec's own); a server
         with several TCP clients passes one bytearray per connection.
         """
-        if buf is None:
+        own = buf is None
+        if own:
             buf = self._stream_buf
+            skip = self._stream_skip
+        else:
+            held = self._ext_skip.pop(id(buf), None)
+            skip = held[1] if held is not None and held[0] is buf else 0
         try:
             buf += chunk
             out: list = []
-            used = self._parse(buf, 0, out, stream=True)
+            used, skip = self._parse(buf, 0, out, stream=True, skip_end=skip)
             del buf[:used]
-            return out
+            skip = max(0, skip - used)
         except Exception:  # pragma: no cover - defensive
             self.counters["malformed"] += 1
             del buf[:]
-            return []
+            out, skip = [], 0
+        if own:
+            self._stream_skip = skip
+        elif skip:  # rare: waiting for a frame start inside a bad frame; kept only until it is decided
+            if len(self._ext_skip) >= 64:
+                self._ext_skip.clear()
+            self._ext_skip[id(buf)] = (buf, skip)
+        return out
 
     def reset_stream(self) -> None:
         del self._stream_buf[:]
+        self._stream_skip = 0
 
-    def _parse(self, data, i: int, out: list, *, stream: bool) -> int:
-        """Parse frames from data[i:]; return the index of the first unconsumed byte."""
+    def _parse(self, data, i: int, out: list, *, stream: bool, skip_end: int = 0) -> tuple[int, int]:
+        """Parse frames from data[i:]; return (index of the first unconsumed byte, resync end).
+
+        Resynchronisation: a frame start that fails (bad CRC, bad incompat flags, unknown id, cut
+        short in a datagram, refused by pymavlink) drops only its magic byte; the search for the
+        next magic resumes one byte later, so good frames inside its claimed length (a noise 0xFD,
+        a corrupted length byte) are still found. The failure is counted once by kind; up to the
+        claimed end (``skip_end``) the bytes skipped count as ``resync_bytes`` and further false
+        starts are not counted again. Frames that pass the CRC but are refused (MAVLink 1, signing)
+        are consumed whole. Flags and message id are checked on the header, before waiting for the
+        claimed length in stream mode.
+        """
         n = len(data)
         c = self.counters
         while i < n:
@@ -285,56 +318,85 @@ class Codec:
                 j = i + 1
                 while j < n and data[j] != _STX2 and data[j] != _STX1:
                     j += 1
+                if i < skip_end:
+                    k = j if j < skip_end else skip_end
+                    c["resync_bytes"] += k - i
+                    i = k
+                    continue
                 c["garbage"] += 1
                 c["garbage_bytes"] += j - i
                 i = j
                 continue
+            kind = None
             if b == _STX2:
                 if n - i < 3:
                     if stream:
-                        return i
-                    c["truncated"] += 1
-                    return n
-                flen = _HDR2 + data[i + 1] + 2
-                signed = data[i + 2] & _IFLAG_SIGNED
-                if signed:
-                    flen += _SIG_LEN
+                        return i, skip_end
+                    kind = "truncated"
+                    flen = n - i
+                else:
+                    flen = _HDR2 + data[i + 1] + 2
+                    signed = data[i + 2] & _IFLAG_SIGNED
+                    if signed:
+                        flen += _SIG_LEN
+                    if data[i + 2] & ~_IFLAG_SIGNED:
+                        kind = "bad_incompat_flags"
+                    elif n - i >= _HDR2:
+                        if (data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)) not in _MAP:
+                            kind = "unknown_id"
+                    elif stream:
+                        return i, skip_end
             else:
                 if n - i < 2:
                     if stream:
-                        return i
-                    c["truncated"] += 1
-                    return n
-                flen = _HDR1 + data[i + 1] + 2
-                signed = 0
-            if n - i < flen:
-                if stream:
-                    return i
-                c["truncated"] += 1
-                return n
-            frame = bytearray(data[i : i + flen])
-            m = self._decode_frame(frame, b, signed)
-            if m is not None:
-                out.append(m)
-                c["rx_frames"] += 1
-            i += flen
-        return i
+                        return i, skip_end
+                    kind = "truncated"
+                    flen = n - i
+                else:
+                    flen = _HDR1 + data[i + 1] + 2
+                    signed = 0
+                    if n - i >= _HDR1:
+                        if data[i + 5] not in _MAP:
+                            kind = "unknown_id"
+                    elif stream:
+                        return i, skip_end
+            if kind is None:
+                if n - i < flen:
+                    if stream:
+                        return i, skip_end
+                    kind = "truncated"
+                else:
+                    m = self._decode_frame(bytearray(data[i : i + flen]), b, signed)
+                    if m.__class__ is not str:
+                        if m is not None:
+                            out.append(m)
+                            c["rx_frames"] += 1
+                        i += flen  # a whole frame (delivered, or refused after its CRC passed): in sync
+                        skip_end = 0
+                        continue
+                    kind = m
+            # a false or broken frame start: count it (once per bad frame), drop one byte, search on
+            if i >= skip_end:
+                c[kind] += 1
+                skip_end = i + flen
+            c["resync_bytes"] += 1
+            i += 1
+        return i, skip_end
 
     def _decode_frame(self, frame: bytearray, magic: int, signed: int):
+        """The message; None if refused after its CRC passed (counted here); or the drop kind (a str,
+        not counted here) of a frame that is not one (the parser resynchronises)."""
         c = self.counters
         if magic == _STX2:
-            if frame[2] & ~_IFLAG_SIGNED:
-                c["bad_incompat_flags"] += 1
-                return None
+            # flags and message id were checked by _parse on the header
             msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-            if msgid not in _MAP:
-                c["unknown_id"] += 1
-                return None
             # pymavlink checks length and CRC (the key is never given to it: signatures are ours)
             try:
                 m = self._rx.decode(frame)
             except MAVError as e:
-                c["bad_crc" if "CRC" in str(e) else "malformed"] += 1
+                if "CRC" in str(e):
+                    return "bad_crc"
+                c["malformed"] += 1
                 return None
             except Exception:
                 c["malformed"] += 1
@@ -354,14 +416,10 @@ class Codec:
                     c["sig_unsigned_rejected"] += 1
                     return None
             return m
-        # MAVLink 1
+        # MAVLink 1 (message id checked by _parse)
         msgid = frame[5]
-        if msgid not in _MAP:
-            c["unknown_id"] += 1
-            return None
         if not self._crc_ok(frame, _HDR1, frame[1], msgid):
-            c["bad_crc"] += 1
-            return None
+            return "bad_crc"
         if not self.accept_mavlink1:
             c["mavlink1"] += 1
             return None

@@ -17,7 +17,7 @@ from typing import Callable
 from quadfo_mav.mavlink.codec import DROP_KINDS, Codec, mavlink2
 
 MSG_CLASSES = sorted(mavlink2.mavlink_map.values(), key=lambda c: c.id)
-ACCOUNTED = set(DROP_KINDS) | {"rx_frames", "garbage_bytes", "goodsig", "unsigned_accepted", "tx_frames", "tx_bytes"}
+ACCOUNTED = set(DROP_KINDS) | {"rx_frames", "garbage_bytes", "resync_bytes", "goodsig", "unsigned_accepted", "tx_frames", "tx_bytes"}
 
 _INT_RANGES = {
     "uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 0xFFFF), "int16_t": (-0x8000, 0x7FFF),
