@@ -128,7 +128,7 @@ def test_short_impaired_flight_completes(short_pair):
 
 @pytest.mark.xfail(strict=False, reason=(
     "borderline, not fixed: since F6 the impaired flight completes with the controller stepped once per control "
-    "period of vehicle time, at 1.94-2.33x the clean RMSE over 4 runs (0.42 m clean, 0.82-0.98 m impaired, mostly "
+    "period of vehicle time, at 1.97-2.33x the clean RMSE over 4 runs (0.42 m clean, 0.83-0.98 m impaired, mostly "
     "x): the 100 ms round trip, not the step; see docs/robustness.md F6"))
 def test_short_impaired_rmse_within_2x_of_clean(short_pair):
     clean, imp = short_pair
