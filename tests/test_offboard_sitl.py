@@ -10,10 +10,13 @@ Tracking bounds, and why:
   tighter check of the frames, the scaling and the lockstep than any absolute bound.
 - ``--output attitude`` closes the attitude loop in the SITL's PX4-style controller instead. The cascade PID
   (designed for such a vehicle) must track as well as in the simulation (same 3 %, + 1 cm). The sliding-mode
-  controllers' position loops were designed around their own fast attitude loop; behind a PX4-style attitude
-  loop they oscillate (see the report: a finding for the controls owners), so only the altitude is held to the
-  simulation (10 %) and the horizontal error to "bounded": below 1 m over the shortened flight, no NaN, and
-  the flight completes (landed, disarmed).
+  controllers fly their ``attitude_output`` gains (config/controllers/*.yaml): with their torque-mode gains
+  their velocity feedback crossed over near the PX4 attitude loop's bandwidth and limit-cycled at 1 Hz (tilt
+  setpoint to 0.35 rad, tilt limit hit, phi/theta RMSE ~200 mrad over 20 s). Bounds, measured on this 4 s
+  flight (after the fix): PTFSMC position RMSE within 3.7 % of the torque-mode simulation (bound 8 % + 5 mm),
+  PTTSMM, slower by its preset, 1.35-1.72x (bound 2x); no saturation; max airborne phi/theta error 0.019 rad
+  (PTFSMC, bound 0.03) and 0.042 rad (PTTSMM, bound 0.06), against 0.17 / 0.43 rad before.
+  ``test_attitude_output_does_not_limit_cycle`` flies 20 s (the limit cycle took seconds to grow).
 """
 import asyncio
 import math
@@ -107,8 +110,13 @@ def test_shortened_scenario_with_each_controller_and_output(tmp_path, controller
     elif controller == "pid":
         assert np.all(np.abs(rmse - ref) <= 0.03 * ref + 0.01), (rmse, ref)
     else:
-        assert abs(rmse[2] - ref[2]) <= 0.10 * ref[2], (rmse, ref)
-        assert m["x"]["max_abs_err"] < 1.0 and m["y"]["max_abs_err"] < 1.0, (m["x"]["max_abs_err"], m["y"]["max_abs_err"])
+        if controller == "ptfsmc":
+            assert np.all(np.abs(rmse - ref) <= 0.08 * ref + 0.005), (rmse, ref)
+        else:
+            assert np.all(rmse <= 2.0 * ref), (rmse, ref)
+        assert m["saturation_s"]["any"] == 0.0, m["saturation_s"]
+        ang = max(m[c]["max_abs_err_airborne"] for c in ("phi", "theta"))
+        assert ang <= {"ptfsmc": 0.03, "pttsmm": 0.06}[controller], ang
     # every setpoint finite and acknowledging a lockstep frame; the SITL applied all of them
     sps = tlog_setpoints(r.out / "flight.tlog")
     assert len(sps) == r.summary["setpoints_sent"] and sitl.counters["setpoint_ok"] == len(sps)
@@ -120,6 +128,36 @@ def test_shortened_scenario_with_each_controller_and_output(tmp_path, controller
     # and the flight replays bit for bit
     rep = replay(r.out / "flight.tlog")
     assert rep.identical, rep.difference
+
+
+# 20 s of the paper scenario, attitude output, embedded SITL (``quadfo-mav --output attitude --controller X
+# --duration 20``). Before the attitude_output gains: PTFSMC RMSE x/y/z 13.6/12.8/12.2 cm, phi/theta RMSE
+# 176/156 mrad, tilt setpoint oscillating at 1.0 Hz up to 0.35 rad; PTTSMM 19.4/16.3/9.4 cm, 206/227 mrad,
+# tilt limit reached. After (measured): PTFSMC 13.8/11.9/12.6 cm, 14.5/18.4 mrad, steady error (last second of
+# the 0-10 s and 10-20 s windows) 1.28 cm, no tilt saturation; PTTSMM 16.5/13.3/14.3 cm, 10.2/25.7 mrad, steady
+# 3.9 cm (no integral action: the boundary layer leaves a disturbance offset). Bounds ~25 % above these.
+ATTITUDE_20S_BOUNDS = {
+    "ptfsmc": {"rmse_pos": 0.175, "rmse_ang": 0.025, "steady_pos": 0.016},
+    "pttsmm": {"rmse_pos": 0.21, "rmse_ang": 0.033, "steady_pos": 0.05},
+}
+
+
+@pytest.mark.parametrize("controller", list(ATTITUDE_20S_BOUNDS))
+def test_attitude_output_does_not_limit_cycle(tmp_path, controller):
+    # 19.9 s: a 20 s flight ends on the sample where y steps (20 s), which would count as a steady error
+    r, marks = fly(tmp_path, controller=controller, output="attitude", duration=19.9)
+    assert r.code == EXIT_OK, r.reason
+    b = ATTITUDE_20S_BOUNDS[controller]
+    m = r.metrics["controllers"][controller]
+    assert m["saturation_s"]["any"] == 0.0, m["saturation_s"]
+    for c in ("x", "y", "z"):
+        assert m[c]["rmse"] <= b["rmse_pos"], (c, m[c]["rmse"])
+        assert max(m[c]["steady_abs_err"][:2]) <= b["steady_pos"], (c, m[c]["steady_abs_err"])
+    for c in ("phi", "theta"):
+        assert m[c]["rmse"] <= b["rmse_ang"], (c, m[c]["rmse"])
+    sp = np.load(r.out / "ticks.npz")["euler_sp_rad"]
+    # largest tilt setpoint: 7.5 deg (PTFSMC) / 6.0 deg (PTTSMM) measured; the limit cycle drove it past 20 deg
+    assert np.nanmax(np.abs(sp[:, :2])) < np.radians(12.0)
 
 
 LANDING_SCENARIO = """scenario:

@@ -85,3 +85,24 @@ attitude_filter:       # second-order command filter giving phi_d, theta_d and t
 limits:                # SPEC §3 saturations (not in the paper)
   tilt_max_deg: 35.0   # deg, SPEC §3 default
   uc_min_m_s2: 2.0     # m/s², smallest upward specific force Uc (ours: ~g/5 keeps thrust and tilt authority)
+
+attitude_output:       # --output attitude (SET_ATTITUDE_TARGET): an autopilot's attitude loop flies the setpoint,
+                       # not this controller's torque law. Applied over the selected preset's position loop by the
+                       # offboard client (quadfo_mav/controllers/__init__.py, load_gains(output="attitude")).
+                       # Why: PX4's attitude loop (MC_ROLL_P 6.5 1/s + rate PID; the bundled SITL's copy) follows a
+                       # tilt setpoint with a ~0.15 s time constant, no phi_dd feed-forward. This position loop's
+                       # velocity feedback (gamma = 5 1/s, plus the unbounded slopes of Phi's and Phi_s's
+                       # sig^0.5 terms near zero error) crosses over at ~5 rad/s, where that attitude loop already
+                       # lags ~40 deg: on the SITL, paper scenario, the preset above limit-cycles at 1.0 Hz with
+                       # a growing amplitude (tilt setpoint up to 0.35 rad, 11 % of the flight at the 35 deg limit,
+                       # phi/theta RMSE 207/228 mrad, steady errors 10 cm). The cascade PID, whose velocity loop
+                       # crosses at ~1.8 rad/s, flies fine. Measured on the SITL, 40 s of the paper scenario,
+                       # attitude output (Tc/Td/gamma): 2/4/5 limit cycle as above; 2/4/2.5 tilt limit never hit
+                       # but phi RMSE 56 mrad; 4/8/2.5 21 mrad; 4/8/2.0 19 mrad, steady errors 1.3 cm.
+  use: true
+  position:
+    gamma: 2.0         # 1/s, CHANGED from 5 (Table 2): velocity crossover ~2 rad/s, a third of the attitude loop's
+                       #   bandwidth (6.5 rad/s), as PX4's own cascade (MPC_XY_VEL_P_ACC 1.8) keeps it
+    Tc: 4.0            # s, CHANGED from 2: halves k_c of Phi(e) (its sig^0.5 slope near e = 0 is what
+                       #   keeps the cycle going once gamma is lowered: 2/4/2.5 -> 4/8/2.5 cut phi RMSE 56 -> 21 mrad)
+    Td: 8.0            # s, CHANGED from 4 (tuned): halves k_s of the reaching law, the same reason as Tc

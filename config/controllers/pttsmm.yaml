@@ -13,6 +13,7 @@ position:                 # x, y, z
   k: auto                 # m/s²; auto = k_margin x max|d| of the scenario's disturbance profile
   eps: 0.05               # m, half-width of the C1 regularisation of Phi' (ours): Phi'(0) = 9.0 /s, a manifold
                           #   the attitude loop can follow (0.01 m: 19.8 /s, chattering doubles)
+  sign_boundary: 0.0      # m/s; 0: k sign(s) as SPEC §6 writes it (a boundary layer only for attitude output)
 attitude:                 # roll, pitch, yaw
   Tc: 0.8851              # s (Table 2 attitude T_c)
   Td: 0.5715              # s (Table 2 attitude T_s)
@@ -20,6 +21,7 @@ attitude:                 # roll, pitch, yaw
   qs: 0.5                 # SPEC default
   k: auto                 # rad/s²; auto as above
   eps: 0.01               # rad, regularisation half-width (ours): Phi'(0) = 44 /s
+  sign_boundary: 0.0      # rad/s; 0: k sign(s) as written
 
 k_margin: 1.2             # margin on max|d| (SPEC §5's margin, reused)
 
@@ -34,3 +36,23 @@ attitude_filter:          # second-order command filter for phi_d, theta_d and d
 limits:                   # SPEC §3 saturations
   tilt_max_deg: 35.0      # deg, SPEC §3 default
   uc_min_m_s2: 2.0        # m/s², as PTFSMC
+
+attitude_output:          # --output attitude (SET_ATTITUDE_TARGET): an autopilot's attitude loop flies the setpoint;
+                          # applied over position by the offboard client (load_gains(output="attitude")).
+                          # Why: behind PX4's attitude loop (MC_ROLL_P 6.5 1/s, ~0.15 s time constant) the
+                          # position law's velocity feedback near zero error (Phi'(0) = 9 /s with eps 0.05, plus
+                          # the reaching term's sig^0.5 slope) and the relay k sign(s) limit-cycle at ~1 Hz: SITL,
+                          # 40 s of the paper scenario, attitude output: tilt at its 35 deg limit 37 % of the time,
+                          # phi/theta RMSE 240/258 mrad, steady errors 24 cm. This law has no integral action:
+                          # only the relay rejects the constant disturbances, so calming it leaves an offset.
+                          # Measured (Tc/Td/eps/sign_boundary): 4/8/0.05/0 tilt limit never hit, steady 8.6 cm
+                          # still cycling; 4/8/0.2/0.05 7 cm; 4/8/0.2/0.1 5.7 cm; 4/16/0.3/0.1 4.0 cm with
+                          # phi RMSE 9 mrad (calm, the remaining error is mostly the disturbance offset).
+  use: true
+  position:
+    Tc: 4.0               # s, CHANGED from 2: halves k_c of Phi(e)
+    Td: 16.0              # s, CHANGED from 4: k_s / 4, the reaching term's sig^0.5 slope near s = 0
+    eps: 0.3              # m, CHANGED from 0.05: Phi'(0) from 9.0 to 2.1 /s (with Tc 4; velocity gain below the attitude
+                          #   loop's bandwidth, as PX4's MPC_XY_VEL_P_ACC 1.8)
+    sign_boundary: 0.1    # m/s, CHANGED from 0: k sat(s/0.1) instead of the relay k sign(s), which limit-cycles
+                          #   behind the attitude loop's lag whatever the other gains

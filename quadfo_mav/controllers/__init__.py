@@ -18,6 +18,14 @@ file); the top-level key ``preset`` picks one, and :func:`load_gains` returns th
 and ``attitude`` sections merged with the shared keys (a user's ``--config`` may override any of them, e.g.
 ``ptfsmc: {preset: paper}``).
 
+Attitude output (``--output attitude``: the autopilot's own attitude loop, PX4's ``MC_ROLL_P`` = 6.5 1/s, flies
+the attitude setpoint instead of the controller's torque law): ``ptfsmc.yaml`` and ``pttsmm.yaml`` hold an
+``attitude_output`` section, ``use`` plus position-loop values (each with its reason), that
+``load_gains(name, output="attitude")`` puts over the position loop of the gains it returns. The offboard
+client loads the gains that way when it flies attitude setpoints. To fly other values with attitude output
+override the section itself (``ptfsmc: {attitude_output: {position: {gamma: 3.0}}}``) or turn it off
+(``ptfsmc: {attitude_output: {use: false}}``).
+
 Modules: :mod:`.predefined` (Φ, Φ', settling time), :mod:`.thrust_vector` (SPEC §3 and torque limits),
 :mod:`.attitude_reference` (command filter), :mod:`.switching_gain` (``auto`` gains), :mod:`.ptfsmc`,
 :mod:`.pttsmm`, :mod:`.pid` (whose ``AttitudeLoop`` and ``PositionLoop`` also work alone).
@@ -27,7 +35,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from ..config import ConfigError, Choice, Num, Vec, config_path, deep_merge, load_yaml, validate
+from ..config import ConfigError, Choice, Flag, Num, Vec, config_path, deep_merge, load_yaml, validate
 from ..fractional import METHODS
 from ..model import VehicleParams
 from .switching_gain import Disturbance
@@ -109,6 +117,7 @@ _PTTSMM_LOOP = {
     "qs": _UNIT,
     "k": AutoOr(Vec(3, Num(0.0, 1e6))),
     "eps": Num(0.0, 1.0, lo_open=True),
+    "sign_boundary": Num(0.0, 1e3, unit="(unit of s: m/s or rad/s)"),
 }
 PTTSMM_SCHEMA = {
     "position": _PTTSMM_LOOP,
@@ -148,6 +157,11 @@ PID_SCHEMA = {
 }
 
 GAIN_SCHEMAS = {"ptfsmc": PTFSMC_SCHEMA, "pttsmm": PTTSMM_SCHEMA, "pid": PID_SCHEMA}
+ATTITUDE_OUTPUT_SCHEMAS = {  # the attitude_output section of a gains file (keys of position optional)
+    "ptfsmc": {"use": Flag(), "position": _PTFSMC_LOOP},
+    "pttsmm": {"use": Flag(), "position": _PTTSMM_LOOP},
+}
+OUTPUTS = ("torque", "attitude")
 _FILE_SCHEMAS = {"ptfsmc": PTFSMC_FILE_SCHEMA, "pttsmm": PTTSMM_SCHEMA, "pid": PID_SCHEMA}
 
 
@@ -156,26 +170,40 @@ def _check_name(name: str) -> None:
         raise ConfigError(f"unknown controller '{name}'; available: {', '.join(CONTROLLERS)}")
 
 
-def load_gains(name: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+def load_gains(name: str, overrides: Mapping[str, Any] | None = None, output: str = "torque") -> dict[str, Any]:
     """The validated gains of controller ``name`` from ``config/controllers/<name>.yaml``.
 
     ``overrides`` (a ``--config`` file's section for this controller) replace the file's keys recursively
     before validation. For ``ptfsmc`` the result is the selected preset flattened (keys of
-    :data:`PTFSMC_SCHEMA`); the others return their file's keys as they are.
+    :data:`PTFSMC_SCHEMA`); the others return their file's keys as they are. ``output`` is what the gains
+    drive: ``torque`` (the controller's own attitude law; also every simulation) or ``attitude`` (an
+    autopilot's attitude loop): then the file's ``attitude_output`` section, if ``use``, replaces the
+    position-loop values it names (see the module docstring).
     """
     _check_name(name)
+    if output not in OUTPUTS:
+        raise ConfigError(f"output {output!r} is not allowed: expected one of {', '.join(OUTPUTS)}")
     path = config_path("controllers", name)
     data = load_yaml(path)
     source = str(path)
     if overrides:
         data = deep_merge(data, overrides)
         source = f"{path} (with overrides)"
+    data = dict(data)
+    att_out = data.pop("attitude_output", None)
     gains = validate(data, _FILE_SCHEMAS[name], source)
+    if att_out is not None:
+        if name not in ATTITUDE_OUTPUT_SCHEMAS:
+            raise ConfigError(f"{source}: unknown key 'attitude_output' (only ptfsmc and pttsmm have one)")
+        att_out = validate(att_out, ATTITUDE_OUTPUT_SCHEMAS[name], source, "attitude_output.", required=False)
     if name == "ptfsmc":
         preset = gains["preset"]
         flat = {k: v for k, v in gains.items() if k != "presets"}
         flat.update(gains["presets"][preset])
         gains = flat
+    if output == "attitude" and att_out and att_out.get("use", False):
+        gains = dict(gains)
+        gains["position"] = {**gains["position"], **att_out.get("position", {})}
     return gains
 
 

@@ -17,6 +17,10 @@ Inside |e| < eps the error decays exponentially instead of in finite time.
 Structure, saturations, command filter and torque output are as in PTFSMC (:mod:`.ptfsmc`): position
 channels give Ua, Ub, Uc (Uc includes g), :mod:`.thrust_vector` gives T, φd, θd, the command filter gives
 their derivatives, the attitude channels give τφ, τθ (N, multiplied by the arm length into N m) and τψ.
+``sign_boundary`` (per loop, in the unit of s: m/s or rad/s; 0 = the law as written): ``k sign s`` becomes
+``k sat(s / sign_boundary)``, the classic boundary layer. The pure relay limit-cycles behind a slow inner loop
+(an autopilot's attitude loop, ``--output attitude``); inside the layer the reaching is no longer finite-time
+and a disturbance leaves an error of about ``sign_boundary · |d| / k`` in s.
 ``k: auto`` is ``k_margin · max|d|`` of the disturbance profile over the scenario (:mod:`.switching_gain`), 0
 without a profile; the values used are :attr:`PTTSMM.switching_gain`.
 """
@@ -41,7 +45,7 @@ _TWO_PI = 2.0 * math.pi
 class _Law:
     """One loop's constants and the scalar law (three channels share them)."""
 
-    __slots__ = ("q", "kc", "p1", "p2", "dp1", "dp2", "eps", "ca", "cc", "ks", "ps1", "ps2")
+    __slots__ = ("q", "kc", "p1", "p2", "dp1", "dp2", "eps", "ca", "cc", "ks", "ps1", "ps2", "ib")
 
     def __init__(self, g: Mapping[str, Any]):
         q, qs, eps = g["q"], g["qs"], g["eps"]
@@ -53,6 +57,8 @@ class _Law:
         self.ca, self.cc = cubic_coefficients(q, g["Tc"], eps)
         self.ks = math.pi / (2.0 * qs * g["Td"])
         self.ps1, self.ps2 = 1.0 - qs, 1.0 + qs
+        b = g.get("sign_boundary", 0.0)
+        self.ib = 1.0 / b if b > 0.0 else math.inf
 
     def terms(self, e: float, de: float, k: float) -> tuple[float, float]:
         """(s, Φ'(e)·ė + Φs(s) + k sign s) for one channel."""
@@ -66,7 +72,11 @@ class _Law:
             df = self.dp1 / aq + self.dp2 * aq
         s = de + f
         b = s if s >= 0.0 else -s
-        r = math.copysign(self.ks * (b ** self.ps1 + b ** self.ps2) + k, s) if b > 0.0 else 0.0
+        if b > 0.0:  # k sign s, or k sat(s / boundary) inside a boundary layer
+            kb = b * self.ib
+            r = math.copysign(self.ks * (b ** self.ps1 + b ** self.ps2) + (k if kb >= 1.0 else k * kb), s)
+        else:
+            r = 0.0
         return s, df * de + r
 
 

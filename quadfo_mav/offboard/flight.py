@@ -97,13 +97,14 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
     sc = load_scenario(scenario, overrides.get("scenario"))
     if duration_s is not None:
         sc = sc.replace(duration_s=_number("--duration", duration_s, 0.01, 1e5, "s"))
-    gains = load_gains(controller, overrides.get(controller))
     from ..land_detector import load_land_detector
     land = load_land_detector(overrides.get("land_detector"))
     rate = settings.rate_hz if rate_hz is None else _number("--rate", rate_hz, RATE_MIN_HZ, RATE_MAX_HZ, "Hz")
     ctl = settings["control"]
     if output is None:
         output = ctl["output_connect"] if connect else ctl["output_embedded"]
+    # attitude output: the gains files' attitude_output values (an autopilot's attitude loop flies the setpoint)
+    gains = load_gains(controller, overrides.get(controller), output=output)
     hover = settings["thrust_model"]["hover_thrust"]
     user = overrides.get("offboard", {}) or {}
     if connect is None:

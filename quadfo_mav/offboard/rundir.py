@@ -25,6 +25,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from ..state import SAT_TORQUE
 from ..timeseries import TimeSeries
 from .pilot import Pilot
 from .state_machine import Stream
@@ -41,8 +42,12 @@ def tick_arrays(pilot: Pilot) -> dict[str, np.ndarray]:
 
 
 def flight_series(a: Mapping[str, np.ndarray], *, controller: str, scenario: Any, duration_s: float,
-                  meta: Mapping[str, Any]) -> TimeSeries | None:
-    """The scenario part (controller steps with 0 ≤ t ≤ duration) as a TimeSeries, or None if there is none."""
+                  meta: Mapping[str, Any], output: str = "torque") -> TimeSeries | None:
+    """The scenario part (controller steps with 0 ≤ t ≤ duration) as a TimeSeries, or None if there is none.
+
+    With ``output`` attitude the controller's own torque law is not flown (the vehicle's attitude loop is), so
+    its torque-clamp flag (``SAT_TORQUE``) is not a saturation of the vehicle and is left out of ``saturation``
+    (the torques stay in the series as the controller's internals)."""
     m = (a["stream"] == Stream.CONTROL.value) & np.isfinite(a["t_scenario_s"]) & (a["t_scenario_s"] >= 0.0) \
         & (a["t_scenario_s"] <= duration_s + 1e-9)
     if not m.any():
@@ -56,7 +61,10 @@ def flight_series(a: Mapping[str, np.ndarray], *, controller: str, scenario: Any
     idx = idx[idx >= first]
     steps = [float(t) for t in getattr(scenario, "step_times_s", ()) if t <= duration_s]
     md = {"controller": controller, "scenario": getattr(scenario, "name", "?"), "step_times_s": steps, **meta}
-    return TimeSeries(t_s=a["t_scenario_s"][idx], **{k: a[k][idx] for k in keys}, meta=md)
+    cols = {k: a[k][idx] for k in keys}
+    if output == "attitude":
+        cols["saturation"] = cols["saturation"] & ~np.int64(SAT_TORQUE)
+    return TimeSeries(t_s=a["t_scenario_s"][idx], **cols, meta=md)
 
 
 def latency_stats(lat: Sequence[float]) -> dict[str, Any]:

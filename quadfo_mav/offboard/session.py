@@ -113,6 +113,7 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
 
     a = tick_arrays(pilot)
     series = flight_series(a, controller=plan.controller, scenario=plan.scenario, duration_s=plan.setup.duration_s,
+                           output=plan.setup.output,
                            meta={"source": f"MAVLink offboard ({plan.setup.output})",
                                  "dt_s": 1.0 / plan.setup.rate_hz,
                                  "origin_nwu_m": list(pilot.origin_nwu_m or (0.0, 0.0, 0.0))})
