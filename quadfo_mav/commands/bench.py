@@ -32,7 +32,7 @@ def _positive(value: str) -> int:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     parser.add_argument("--quick", action="store_true",
-                        help="short runs (5 s of operator history, 1-4 s flights, fewer repeats): real measurements, "
+                        help="short runs (5 s of operator history, 1-3 s flights, fewer repeats): real measurements, "
                              "for tests and CI")
     parser.add_argument("--only", action="append", type=_sections, metavar="SECTION",
                         help=f"run only these sections (repeatable or comma-separated): {', '.join(SECTIONS)}")
