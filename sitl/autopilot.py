@@ -24,7 +24,10 @@ stops being live triggers the ``COM_OBL_RC_ACT`` action (default Land) at the fi
 timeout, with a STATUSTEXT; the vehicle never keeps flying on a stale setpoint. Setpoints with non-finite
 used fields, bad quaternions, unknown frames or groups are rejected (counted by the caller), never applied.
 A thrust-ignoring attitude setpoint updates the attitude but keeps the previous thrust and does not refresh
-the stream.
+the stream. An actuator (torque) setpoint is flown for ``QF_ACT_STALE_T`` (20 ms) only: older, and until a new
+one comes or the loss failsafe acts, the vehicle holds a level attitude (yaw where it was) at that
+setpoint's thrust (at least ``MPC_THR_MIN``), since torques held open loop tumble it well before
+``COM_OF_LOSS_T``.
 
 Thrust models: SET_ATTITUDE_TARGET thrust u (0..1) → ``u m g / MPC_THR_HOVER`` newtons; actuator controls
 use the full scales of :mod:`quadfo_mav.mavlink.actuator_scaling`.
@@ -132,6 +135,10 @@ class Autopilot:
         self.pos_target: Optional[tuple] = None  # (pos, vel, acc, yaw, type_mask) for POSITION_TARGET_LOCAL_NED
         self._apply_limits()
         self._loss_us = params["COM_OF_LOSS_T"] * 1e6 + 1e-6
+        self._act_stale_us = params["QF_ACT_STALE_T"] * 1e6 + 1e-6
+        self._stale_sp: Optional[Setpoint] = None  # the actuator setpoint whose stale hold is flying
+        self._stale_hold = (0.0, 0.0)  # (thrust N, yaw NWU) of that hold
+        self._stale_said_us: Optional[int] = None
         params.on_change(self._on_param)
 
     # ================================================================== parameters
@@ -153,6 +160,8 @@ class Autopilot:
             self._apply_limits()
         if name == "COM_OF_LOSS_T":
             self._loss_us = value * 1e6 + 1e-6
+        if name == "QF_ACT_STALE_T":
+            self._act_stale_us = value * 1e6 + 1e-6
 
     def set_vehicle(self, vehicle: VehicleParams) -> None:
         """The true vehicle changed (QF_* params): the vehicle-side controller follows it."""
@@ -162,7 +171,8 @@ class Autopilot:
             self.sp.omega = self._actuator_omega(self.sp.controls)
 
     def say(self, sev: int, text: str) -> None:
-        self.events.append((sev, text[:50]))
+        # whole (the server sends a text longer than one STATUSTEXT as MAVLink 2 chunks); capped for sanity
+        self.events.append((sev, text[:500]))
 
     # ================================================================== status for telemetry
     @property
@@ -583,8 +593,10 @@ class Autopilot:
             if sp is None:
                 return self._idle()
             if sp.kind == "actuator":
-                self._omega = sp.omega
-                return sp.omega
+                if self._act_stale_us <= 1 or t_us - sp.t_us <= self._act_stale_us:
+                    self._omega = sp.omega
+                    return sp.omega
+                return self._stale_actuator_hold(t_us, step, sp, on_ground)
             if step % ATT_DIV:
                 return self._omega
         if step % ATT_DIV and step % POS_DIV:
@@ -622,6 +634,40 @@ class Autopilot:
             pos_sp, vel_sp = self._mode_target(m, s)
             self._position_step(s, pos_sp, vel_sp, None, self.hold_yaw, None)
         return self._att_step(s)
+
+    def _stale_actuator_hold(self, t_us: int, step: int, sp: Setpoint, on_ground: bool) -> tuple:
+        """A torque setpoint older than QF_ACT_STALE_T: level attitude, the yaw it had, its thrust (in the air at
+        least MPC_THR_MIN, so that the attitude loop has authority; on the ground a zero thrust stays zero).
+
+        The vehicle's own attitude/rate loop (500 Hz) flies it until a fresh setpoint comes (flown at once) or
+        the offboard-loss failsafe takes over; counted ``actuator_stale_hold`` once per stale setpoint.
+        """
+        fc = self.fc
+        if sp is not self._stale_sp:
+            s = self._get_state()
+            self.state = s
+            self._stale_sp = sp
+            thrust_n, _ = actuator_to_wrench(self.vehicle, sp.controls)
+            lim = fc.limits
+            tmax = self.vehicle.thrust_max_n
+            if not on_ground:
+                thrust_n = max(thrust_n, lim.thrust_min_frac * tmax)
+            thrust_n = min(thrust_n, lim.thrust_max_frac * tmax)
+            self._stale_hold = (thrust_n, s.euler_rad[2])
+            fc.reset()
+            self.counters["actuator_stale_hold"] += 1
+            if self._stale_said_us is None or t_us - self._stale_said_us >= 10_000_000:
+                self._stale_said_us = t_us
+                self.say(SEV_WARN, "Offboard: actuator setpoint stale, holding level")
+        elif step % ATT_DIV:
+            return self._omega
+        else:
+            s = self._get_state()
+            self.state = s
+        thrust_n, yaw = self._stale_hold
+        self._thrust_n = thrust_n
+        self._omega = fc.rotor_speeds(thrust_n, fc.attitude(s, (0.0, 0.0, yaw), thrust_n))
+        return self._omega
 
     def _idle(self) -> tuple:
         t = IDLE_THRUST_FRAC * self.vehicle.thrust_max_n

@@ -83,6 +83,9 @@ def definitions(v: VehicleParams) -> list[ParamDef]:
         ParamDef("COM_DISARM_PRFLT", REAL32, 10.0, -1.0, 30.0, "s", "auto-disarm if no takeoff this long after arming (<=0: off)"),
         ParamDef("QF_OFB_MIN_T", REAL32, 0.0, 0.0, 10.0, "s",
                  "setpoint stream must have lasted this long before OFFBOARD is accepted (PX4>=1.14-like: 1.0)"),
+        ParamDef("QF_ACT_STALE_T", REAL32, 0.02, 0.0, 1.0, "s",
+                 "OFFBOARD actuator (torque) setpoint older than this: level-attitude hold at its thrust until "
+                 "the COM_OF_LOSS_T failsafe (0: fly the last torques until then)"),
         ParamDef("QF_SIM_ARM_FAIL", INT32, 0, 0, 1, "", "1: a simulated pre-arm check fails (tests the refusal path)"),
         # multicopter position control limits
         ParamDef("MPC_THR_HOVER", REAL32, round(hover, 6), 0.1, 0.8, "",

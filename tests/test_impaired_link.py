@@ -320,11 +320,6 @@ def test_attitude_only_outage_triggers_the_controller_failsafe(tmp_path, request
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "sitl autopilot: with --output torque, a cut leaves the last SET_ACTUATOR_CONTROL_TARGET torques applied "
-    "for all of COM_OF_LOSS_T (1 s): the vehicle tumbles and hits the ground ~1 s after the cut, before the "
-    "LAND failsafe starts, 1.1-2 m from where it was (physics_guard tripped in 2 of 3 runs); a stale torque "
-    "setpoint should decay to a level attitude well before the offboard-loss timeout"))
 def test_cut_in_torque_mode_lands_in_place(tmp_path, request):
     r = _cut_flight(tmp_path, output="torque", name="cut-torque")
     tc = r.events["cut"]

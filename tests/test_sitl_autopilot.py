@@ -271,3 +271,69 @@ def test_scenario_disturbance_acts_from_offboard_entry(scale):
     assert s.vehicle.dist_t0_us is not None
     moved = abs(s.vehicle.x[8]) + abs(s.vehicle.x[0]) + abs(s.vehicle.x[4])
     assert (moved > 1e-3) if scale else (moved < 1e-9)
+
+
+def _torque_flight(stale_t):
+    """Hover on a 250 Hz torque stream for 1 s, then one roll-torque setpoint and silence."""
+    s = make(QF_ACT_STALE_T=stale_t)
+    ap = s.autopilot
+    ap.arm()
+    hover = s.vehicle.params.weight_n / s.vehicle.params.thrust_max_n
+    ap.actuator_setpoint(0, 0, (0.0, 0.0, 0.0, hover + 0.05))
+    ap.set_mode(*A.OFFBOARD)
+    for _ in range(250):
+        assert ap.actuator_setpoint(s.vehicle.t_us, 0, (0.0, 0.0, 0.0, hover + 0.05)) == "ok"
+        s.step(4)
+    ap.actuator_setpoint(s.vehicle.t_us, 0, (0.0, 0.0, 0.0, hover))
+    s.step(4)
+    events(s)
+    z0 = s.vehicle.x[10]
+    ap.actuator_setpoint(s.vehicle.t_us, 0, (0.3, 0.0, 0.0, hover))  # the stream stops after this one
+    return s, ap, z0
+
+
+def test_stale_torque_setpoint_holds_level_until_the_loss_failsafe():
+    s, ap, z0 = _torque_flight(0.02)
+    omega = ap.sp.omega
+    for _ in range(20):  # within QF_ACT_STALE_T the setpoint is flown as it is
+        s.step(1)
+        assert s.vehicle.omega_cmd == pytest.approx(omega)
+    worst = 0.0
+    for _ in range(950):  # then the vehicle's own level hold, until COM_OF_LOSS_T
+        s.step(1)
+        worst = max(worst, abs(s.vehicle.published().euler_ned[0]), abs(s.vehicle.published().euler_ned[1]))
+    assert ap.mode == A.OFFBOARD and ap.counters["actuator_stale_hold"] == 1
+    assert worst < 0.15 and s.vehicle.x[10] > 0.5 * z0, (worst, s.vehicle.x[10], z0)
+    assert "Offboard: actuator setpoint stale, holding level" in events(s)
+    s.step(60)
+    assert ap.failsafe == "offboard_loss" and ap.mode == A.LAND
+    # a fresh torque setpoint after a stale hold is flown at once again (no failsafe here: new flight)
+    s2, ap2, _ = _torque_flight(0.02)
+    s2.step(40)
+    ap2.actuator_setpoint(s2.vehicle.t_us, 0, (0.0, 0.0, 0.0, 0.5))
+    s2.step(1)
+    assert s2.vehicle.omega_cmd == pytest.approx(ap2.sp.omega)
+
+
+def test_stale_torque_hold_off_flies_the_last_torques():
+    s, ap, z0 = _torque_flight(0.0)
+    s.step(500)
+    assert ap.counters["actuator_stale_hold"] == 0
+    assert abs(s.vehicle.published().euler_ned[0]) > 0.5  # the old behaviour: the held torque rolls it over
+
+
+def test_long_statustext_goes_out_as_mavlink2_chunks():
+    s = make()
+    sent = []
+    s.broadcast = sent.append
+    s.say(px4.MAV_SEVERITY_INFO, "short")
+    text = "x" * 60 + "y" * 30
+    s.say(px4.MAV_SEVERITY_INFO, text)
+    s.say(px4.MAV_SEVERITY_INFO, "z" * 100)  # a full last chunk: an empty one ends the text
+    txt = [m.text.encode() if isinstance(m.text, str) else bytes(m.text) for m in sent]
+    assert (txt[0], sent[0].id, sent[0].chunk_seq) == (b"short", 0, 0)
+    a, b = sent[1:3], sent[3:]
+    assert [m.chunk_seq for m in a] == [0, 1] and {m.id for m in a} == {1}
+    assert b"".join(txt[1:3]) == text.encode()
+    assert [m.chunk_seq for m in b] == [0, 1, 2] and {m.id for m in b} == {2} and txt[-1] == b""
+    assert all(len(t) <= 50 for t in txt)
