@@ -61,7 +61,14 @@ timeouts:                   # wall clock; each step fails with a clear message w
   command_retries: 3        # ... with 3 retries (MAVLINK.md)
 
 failsafe:
-  action: land              # land | hold | rtl | none, on lost/stale telemetry or a bad setpoint (issue 4)
+  action: land              # land | hold | rtl | none, on lost/stale telemetry, a bad setpoint (issue 4) or
+                            # an excursion (the three checks below, robustness F9; 0 turns a check off)
+  max_position_error_m: 2.0 # vehicle farther than this from the current reference (PX4-style position-error
+                            # check; ours): the paper flight's largest is 1.04 m, the first step at 0 s
+  max_tilt_saturation_s: 3.0  # attitude setpoint limited at control.tilt_max_deg this long without a break
+                            # (scenario time; ours): a normal paper flight never reaches the limit
+  geofence_radius_m: 0.0    # horizontal distance from where the vehicle armed (PX4 GF_MAX_HOR_DIST, whose
+                            # default 0 is off as here; the paper scenario stays within 1 m)
 
 thrust_model:               # normalised SET_ATTITUDE_TARGET thrust (quadfo_mav/offboard/thrust_model.py)
   hover_thrust: 0.5         # PX4 MPC_THR_HOVER on its simulated quad (about 0.5, MAVLINK.md); equals

@@ -39,12 +39,13 @@ from typing import Any, Callable
 from ..mavlink import px4
 from ..mavlink.codec import mavlink2
 from ..model import VehicleParams
-from ..state import VehicleState
+from ..state import SAT_TILT, VehicleState
 from .autopilot import MULTIROTOR_TYPES
 from .settings import OffboardConfig
 from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attitude_setpoint, idle_actuator,
                         idle_attitude, limit_tilt)
 from .state_machine import Finish, FlightSequence, Log, Phase, SendCommand, Stream, VehicleStatus
+from .excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit
 from .record import TickRecorder
 from .telemetry import TelemetryAssembler
 from .thrust_model import ThrustModel
@@ -116,6 +117,10 @@ class Pilot:
         self.land_config = land_detector
         """:class:`~quadfo_mav.land_detector.LandDetectorConfig`, or None (no land detection)."""
         self.land = None
+        self.excursion_config = ExcursionConfig.from_settings(settings["failsafe"])
+        self.excursion: ExcursionMonitor | None = None
+        """The excursion failsafe (:mod:`.excursion`, robustness F9), from the first controller step on."""
+        self._tilt_limited = False
         self._last_thrust_n = math.inf
         self.record = TickRecorder()
         """One row per answered sample (:mod:`.record`)."""
@@ -325,6 +330,10 @@ class Pilot:
                           out)
         if ok:
             self.guard.last_safe = sp
+            if row is not None and self.excursion is not None and self.seq.phase == Phase.FLY:
+                why = self.excursion.update(row[0], state.pos_nwu_m, row[1].pos_nwu_m, self._tilt_limited)
+                if why is not None:  # F9: diverging; this setpoint is the last one
+                    self._run(self.seq.on_fault(f"excursion: {why}", self._now), out)
         if self.setup.lockstep:
             if self._deferred:
                 out.extend(self._deferred)
@@ -348,6 +357,7 @@ class Pilot:
             self._scn = self.scenario.relative_to(state.pos_nwu_m, state.euler_rad[2])
             self.controller.reset()
             self.thrust.reset()
+            self.excursion = ExcursionMonitor(self.excursion_config, state.pos_nwu_m)
             if self.land_config is not None:
                 from ..land_detector import LandDetector
                 self.land = LandDetector(self.land_config, self.vehicle.mass_kg, self.vehicle.gravity_m_s2,
@@ -379,6 +389,8 @@ class Pilot:
             co = self.controller.update(local, ref)
             cmd = co.command
             self._last_thrust_n = cmd.thrust_n
+            self._tilt_limited = bool(cmd.saturation & SAT_TILT) or at_tilt_limit(cmd.euler_sp_rad,
+                                                                                  self.tilt_max_rad)
             if self.torque_mode:
                 sp, _clip = actuator_setpoint(stamp, cmd.thrust_n, cmd.torque_flu_nm, self.vehicle, self._scales)
             else:

@@ -97,7 +97,12 @@ SCHEMA = {
         "ack_s": Num(0.01, 60.0, unit="s"),
         "command_retries": Num(0, 20, integer=True),
     },
-    "failsafe": {"action": Choice(FAILSAFE_ACTIONS)},
+    "failsafe": {
+        "action": Choice(FAILSAFE_ACTIONS),
+        "max_position_error_m": Num(0.0, 10000.0, unit="m (0: off)"),
+        "max_tilt_saturation_s": Num(0.0, 3600.0, unit="s (0: off)"),
+        "geofence_radius_m": Num(0.0, 100000.0, unit="m (0: off)"),
+    },
     "thrust_model": {
         "hover_thrust": Num(0.0, 1.0, lo_open=True, hi_open=True),
         "thrust_min": _FRAC,
