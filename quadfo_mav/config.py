@@ -198,6 +198,15 @@ def deep_merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str
     return out
 
 
+def with_overrides(data: Mapping[str, Any], path: Path | str,
+                   overrides: Mapping[str, Any] | None) -> tuple[dict[str, Any], str]:
+    """A file's mapping with a ``--config`` file's section merged over it, and the source name that
+    error messages quote (it says when overrides took part)."""
+    if not overrides:
+        return dict(data), str(path)
+    return deep_merge(data, overrides), f"{path} (with overrides)"
+
+
 OVERRIDE_SECTIONS = ("vehicle", "ptfsmc", "pttsmm", "pid", "scenario", "offboard", "land_detector")
 
 
@@ -244,9 +253,4 @@ def vehicle_from_dict(data: Mapping[str, Any], source: str) -> VehicleParams:
 def load_vehicle(path: Path | str | None = None, overrides: Mapping[str, Any] | None = None) -> VehicleParams:
     """The vehicle of ``path`` (default ``config/vehicle.yaml``), with a ``--config`` file's ``vehicle`` section."""
     p = Path(path) if path is not None else CONFIG_DIR / "vehicle.yaml"
-    data = load_yaml(p)
-    source = str(p)
-    if overrides:
-        data = deep_merge(data, overrides)
-        source = f"{p} (with overrides)"
-    return vehicle_from_dict(data, source)
+    return vehicle_from_dict(*with_overrides(load_yaml(p), p, overrides))

@@ -33,7 +33,7 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any, Mapping
 
-from .config import CONFIG_DIR, Num, deep_merge, load_yaml, validate
+from .config import CONFIG_DIR, Num, load_yaml, validate, with_overrides
 
 __all__ = ["LandDetectorConfig", "LandDetector", "LAND_DETECTOR_SCHEMA", "load_land_detector",
            "land_detector_from_dict"]
@@ -72,12 +72,7 @@ def land_detector_from_dict(data: Mapping[str, Any], source: str) -> LandDetecto
 def load_land_detector(overrides: Mapping[str, Any] | None = None) -> LandDetectorConfig:
     """``config/land_detector.yaml`` with a ``--config`` file's ``land_detector`` section on top, validated."""
     path = CONFIG_DIR / "land_detector.yaml"
-    data = load_yaml(path)
-    source = str(path)
-    if overrides:
-        data = deep_merge(data, overrides)
-        source = f"{path} (with overrides)"
-    return land_detector_from_dict(data, source)
+    return land_detector_from_dict(*with_overrides(load_yaml(path), path, overrides))
 
 
 class LandDetector:

@@ -28,7 +28,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .config import CONFIG_DIR, Choice, ConfigError, Num, Text, Vec, config_path, deep_merge, load_yaml, validate
+from .config import (CONFIG_DIR, Choice, ConfigError, Num, Text, Vec, config_path, deep_merge, load_yaml, validate,
+                     with_overrides)
 from .state import ZERO3, Reference, Vec3
 
 CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
@@ -435,14 +436,9 @@ def load_scenario(name_or_path: str | Path = "paper", overrides: Mapping[str, An
     """A bundled scenario by name (``config/scenarios/<name>.yaml``) or a scenario file by path, with the
     ``scenario:`` section of a ``--config`` file merged over it key by key (lists are replaced whole)."""
     path = Path(name_or_path) if isinstance(name_or_path, Path) else config_path("scenarios", str(name_or_path))
-    data = _resolve(path)
-    source = str(path)
-    if overrides:
-        if "base" in overrides:
-            raise ConfigError(f"{source} (with overrides): key 'scenario.base' cannot be overridden")
-        data = deep_merge(data, overrides)
-        source = f"{path} (with overrides)"
-    return scenario_from_dict(data, source)
+    if overrides and "base" in overrides:
+        raise ConfigError(f"{path} (with overrides): key 'scenario.base' cannot be overridden")
+    return scenario_from_dict(*with_overrides(_resolve(path), path, overrides))
 
 
 def available_scenarios() -> list[str]:

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from ..config import ConfigError, Choice, Flag, Num, Vec, config_path, deep_merge, load_yaml, validate
+from ..config import ConfigError, Choice, Flag, Num, Vec, config_path, load_yaml, validate, with_overrides
 from ..fractional import METHODS
 from ..model import VehicleParams
 from .switching_gain import Disturbance
@@ -184,12 +184,7 @@ def load_gains(name: str, overrides: Mapping[str, Any] | None = None, output: st
     if output not in OUTPUTS:
         raise ConfigError(f"output {output!r} is not allowed: expected one of {', '.join(OUTPUTS)}")
     path = config_path("controllers", name)
-    data = load_yaml(path)
-    source = str(path)
-    if overrides:
-        data = deep_merge(data, overrides)
-        source = f"{path} (with overrides)"
-    data = dict(data)
+    data, source = with_overrides(load_yaml(path), path, overrides)
     att_out = data.pop("attitude_output", None)
     gains = validate(data, _FILE_SCHEMAS[name], source)
     if att_out is not None:
