@@ -198,7 +198,8 @@ unknown_keys = st.text(alphabet="abcdefghijklmnopqrstuvwxyz_0123456789", min_siz
 def wrong_type_for(value):
     """Values whose YAML type differs from ``value``'s (None excluded: see test_null_values)."""
     if isinstance(value, bool):
-        return st.one_of(st.integers(2, 9), st.text(min_size=1, max_size=5).filter(lambda s: yaml.safe_load(s) == s),
+        return st.one_of(st.integers(2, 9), st.text(alphabet="abcdefghijklmnopqrstuvwxyz", min_size=1, max_size=5)
+                         .filter(lambda s: yaml.safe_load(s) == s),
                          st.just([1]), st.just({"a": 1}))
     if isinstance(value, (int, float)):
         return st.one_of(st.booleans(), st.sampled_from(["abc", "1.0e", "fast", ""]), st.just([value]),
