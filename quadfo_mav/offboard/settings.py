@@ -7,12 +7,11 @@ key before anything connects.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from ..config import CONFIG_DIR, Choice, ConfigError, Flag, Num, deep_merge, load_yaml, validate
+from ..config import CONFIG_DIR, Choice, ConfigError, Flag, Num, load_yaml, validate, with_overrides
 from ..mavlink.codec import mavlink2
 from .state_machine import SequenceConfig
 from .telemetry import ATTITUDE_SOURCES, POSITION_SOURCES, TICK_RULES
@@ -202,9 +201,4 @@ def offboard_from_dict(data: Mapping[str, Any], source: str) -> OffboardConfig:
 def load_offboard(path: Path | str | None = None, overrides: Mapping[str, Any] | None = None) -> OffboardConfig:
     """``config/offboard.yaml`` (or ``path``) with a ``--config`` file's ``offboard`` section merged in."""
     p = Path(path) if path is not None else CONFIG_DIR / "offboard.yaml"
-    data = load_yaml(p)
-    source = str(p)
-    if overrides:
-        data = deep_merge(data, overrides)
-        source = f"{p} (with overrides)"
-    return offboard_from_dict(data, source)
+    return offboard_from_dict(*with_overrides(load_yaml(p), p, overrides))
