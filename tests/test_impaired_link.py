@@ -250,10 +250,9 @@ def test_tlogs_are_whole_up_to_the_cut(cut_run, request):
 # ------------------------------------------------------------------------------------------------ slow
 @pytest.mark.slow
 @pytest.mark.parametrize("output", [
-    pytest.param("attitude", marks=pytest.mark.xfail(strict=True, reason=(
-        "attitude output over the relay's 100 ms round trip diverges horizontally (tilt-limited oscillation growing "
-        "from ~5 s: 253 m RMSE over the 80 s, exit 0; 50 ms of pure delay each way alone gives 17.7 m in 20 s), "
-        "the delay, not the F6 stepping; no tracking-error failsafe catches it"))),
+    # attitude: F9 (docs/robustness.md) diverged here with the torque-tuned position gains; with the
+    # attitude-output gains (4cda9ce) it flies, and the excursion failsafe stays quiet over the 80 s
+    "attitude",
     pytest.param("torque", marks=pytest.mark.xfail(strict=True, reason=(
         "a torque-level loop over the relay's 100 ms round trip is unstable: the vehicle tumbles "
         "(attitude_implausible), the SITL's offboard-loss failsafe lands it (exit 4); 25 ms of pure delay "
