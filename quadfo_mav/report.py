@@ -249,7 +249,7 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
     """The paper's claims (Section 5) checked against this run's metrics; see the module docstring."""
     ctl = metrics.get("controllers", {})
     out: list[Claim] = []
-    p, c, b = ctl.get(PROPOSED), ctl.get(COMPARATOR), ctl.get(BASELINE)
+    p, c = ctl.get(PROPOSED), ctl.get(COMPARATOR)
     others = [(n, ctl[n]) for n in (COMPARATOR, BASELINE) if n in ctl]
     diverged = [n for n, m in ctl.items() if m.get("diverged_at_s") is not None]
     for n in diverged:

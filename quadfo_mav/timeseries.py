@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 
-from .state import SAT_NAMES
 
 CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 """Order of the six tracked channels in ``error`` and ``sigma`` columns (SPEC: ControlOutput order)."""

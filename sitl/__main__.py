@@ -12,6 +12,7 @@ import asyncio
 import logging
 import signal
 import sys
+from typing import TYPE_CHECKING
 
 from quadfo_mav.config import ConfigError, load_overrides, load_vehicle
 from quadfo_mav.mavlink.link import LinkError, parse_url
@@ -22,6 +23,9 @@ from .params import ParamError, ParamTable, parse_param_assignments
 # sitl.server (and through it the controllers package, which loads scipy) is imported only once the
 # command line is valid, so that --help and bad input answer at once.
 from . import DEFAULT_LINKS
+
+if TYPE_CHECKING:
+    from .server import SitlOptions
 
 PROG = "quadfo-sitl"
 

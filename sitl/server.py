@@ -33,11 +33,10 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import os
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Optional
 
 from quadfo_mav.config import load_vehicle
 from quadfo_mav.mavlink import px4

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import importlib
 import math
-import time
 
 from .timing import time_blocks
 

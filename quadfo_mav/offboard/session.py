@@ -18,7 +18,6 @@ import numpy as np
 from .client import Client, FlightResult
 from .flight import FlightPlan
 from .rundir import (flight_series, latency_stats, tick_arrays, write_config, write_log, write_summary)
-from .state_machine import Phase
 
 
 @dataclass

@@ -69,7 +69,7 @@ import random
 import socket
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Optional
 
 __all__ = ["Impairment", "ImpairmentRelay", "DIRECTIONS", "Fate"]
