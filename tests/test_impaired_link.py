@@ -200,7 +200,9 @@ def test_cut_triggers_both_failsafes(cut_run, request):
     assert r.rc not in (0, None), r.controller_stderr[-500:]
     assert "telemetry lost" in r.controller_stderr
     assert f["controller_last_setpoint_after_cut_s"] < 0.1
-    assert STALE_S <= f["controller_failsafe_land_after_cut_s"] <= STALE_S + 0.25
+    # the stale clock starts at the last datagram received, which can precede the relay's cut stamp by
+    # part of a telemetry period: the same 10 ms allowance as the SITL's bound below
+    assert STALE_S - 0.01 <= f["controller_failsafe_land_after_cut_s"] <= STALE_S + 0.25
     # SITL: offboard lost after COM_OF_LOSS_T, then its action (LAND)
     assert COM_OF_LOSS_T - 0.01 <= f["sitl_failsafe_after_cut_s"] <= COM_OF_LOSS_T + 0.25
     assert any("AUTO.LAND" in t or "Land" in t for t in f["sitl_texts"])
