@@ -257,3 +257,25 @@ def test_validation_messages():
         fr.make_operator("D", 0.5, DT, channels=0)
     with pytest.raises(ValueError, match=r"kind has 3 entries but 2 channels are implied"):
         fr.apply(["D", "I", "I"], 0.5, np.zeros((10, 2)), DT)
+
+
+def test_wide_bank_elementwise_step_matches_dense_and_run(monkeypatch):
+    """Banks of >= _ELEMENTWISE_MIN_CHANNELS channels step element-wise: same values as the dense mat-vec form."""
+    from quadfo_mav.fractional import sumexp
+
+    chans = [sumexp.sumexp_channel(k, a, DT, 1e-10, 86400.0) for k, a in (("D", 0.3), ("I", 0.5), ("D", 0.85))]
+    chans += [oustaloup.oustaloup_channel(k, a, DT, 2, (0.02, 100.0)) for k, a in (("D", 0.6), ("I", 0.4))]
+    bank = [chans[j % len(chans)] for j in (0, 3, 1, 1, 4, 2, 0, 3) * 3]  # 24 mixed channels
+    x = _signal(n=2000, channels=len(bank), seed=7)
+    wide = sumexp.ExpBank(bank)
+    assert wide._elementwise
+    streamed = np.array([wide.step(row) for row in x])
+    monkeypatch.setattr(sumexp, "_ELEMENTWISE_MIN_CHANNELS", 10**9)
+    dense = sumexp.ExpBank(bank)
+    assert not dense._elementwise
+    ref = np.array([dense.step(row) for row in x])
+    scale = np.max(np.abs(ref), axis=0)
+    assert np.all(np.max(np.abs(streamed - ref), axis=0) <= 1e-13 * scale)
+    assert np.all(np.max(np.abs(wide.run(x) - streamed), axis=0) <= 1e-12 * scale)
+    wide.reset()
+    np.testing.assert_array_equal(np.array([wide.step(row) for row in x]), streamed)

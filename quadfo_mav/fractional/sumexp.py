@@ -23,6 +23,9 @@ import numpy as np
 DEFAULT_TOL = 1e-10
 DEFAULT_HORIZON_S = 86400.0
 _FLUSH_BELOW = 1e-280  # far below any physical contribution, above the subnormal range (2.2e-308)
+# Banks this wide step element-wise. CPU us per step, dense vs element-wise (timeit, 13 Dec 2026):
+# 3 ch 2.8 vs 5.8, 6 ch 3.7 vs 6.8, 12 ch 6.6 vs 8.4, 18 ch 11.1 vs 10.3, 24 ch 20.7 vs 12.3.
+_ELEMENTWISE_MIN_CHANNELS = 18
 
 
 def soe_kernel(beta: float, dt: float, horizon: float, tol: float) -> tuple[np.ndarray, np.ndarray]:
@@ -130,8 +133,10 @@ def sumexp_channel(kind: str, order: float, dt: float, tol: float, horizon_s: fl
 class ExpBank:
     """Streaming bank of independent channels, each a sum of one-pole recursions (see :class:`Channel`).
 
-    All channels' exponentials live in one flat state vector, so a step is five small numpy calls whatever the
-    mix of kinds and orders: two mat-vecs with precomputed (channel x state) and (state x 2 channel) matrices.
+    All channels' exponentials live in one flat state vector. Small banks step with two dense mat-vecs
+    ((channel x state) and (state x 2 channel) matrices); from ``_ELEMENTWISE_MIN_CHANNELS`` channels on, where
+    the matrices (rows of one to three non-zeros) cost more than the numpy call overhead, the update is
+    element-wise: ``u = decay*u + p*f_prev[owner] + q*f[owner]``, ``y = reduceat(w*u) + c_new f + c_old f_prev``.
     """
 
     def __init__(self, channels: list[Channel]):
@@ -141,29 +146,43 @@ class ExpBank:
         m = sum(sizes)
         owner = np.repeat(np.arange(nc), sizes)
         rows = np.arange(m)
-        self._decay = np.concatenate([c.decay for c in channels])
+        self._decay = np.concatenate([c.decay for c in channels]) if nc else np.zeros(0)
         self._state = np.zeros(m + 2 * nc)  # [u, slot 0, slot 1]; f_n and f_{n-1} alternate between the slots
         self._u = self._state[:m]
         self._z = self._state[m:]
         self._slots = (self._state[m : m + nc], self._state[m + nc :])
         self._tmp = np.empty(m)
         ch = np.arange(nc)
-        w = np.concatenate([c.w for c in channels])
+        w = np.concatenate([c.w for c in channels]) if nc else np.zeros(0)
         c_old, c_new = [c.c_old for c in channels], [c.c_new for c in channels]
-        p, q = np.concatenate([c.p for c in channels]), np.concatenate([c.q for c in channels])
+        p = np.concatenate([c.p for c in channels]) if nc else np.zeros(0)
+        q = np.concatenate([c.q for c in channels]) if nc else np.zeros(0)
+        # Element-wise form needs every channel to own at least one state (reduceat over non-empty segments).
+        self._elementwise = nc >= _ELEMENTWISE_MIN_CHANNELS and min(sizes) > 0
         self._out, self._upd = [], []
-        for cur in (0, 1):  # matrices for "f_n in slot `cur`"
-            out = np.zeros((nc, m + 2 * nc))
-            out[owner, rows] = w
-            out[ch, m + (1 - cur) * nc + ch] = c_old
-            out[ch, m + cur * nc + ch] = c_new
-            upd = np.zeros((m, 2 * nc))
-            upd[rows, (1 - cur) * nc + owner] = p
-            upd[rows, cur * nc + owner] = q
-            self._out.append(out)
-            self._upd.append(upd)
+        if self._elementwise:
+            self._w = w
+            self._c_old, self._c_new = np.array(c_old), np.array(c_new)
+            self._starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp)
+            # [f_{n-1}; f_n] gathered onto the states (per parity of the slot holding f_n), times [p; q]
+            self._gather = [np.concatenate([(1 - cur) * nc + owner, cur * nc + owner]) for cur in (0, 1)]
+            self._pq = np.concatenate([p, q])
+            self._tmp2 = np.empty(2 * m)
+            self._wu = np.empty(m)
+            self._yo = np.empty(nc)
+        else:
+            for cur in (0, 1):  # matrices for "f_n in slot `cur`"
+                out = np.zeros((nc, m + 2 * nc))
+                out[owner, rows] = w
+                out[ch, m + (1 - cur) * nc + ch] = c_old
+                out[ch, m + cur * nc + ch] = c_new
+                upd = np.zeros((m, 2 * nc))
+                upd[rows, (1 - cur) * nc + owner] = p
+                upd[rows, cur * nc + owner] = q
+                self._out.append(out)
+                self._upd.append(upd)
         self._first = np.array([c.first for c in channels])
-        self._caputo = np.array([c.caputo for c in channels])
+        self._caputo = np.array([c.caputo for c in channels], dtype=bool)
         self._any_caputo = bool(self._caputo.any())
         self._x0 = np.zeros(nc)
         self._started = False
@@ -193,13 +212,30 @@ class ExpBank:
             np.subtract(x, self._x0, out=cur)
         else:
             cur[:] = x
-        y = self._out[p] @ self._state
-        np.multiply(self._decay, self._u, out=self._u)
-        np.dot(self._upd[p], self._z, out=self._tmp)
-        self._u += self._tmp
+        u = self._u
+        if self._elementwise:
+            prev = self._slots[1 - p]
+            np.multiply(self._w, u, out=self._wu)
+            y = np.add.reduceat(self._wu, self._starts)
+            np.multiply(self._c_old, prev, out=self._yo)
+            y += self._yo
+            np.multiply(self._c_new, cur, out=self._yo)
+            y += self._yo
+            m = len(u)
+            g = self._tmp2
+            np.take(self._z, self._gather[p], out=g)
+            g *= self._pq
+            np.add(g[:m], g[m:], out=self._tmp)
+            u *= self._decay
+            u += self._tmp
+        else:
+            y = self._out[p] @ self._state
+            np.multiply(self._decay, u, out=u)
+            np.dot(self._upd[p], self._z, out=self._tmp)
+            u += self._tmp
         self._count += 1
         if not self._count & 255:  # states decaying under a constant input would turn subnormal (slow)
-            np.copyto(self._u, 0.0, where=np.abs(self._u) < _FLUSH_BELOW)
+            np.copyto(u, 0.0, where=np.abs(u) < _FLUSH_BELOW)
         return y
 
     def run(self, x: np.ndarray) -> np.ndarray:
