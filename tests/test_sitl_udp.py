@@ -183,7 +183,10 @@ def test_telemetry_rates_within_10_percent():
                   "TIMESYNC": 10, "SYS_STATUS": 5, "EXTENDED_SYS_STATE": 5, "HEARTBEAT": 1}
         for name, hz in expect.items():
             rs = [r for r in p.received(name, t0 + 0.2) if r.mono_s <= t1]
-            wall = len(rs) / (t1 - t0 - 0.2)
+            if hz > 1:  # intervals between the first and last arrival: no window-edge quantisation
+                wall = (len(rs) - 1) / (rs[-1].mono_s - rs[0].mono_s)
+            else:
+                wall = len(rs) / (t1 - t0 - 0.2)
             assert abs(wall - hz) <= max(0.1 * hz, 1.0), (name, wall, hz)
         # on simulated time the spacing is exact
         ts = [r.msg.time_boot_ms for r in p.received("ATTITUDE", t0 + 0.3)]
