@@ -5,7 +5,8 @@ Time is an integer number of microseconds (``t_us``) so that runs repeat bit for
 
 Guards: rotor commands that are not finite never reach the plant (the previous command is held and
 ``counters['nonfinite_command']`` counts it); a plant state that is not finite after a step (it should never
-happen) is replaced by the previous one at rest and counted ``physics_guard``. The plant's ground contact
+happen) or beyond any physical value (|x| ≥ 1e6 in SI units: a tumbling vehicle whose rates would overflow
+the float32 fields of its telemetry) is replaced by the previous one at rest and counted ``physics_guard``. The plant's ground contact
 keeps the vehicle at or above z = 0.
 """
 
@@ -86,6 +87,10 @@ class Published:
         return self._state
 
 
+_STATE_LIMIT = 1e6
+"""Bound of every plant state value (rad, rad/s, m, m/s, rotor rad/s) that the guard accepts."""
+
+
 class SimVehicle:
     def __init__(self, params: VehicleParams, *, seed: int = 0, noise: Noise = Noise(),
                  disturbance: Optional[DisturbanceFn] = None, dist_scale: float = 1.0) -> None:
@@ -152,7 +157,7 @@ class SimVehicle:
             x1 = self.plant.step(x0, self.omega_cmd, d, DT_S)
         except (ValueError, OverflowError, ZeroDivisionError):
             x1 = None
-        if x1 is None or not math.isfinite(sum(x1)):  # one test for all 16 (inf/nan propagate)
+        if x1 is None or not all(-_STATE_LIMIT < v < _STATE_LIMIT for v in x1):  # also false for NaN
             self.counters["physics_guard"] += 1
             x1 = tuple(x0[i] if i in (0, 2, 4, 6, 8, 10) else 0.0 for i in range(12)) + tuple(x0[12:16])
         self._x_prev = x0

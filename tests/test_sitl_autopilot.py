@@ -337,3 +337,18 @@ def test_long_statustext_goes_out_as_mavlink2_chunks():
     assert b"".join(txt[1:3]) == text.encode()
     assert [m.chunk_seq for m in b] == [0, 1, 2] and {m.id for m in b} == {2} and txt[-1] == b""
     assert all(len(t) <= 50 for t in txt)
+
+
+def test_physics_guard_catches_a_state_beyond_physical_values():
+    """A tumbling plant (the paper's φ̇² drag term grows without bound for negative rates) must never
+    reach telemetry packing with values that overflow float32 (robustness finding F10)."""
+    from quadfo_mav.config import load_vehicle
+    from sitl.vehicle import SimVehicle
+
+    v = SimVehicle(load_vehicle())
+    x = list(v.x)
+    x[10], x[1] = 5.0, -2e6  # airborne, rolling at an absurd rate
+    v.x = tuple(x)
+    v.step((0.0, 0.0, 0.0, 0.0))
+    assert v.counters["physics_guard"] == 1
+    assert all(abs(a) < 1e3 for a in v.x) and v.x[10] == 5.0
