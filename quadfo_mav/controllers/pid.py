@@ -33,19 +33,13 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-from ..frames import body_rates_to_euler_rates
+from ..frames import body_rates_to_euler_rates, wrap_pi
 from ..model import VehicleParams
 from ..state import (SAT_THRUST, SAT_TORQUE, SAT_VERTICAL, Command, ControlOutput, Reference, Vec3,
                      VehicleState)
 from .thrust_vector import ThrustVectorLimits, thrust_vector_limited, torque_limits
 
 __all__ = ["AttitudeLoop", "PositionLoop", "CascadePID", "ThrustSetpoint"]
-
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 def _lpf_gain(dt_s: float, cutoff_hz: float) -> float:
@@ -84,7 +78,7 @@ class AttitudeLoop:
     def rate_setpoint(self, state: VehicleState, euler_sp_rad: Vec3, yaw_rate_ff_rad_s: float = 0.0) -> Vec3:
         """Attitude P: Euler-rate setpoint (rad/s) for an attitude setpoint (yaw error wrapped)."""
         phi, theta, psi = state.euler_rad
-        e = (euler_sp_rad[0] - phi, euler_sp_rad[1] - theta, _wrap(euler_sp_rad[2] - psi))
+        e = (euler_sp_rad[0] - phi, euler_sp_rad[1] - theta, wrap_pi(euler_sp_rad[2] - psi))
         out = []
         for i in range(3):
             r = self._p_att[i] * _finite(e[i]) + (yaw_rate_ff_rad_s if i == 2 else 0.0)
@@ -251,5 +245,5 @@ class CascadePID:
     def _output(state: VehicleState, pos_sp: Vec3, cmd: Command) -> ControlOutput:
         (x, y, z), (px, py, pz) = state.pos_nwu_m, pos_sp
         (phi, theta, psi), (sphi, stheta, spsi) = state.euler_rad, cmd.euler_sp_rad
-        err = (x - px, y - py, z - pz, phi - sphi, theta - stheta, _wrap(psi - spsi))
+        err = (x - px, y - py, z - pz, phi - sphi, theta - stheta, wrap_pi(psi - spsi))
         return ControlOutput(cmd, err, (0.0,) * 6)
