@@ -7,6 +7,7 @@ socket (and back); each test checks one impairment against what arrived and agai
 import asyncio
 import socket
 import struct
+import statistics
 import time
 
 import pytest
@@ -121,7 +122,7 @@ def test_loss_ratio_and_seeded_fate():
 def test_delay_and_jitter_bounds_and_reordering():
     async def go():
         imp = Impairment(delay_s=0.05, jitter_s=0.02)
-        relay, (ctr, _), (vtr, vsink) = await rig(to_vehicle=imp, seed=3)
+        relay, (ctr, _), (vtr, vsink) = await rig(to_vehicle=imp, seed=3, record=True)
         sent = {}
         for i in range(150):
             sent[i] = time.monotonic()
@@ -130,19 +131,27 @@ def test_delay_and_jitter_bounds_and_reordering():
         await settle(vsink, 150, timeout=3)
         st = relay.stats()["to_vehicle"]
         got = vsink.indices()
-        lat = [t - sent[i] for (t, _d, _a), i in zip(vsink.got, got)]
+        lat = {i: t - sent[i] for (t, _d, _a), i in zip(vsink.got, got)}
+        fates = relay.trace["to_vehicle"]
         relay.close(), ctr.close(), vtr.close()
-        return st, got, lat
+        return st, got, lat, fates
 
-    st, got, lat = run(go())
+    st, got, lat, fates = run(go())
     assert sorted(got) == list(range(150))
     assert got != sorted(got)  # jitter > spacing reorders
     assert st["counters"]["reordered"] > 0
-    # measured one-way latency: 50 ± 20 ms plus scheduling slack
-    assert min(lat) >= 0.029
-    assert max(lat) < 0.070 + 0.030
+    # the delays the relay drew: 50 ms ± 20 ms, uniform (std 11.5 ms)
+    drawn = {f.index: f.delays[0] for f in fates}
+    assert sorted(drawn) == list(range(150)) and all(len(f.delays) == 1 for f in fates)
+    assert all(0.030 <= d <= 0.070 for d in drawn.values())
+    assert 0.045 < statistics.fmean(drawn.values()) < 0.055
+    assert 0.008 < statistics.pstdev(drawn.values()) < 0.015
+    # and what arrived: never before its drawn delay, and on time as a rule. The wall-clock tail is not
+    # bounded here: on a busy machine the event loop itself can stall for tens of ms.
+    late = [lat[i] - drawn[i] for i in range(150)]
+    assert min(late) >= -0.001
+    assert statistics.median(late) < 0.005
     assert 0.040 < st["delay_mean_s"] < 0.062
-    assert 0.006 < st["delay_std_s"] < 0.016  # uniform ±20 ms: std 11.5 ms
     assert st["delay_min_s"] >= 0.029
 
 
