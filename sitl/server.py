@@ -110,7 +110,7 @@ class Sitl:
         if opts.scenario:
             from quadfo_mav.scenario import load_scenario  # the scenario module owns the disturbance profiles
 
-            dist = load_scenario(opts.scenario).disturbance
+            dist = load_scenario(opts.scenario).disturbance_array
         g = self.params
         self.vehicle = SimVehicle(vparams, seed=opts.seed, noise=self._noise(), disturbance=dist,
                                   dist_scale=g["SIM_DIST_SCALE"])

@@ -8,6 +8,12 @@ Guards: rotor commands that are not finite never reach the plant (the previous c
 happen) or beyond any physical value (|x| ≥ 1e6 in SI units: a tumbling vehicle whose rates would overflow
 the float32 fields of its telemetry) is replaced by the previous one at rest and counted ``physics_guard``. The plant's ground contact
 keeps the vehicle at or above z = 0.
+
+Disturbances come from a block function (``Scenario.disturbance_array``: times in s → an (N, 6) array),
+evaluated :data:`DIST_BLOCK` physics steps at a time rather than once per step: the per-sample evaluation
+cost 40 % of a plant step. The values are the same floats as ``Scenario.disturbance(t)`` at each step's
+time (tested). A block that raises, has the wrong shape or holds non-finite values gives no disturbance
+(for those steps) and counts ``disturbance_error`` once per step affected.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Callable, Optional
 
+import numpy as np
+
 from quadfo_mav import frames
 from quadfo_mav.model import VehicleParams, mix
 from quadfo_mav.plant import NO_DISTURBANCE, Plant
@@ -26,7 +34,8 @@ from quadfo_mav.state import VehicleState
 DT_US = 1000  # physics step: 1 ms
 DT_S = DT_US * 1e-6
 
-DisturbanceFn = Callable[[float], tuple]
+DisturbanceBlockFn = Callable[[np.ndarray], np.ndarray]
+DIST_BLOCK = 1000  # disturbance samples evaluated at once (1 s of physics steps)
 
 
 @dataclass(frozen=True)
@@ -93,7 +102,7 @@ _STATE_LIMIT = 1e6
 
 class SimVehicle:
     def __init__(self, params: VehicleParams, *, seed: int = 0, noise: Noise = Noise(),
-                 disturbance: Optional[DisturbanceFn] = None, dist_scale: float = 1.0) -> None:
+                 disturbance: Optional[DisturbanceBlockFn] = None, dist_scale: float = 1.0) -> None:
         self.params = params
         self.plant = Plant(params)
         self.x = self.plant.initial_state()
@@ -103,6 +112,9 @@ class SimVehicle:
         self.disturbance = disturbance
         self.dist_scale = dist_scale
         self.dist_t0_us: Optional[int] = None  # disturbance time origin (None: inactive)
+        self._dist_rows: list = []  # scaled disturbance of the steps from _dist_from_us on (None: unusable)
+        self._dist_from_us = 0  # disturbance time (µs since dist_t0_us) of _dist_rows[0]
+        self._dist_rows_scale = 1.0  # the dist_scale _dist_rows were scaled by
         self.omega_cmd = (0.0, 0.0, 0.0, 0.0)
         self.counters: Counter = Counter()
         self._pub: Optional[Published] = None
@@ -132,17 +144,36 @@ class SimVehicle:
     def current_disturbance(self) -> tuple:
         if self.disturbance is None or self.dist_t0_us is None or self.dist_scale == 0.0:
             return NO_DISTURBANCE
-        try:
-            d = self.disturbance((self.t_us - self.dist_t0_us) * 1e-6)
-        except Exception:
+        rel_us = self.t_us - self.dist_t0_us
+        k, off = divmod(rel_us - self._dist_from_us, DT_US)
+        rows = self._dist_rows
+        if off or not 0 <= k < len(rows) or self._dist_rows_scale != self.dist_scale:
+            rows = self._dist_block(rel_us)
+            k = 0
+        d = rows[k] if rows else None
+        if d is None:
             self.counters["disturbance_error"] += 1
             return NO_DISTURBANCE
+        return d
+
+    def _dist_block(self, rel_us: int) -> list:
+        """Evaluate and cache the scaled disturbance of the DIST_BLOCK steps from ``rel_us`` on ([] if the
+        block function failed: nothing cached, the next step tries again)."""
         s = self.dist_scale
-        out = tuple(float(v) * s for v in d)
-        if len(out) != 6 or not all(math.isfinite(v) for v in out):
-            self.counters["disturbance_error"] += 1
-            return NO_DISTURBANCE
-        return out
+        t_s = (rel_us + DT_US * np.arange(DIST_BLOCK, dtype=np.int64)) * 1e-6  # = (rel_us + k DT_US) * 1e-6
+        try:
+            d = np.asarray(self.disturbance(t_s), dtype=float)
+        except Exception:
+            return []
+        if d.shape != (DIST_BLOCK, 6):
+            return []
+        d = d * s
+        ok = np.isfinite(d).all(axis=1).tolist()
+        rows = list(zip(*d.T.tolist()))
+        if not all(ok):
+            rows = [r if good else None for r, good in zip(rows, ok)]
+        self._dist_rows, self._dist_from_us, self._dist_rows_scale = rows, rel_us, s
+        return rows
 
     def step(self, omega_cmd: tuple) -> None:
         """Advance one 1 ms physics step with the rotor speed commands (rad/s, rotors 1..4)."""
@@ -157,7 +188,8 @@ class SimVehicle:
             x1 = self.plant.step(x0, self.omega_cmd, d, DT_S)
         except (ValueError, OverflowError, ZeroDivisionError):
             x1 = None
-        if x1 is None or not all(-_STATE_LIMIT < v < _STATE_LIMIT for v in x1):  # also false for NaN
+        # every value within ±_STATE_LIMIT (min/max are exact when there is no NaN; a NaN makes the sum NaN)
+        if x1 is None or not (-_STATE_LIMIT < min(x1) and max(x1) < _STATE_LIMIT and math.isfinite(sum(x1))):
             self.counters["physics_guard"] += 1
             x1 = tuple(x0[i] if i in (0, 2, 4, 6, 8, 10) else 0.0 for i in range(12)) + tuple(x0[12:16])
         self._x_prev = x0
