@@ -297,3 +297,52 @@ def test_resync_a_corrupted_frame_is_one_drop_and_the_next_frame_is_found():
     assert [m.time_boot_ms for m in got] == [0, 2]
     assert rx.counters["bad_crc"] == 1 and rx.counters["resync_bytes"] == len(bad)
     assert sum(rx.counters[k] for k in ("garbage", "truncated", "unknown_id", "bad_incompat_flags")) == 0
+
+
+def _same(a, b) -> bool:
+    """Equal, NaN equal to NaN, element-wise for lists."""
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
+        return True
+    return type(a) is type(b) and a == b
+
+
+def _message_state(m) -> dict:
+    state = dict(vars(m))
+    state["_header"] = vars(state["_header"])
+    return state
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_decode_gives_what_pymavlink_decode_gives_for_every_message(signed):
+    """Our MAVLink 2 decode builds each message itself (speed): attribute for attribute (fields, strings
+    stripped, arrays as lists, NaN and extreme values, header, payload, CRC, buffer) it must be the object
+    pymavlink's own ``MAVLink.decode`` returns for the same frame, for every message of the dialect."""
+    import random
+
+    from quadfo_mav.testing import mavfuzz as fz
+
+    rng = random.Random(5)
+    tx = Codec(7, 42)
+    rx = Codec(255, 190)
+    if signed:
+        tx.setup_signing(KEY, initial_timestamp=1000)
+        rx.setup_signing(KEY, initial_timestamp=1000)
+    ref = mavlink2.MAVLink(None)
+    for cls in fz.MSG_CLASSES:
+        for wild in (0.0, 0.0, 0.5, 1.0):
+            args = fz.random_message_args(rng, cls, wild=wild)
+            if wild == 0.0 and rng.random() < 0.5:
+                args = [type(a)() if not isinstance(a, list) else [type(x)() for x in a] for a in args]  # all zeros
+            frame = tx.encode(fz.build_message(cls, args))
+            ours = rx.decode(frame)
+            theirs = ref.decode(bytearray(frame))
+            assert len(ours) == 1, (cls.msgname, dict(rx.counters))
+            a, b = _message_state(ours[0]), _message_state(theirs)
+            if signed:  # our codec checked the signature itself and says so (pymavlink had no key)
+                assert a.pop("_signed") is True and a.pop("_link_id") == 0
+                b.pop("_signed"), b.pop("_link_id")
+            assert a.keys() == b.keys(), cls.msgname
+            for k in a:
+                assert _same(a[k], b[k]), (cls.msgname, k, a[k], b[k])

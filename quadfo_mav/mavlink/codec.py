@@ -11,8 +11,11 @@ API (shared by the SITL and the offboard client)::
     c.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
     c.signing_counters()                               # {'goodsig', 'badsig', 'unsigned', 'reject'}
 
-Framing is done here, one frame at a time, then each frame is decoded by pymavlink's
-``MAVLink.decode``. Every frame that is not handed back is counted in ``counters`` under one kind:
+Framing is done here, one frame at a time. A MAVLink 2 frame is then turned into the message object
+pymavlink's ``MAVLink.decode`` would return (attribute for attribute, tested over the whole dialect) by a
+per-type layout computed once, about three times faster than pymavlink, which redoes that work per frame;
+MAVLink 1 frames go through pymavlink's decode. Every frame that is not handed back is counted in
+``counters`` under one kind:
 
 =====================  ===========================================================================
 ``garbage``            a run of bytes that does not start a frame (counted once per run;
@@ -58,7 +61,7 @@ import hashlib
 import struct
 import time
 from collections import Counter
-from typing import Callable, Optional
+from typing import Callable, NamedTuple, Optional
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -81,10 +84,18 @@ if mavlink2.mcrf4xx is not None:
 
     def _crc16(data: bytes) -> int:
         return _mcrf4xx(data, 0xFFFF)
+
+    def _crc16_extra(data, extra: bytes) -> int:
+        return _mcrf4xx(extra, _mcrf4xx(data, 0xFFFF))
 else:  # pragma: no cover - without fastcrc
 
     def _crc16(data: bytes) -> int:
         return mavlink2.x25crc(data).crc
+
+    def _crc16_extra(data, extra: bytes) -> int:
+        crc = mavlink2.x25crc(bytes(data))
+        crc.accumulate(extra)
+        return crc.crc
 
 # MAVLink signing epoch: 2015-01-01T00:00:00Z, unit 10 microseconds.
 _SIGNING_EPOCH_S = 1420070400
@@ -110,6 +121,72 @@ def signing_timestamp_now(wall_s: Optional[float] = None) -> int:
     if wall_s is None:
         wall_s = time.time()
     return max(0, int((wall_s - _SIGNING_EPOCH_S) * 100_000))
+
+
+class _Layout(NamedTuple):
+    """How pymavlink's ``MAVLink.decode`` turns one message type's payload into constructor arguments."""
+
+    cls: type
+    crc_extra: bytes
+    unpacker: struct.Struct
+    size: int
+    plain: bool
+    """The unpacked tuple is the argument list as it is (no arrays, no strings, fields in wire order)."""
+    fields: tuple
+    """Per constructor argument: (index in the unpacked tuple, array length, is a string)."""
+
+
+def _layout(cls) -> _Layout:
+    unpacker = cls.unpacker
+    sample = unpacker.unpack(bytes(unpacker.size))
+    lengths = cls.lengths
+    fields = tuple((sum(lengths[:o]), lengths[o], isinstance(sample[sum(lengths[:o])], bytes)) for o in cls.orders)
+    plain = all(n == 1 and not text for _, n, text in fields) and [i for i, _, _ in fields] == list(range(len(sample)))
+    return _Layout(cls, bytes((cls.crc_extra,)), unpacker, unpacker.size, plain, fields)
+
+
+_LAYOUTS: dict[int, _Layout] = {}
+
+
+def _message_v2(frame: bytearray, msgid: int):
+    """The message pymavlink's ``MAVLink.decode`` makes of an unsigned-or-signed MAVLink 2 frame whose length
+    and message id are known good (the signature is not checked here); "bad_crc" if the checksum fails.
+
+    The same object, attribute for attribute (tests/test_mavlink_codec.py compares them for every message of
+    the dialect), in a third of the time: the per-type work pymavlink repeats on every frame (field order,
+    array slices, slicing the buffer three times) is done once per type."""
+    lay = _LAYOUTS.get(msgid)
+    if lay is None:
+        lay = _LAYOUTS[msgid] = _layout(_MAP[msgid])
+    plen = frame[1]
+    end = _HDR2 + plen
+    crc = frame[end] | (frame[end + 1] << 8)
+    if crc != _crc16_extra(memoryview(frame)[1:end], lay.crc_extra) and not mavlink2.MAVLINK_IGNORE_CRC:
+        return "bad_crc"
+    if plen >= lay.size:
+        t = lay.unpacker.unpack_from(frame, _HDR2)
+    else:  # MAVLink 2 trims trailing zeros: put them back
+        t = lay.unpacker.unpack(bytes(frame[_HDR2:end]) + bytes(lay.size - plen))
+    if lay.plain:
+        args = t
+    else:
+        args = []
+        for i, n, text in lay.fields:
+            f = t[i]
+            if text:
+                f = f.rstrip(b"\0")
+            elif n != 1:
+                f = list(t[i:i + n])
+            args.append(f)
+    m = lay.cls(*args)
+    m._signed = False
+    m._msgbuf = frame
+    m._payload = frame[6:end]
+    m._crc = crc
+    h = m._header
+    h.mlen, h.incompat_flags, h.compat_flags, h.seq, h.srcSystem, h.srcComponent = (
+        plen, frame[2], frame[3], frame[4], frame[5], frame[6])
+    return m
 
 
 class _Sink:
@@ -390,17 +467,14 @@ class Codec:
         if magic == _STX2:
             # flags and message id were checked by _parse on the header
             msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-            # pymavlink checks length and CRC (the key is never given to it: signatures are ours)
+            # what pymavlink's decode gives (signatures are ours, checked below)
             try:
-                m = self._rx.decode(frame)
-            except MAVError as e:
-                if "CRC" in str(e):
-                    return "bad_crc"
-                c["malformed"] += 1
-                return None
+                m = _message_v2(frame, msgid)
             except Exception:
                 c["malformed"] += 1
                 return None
+            if m.__class__ is str:
+                return m
             if self._key is not None:
                 if signed:
                     verdict = self._check_signature(frame)
