@@ -631,14 +631,16 @@ def measure_lockstep_cost(periods: int = 2500, period_us: int = 4000, mode: str 
         if proc is not None:
             proc.terminate()  # done measuring: do not wait for the client to notice
             proc.join(2)
-        sitl.request_stop()
-        await runner
-        await sitl.aclose()
-        if proc is None:
+        else:
+            # let the client answer its last frames and return (stopping the SITL first would leave it
+            # blocked in recvfrom until its socket timeout)
             try:
                 await asyncio.wait_for(fut, 6)
             except Exception:
                 pass
+        sitl.request_stop()
+        await runner
+        await sitl.aclose()
         return {
             "periods": n,
             "period_us": period_us,
