@@ -18,7 +18,9 @@
   a ground station switches the vehicle out of OFFBOARD (→ last setpoint, in vehicle and wall time).
 
 Timings are wall-clock and depend on the machine and its load: each result carries ``os.getloadavg()``;
-``repeats`` > 1 keeps the fastest run (the least disturbed one) and all the values.
+``repeats`` > 1 keeps the fastest run (the least disturbed one) and all the values. Each flight's ``exit_code``
+and ``reason`` (the client's exit line) come with it, so that a failed flight is reported as "not measured:
+<reason>" rather than as a number.
 """
 from __future__ import annotations
 
@@ -73,6 +75,7 @@ def _lockstep_once(duration_s: float, rate_hz: float, controller: str, output: s
     sitl_us = 1e6 * sitl.ls_busy_s / periods
     return {
         "exit_code": r.code,
+        "reason": r.reason,
         "scenario_s": flown,
         "fly_wall_s": fly_wall,
         "real_time_factor": flown / fly_wall if fly_wall else None,
@@ -141,7 +144,8 @@ def measure_latency(duration_s: float = 20.0, rate_hz: float = 250.0, controller
     with tempfile.TemporaryDirectory(prefix="quadfo-bench-") as tmp:
         r = asyncio.run(_free_running_flight(plan, Path(tmp), []))
     return {"what": f"free-running SITL (own process) at real time, {controller} {output}, {rate_hz:g} Hz, "
-                    f"{duration_s:g} s", "load_avg": _load(), "exit_code": r.code, "latency": latency_stats(
+                    f"{duration_s:g} s", "load_avg": _load(), "exit_code": r.code, "reason": r.reason,
+            "latency": latency_stats(
                         r.flight.latency_s), "metrics_rmse_m": _rmse(r)}
 
 
