@@ -48,6 +48,9 @@ from .codec import Codec
 
 __all__ = ["open_link", "parse_url", "LinkSpec", "Link", "Received", "LinkError"]
 
+MAX_UDP_DATAGRAM = 65535
+"""Read size of a UDP link's socket: the largest datagram UDP can carry."""
+
 _EXPECTED = "expected udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or /dev/ttyX:BAUD"
 
 
@@ -372,6 +375,10 @@ async def _open_udp(url: str, spec: LinkSpec, codec: Codec, tlog, queue_size: in
     except OSError as e:
         raise _bind_error(url, str(local[0]), local[1], e) from None
     link.transport = transport
+    if hasattr(transport, "max_size"):
+        # asyncio reads every datagram into a fresh buffer of max_size (256 KiB), which malloc maps and unmaps
+        # each time: ~15 us per datagram, a third of a lockstep period's overhead. No UDP datagram exceeds 64 KiB.
+        transport.max_size = MAX_UDP_DATAGRAM
     link.local_address = transport.get_extra_info("sockname")
     if spec.kind == "udpout":
         sock = transport.get_extra_info("socket")
