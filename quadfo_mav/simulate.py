@@ -12,9 +12,9 @@ scenario:
 - every plant sample ``t_k = k dt`` (k = 0..N−1, ``t_{N−1} = duration``) is recorded: the state at t_k and
   the command in force over [t_k, t_k + dt).
 
-The loop is written for speed (plain floats; rows copied into a preallocated numpy array in chunks;
-references, disturbances and noise evaluated with numpy a block of samples at a time, so memory does not
-grow with the flight beyond the recorded series, which ``record_every`` can thin).
+The loop is written for speed (plain floats; each recorded row packed straight into a preallocated numpy
+array by one C call; references, disturbances and noise evaluated with numpy a block of samples at a time,
+so memory does not grow with the flight beyond the recorded series, which ``record_every`` can thin).
 
 With a land detector (``land_detector``, :mod:`quadfo_mav.land_detector`), checked at every control tick on
 the state and the reference of that tick and the thrust the controller demanded last: once the vehicle is
@@ -31,8 +31,10 @@ stops there; the series is truncated and ``SimResult.diverged_at_s`` says when.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from dataclasses import dataclass
+from itertools import chain, repeat
 from typing import Callable, Protocol
 
 import numpy as np
@@ -79,7 +81,7 @@ _ERR = slice(28, 34)
 _SIGMA = slice(34, 40)
 _LANDED = 40
 _NCOL = 41
-_CHUNK = 1024
+_ROW = struct.Struct(f"{_NCOL}d")  # one recorded row as native doubles, the layout of a row of the numpy record
 _BLOCK = 8192
 
 
@@ -87,8 +89,9 @@ def _held_tuples(a: np.ndarray) -> list[tuple[float, ...]]:
     """The rows of ``a`` as tuples, one shared tuple per run of equal rows (references hold for long)."""
     change = np.ones(a.shape[0], dtype=bool)
     change[1:] = np.any(a[1:] != a[:-1], axis=1)
-    uniq = [tuple(r) for r in a[change].tolist()]
-    return [uniq[k] for k in (np.cumsum(change) - 1).tolist()]
+    starts = np.flatnonzero(change)
+    lengths = np.diff(starts, append=a.shape[0]).tolist()
+    return list(chain.from_iterable(map(repeat, map(tuple, a[starts].tolist()), lengths)))
 
 
 def check_steps(dt_s: float, control_dt_s: float | None, duration_s: float) -> tuple[int, int]:
@@ -131,8 +134,8 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
     if rec_idx[-1] != n - 1:
         rec_idx = np.append(rec_idx, n - 1)
     rec = np.empty((rec_idx.shape[0], _NCOL))
-    rows: list[tuple] = []  # recorded rows not yet copied into rec (copied a chunk at a time: cheaper than by row)
-    nrec = 0                # rows copied into rec so far
+    nrec = 0                # rows written into rec so far
+    pack_row, row_bytes = _ROW.pack_into, _ROW.size  # one call per row, no Python floats kept alive
 
     sn = scenario.sensor_noise
     noisy = any(v > 0.0 for v in sn.values())
@@ -168,8 +171,7 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
             if noisy:
                 noise = (rng.standard_normal((tc.shape[0], 12)) * scale).tolist()
             j = 0
-            for i in range(b0, b1):
-                ti = tl[i - b0]
+            for i, ti, di in zip(range(b0, b1), tl, dl):
                 if i % every == 0:
                     if noisy:
                         w = noise[j]
@@ -208,23 +210,17 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
                     diverged_at, reason = ti, "state not finite or vehicle escaped"
                     break
                 if record_every == 1 or i % record_every == 0 or i == n - 1:
-                    rows.append(x + ctrl)
-                    if len(rows) == _CHUNK:
-                        rec[nrec:nrec + _CHUNK] = rows
-                        nrec += _CHUNK
-                        rows = []
+                    pack_row(rec, nrec * row_bytes, *x, *ctrl)
+                    nrec += 1
                 if i == next_progress:
                     progress(i, n)
                     next_progress += progress_every
                 if i + 1 < n:
-                    x = step(x, omega, dl[i - b0], dt_s)
+                    x = step(x, omega, di, dt_s)
             if diverged_at is not None:
                 break
     except (ValueError, ArithmeticError) as e:  # non-finite command or state, from the physics or the controller
         diverged_at, reason = i * dt_s, f"{type(e).__name__}: {e}"
-    if rows:
-        rec[nrec:nrec + len(rows)] = rows
-        nrec += len(rows)
     if diverged_at is not None:  # on a failure at sample i keep the samples before i (i has the bad values)
         nrec = min(nrec, int(np.searchsorted(rec_idx, i, side="left")))
     m = n if diverged_at is None else i

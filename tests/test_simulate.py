@@ -111,7 +111,8 @@ def test_sensor_noise_is_seeded(paper):
 
 @pytest.mark.parametrize("fail, at", [("nan", 0.5), ("raise", 0.5), ("nan", 1.023), ("raise", 1.024)])
 def test_divergence_truncates_the_series(paper, fail, at):
-    """(1.023 s and 1.024 s: the failing sample is the last of a record chunk, or the first of the next.)"""
+    """At a control tick early in the run and either side of 1.024 s (rows are written one at a time: no
+    boundary may matter)."""
     res = simulate(PD(fail_at=at, fail=fail), Plant(VEHICLE), paper, duration_s=2.0)
     assert res.diverged_at_s == pytest.approx(at)
     assert ("ArithmeticError" if fail == "raise" else "ValueError") in res.reason
