@@ -537,8 +537,9 @@ class Autopilot:
                 self._disarm("Disarmed after flight termination")
             return (0.0, 0.0, 0.0, 0.0)
 
-        # offboard loss failsafe
-        if self.mode == OFFBOARD and not self.stream_live(t_us):
+        # offboard loss failsafe (stream_live(t_us), inline: this runs every physics step)
+        live = self.last_live_us
+        if self.mode == OFFBOARD and (live is None or t_us - live > self._loss_us):
             self._offboard_lost(t_us)
             if not self.armed:
                 return (0.0, 0.0, 0.0, 0.0)

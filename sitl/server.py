@@ -354,29 +354,39 @@ class Sitl:
         """Advance ``n`` physics steps right now (tests, scripts; no clock involved)."""
         if not self._emitted_t0:
             self._emit_due()
-        for _ in range(n):
-            self._step()
+        self._steps(n)
         for ls in self.links:
             ls.link.flush()
 
     def _pub_state(self):
         return self.vehicle.published().state
 
-    def _step(self) -> None:
+    def _steps(self, n: int) -> None:
+        """``n`` physics steps, each: autopilot, plant, the telemetry due on every link, events, status.
+
+        One loop for the steps of a lockstep period (lookups hoisted out of it: this is the SITL's hot path).
+        """
         v = self.vehicle
         ap = self.autopilot
-        x = v.x
-        omega = ap.update(v.t_us, self._pub_state, x[10] <= 0.0 and x[11] <= 0.0, x[10])  # = plant.on_ground
-        v.armed = ap.armed
-        if v.dist_t0_us is None and v.disturbance is not None:
-            if (self.opts.dist_start == "offboard" and ap.mode == OFFBOARD) or (self.opts.dist_start == "armed" and ap.armed):
-                v.start_disturbance()
-        v.step(omega)
-        self._emit_due()
-        if ap.events:
-            self.flush_events()
-        if v.t_us - self._last_status_t_us >= self._status_interval_us:
-            self._status_report()
+        links = self.links
+        get_state = self._pub_state
+        for _ in range(n):
+            x = v.x
+            omega = ap.update(v.t_us, get_state, x[10] <= 0.0 and x[11] <= 0.0, x[10])  # = plant.on_ground
+            v.armed = ap.armed
+            if v.dist_t0_us is None and v.disturbance is not None:
+                if (self.opts.dist_start == "offboard" and ap.mode == OFFBOARD) or (self.opts.dist_start == "armed" and ap.armed):
+                    v.start_disturbance()
+            v.step(omega)
+            t = v.t_us
+            for ls in links:
+                if t >= ls.sched.next_any:  # something is due on a link (checked here: most steps send nothing)
+                    self._emit_due()
+                    break
+            if ap.events:
+                self.flush_events()
+            if t - self._last_status_t_us >= self._status_interval_us:
+                self._status_report()
 
     def _emit_due(self) -> None:
         t = self.vehicle.t_us
@@ -399,19 +409,17 @@ class Sitl:
     def _publish_frame(self) -> None:
         if not self._emitted_t0:
             self._emit_due()
-        ls = self.ls
+        link = self.ls.link
         b = self.builders
-        ls.link.send(b.attitude())
-        ls.link.send(b.local_position_ned())
-        self.ls_frame_t_us = self.vehicle.t_us
-        self.ls_last_att_t_us = self.vehicle.t_us
+        link.send(b.attitude())
+        link.send(b.local_position_ned())
+        self.ls_frame_t_us = self.ls_last_att_t_us = self.vehicle.t_us
         for l in self.links:
             l.link.flush()
 
     def _advance(self) -> None:
         t0 = time.perf_counter()
-        for _ in range(self.ls_period_us // DT_US):
-            self._step()
+        self._steps(self.ls_period_us // DT_US)
         self.ls_periods += 1
         if self._stop_at_us is not None and self.vehicle.t_us >= self._stop_at_us:
             for l in self.links:
@@ -444,7 +452,7 @@ class Sitl:
         n = 0
         while self.vehicle.t_us + DT_US <= target:
             try:
-                self._step()
+                self._steps(1)
             except Exception:  # never let one bad step stop the vehicle's clock
                 self.counters["step_error"] += 1
                 if self.counters["step_error"] == 1:
@@ -690,8 +698,7 @@ def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: s
             ap.actuator_setpoint(t, 0, (0.0, 0.0, 0.0, 0.5))
         else:
             ap.attitude_setpoint(t, 7, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
-        for _ in range(steps):
-            s._step()
+        s._steps(steps)
         codec.encode(b.attitude())
         codec.encode(b.local_position_ned())
 

@@ -98,10 +98,6 @@ class Builders:
         self.by_id = {getattr(m, "MAVLINK_MSG_ID_" + n): n for n in self.by_name}
 
     # ----------------------------------------------------------------- helpers
-    @property
-    def _pub(self):
-        return self.ctx.vehicle.published()
-
     def _t_us(self) -> int:
         return self.ctx.vehicle.t_us
 
@@ -122,23 +118,23 @@ class Builders:
                                            ap.custom_mode, ap.system_status, 3)
 
     def attitude(self):
-        p = self._pub
+        p = self.ctx.vehicle.published()
         e, r = p.euler_ned, p.rates_frd
         return m.MAVLink_attitude_message(p.t_us // 1000, e[0], e[1], e[2], r[0], r[1], r[2])
 
     def attitude_quaternion(self):
-        p = self._pub
+        p = self.ctx.vehicle.published()
         q, r = p.q_ned, p.rates_frd
         return m.MAVLink_attitude_quaternion_message(p.t_us // 1000, q[0], q[1], q[2], q[3], r[0], r[1], r[2],
                                                      [0.0, 0.0, 0.0, 0.0])
 
     def local_position_ned(self):
-        p = self._pub
+        p = self.ctx.vehicle.published()
         x, v = p.pos_ned, p.vel_ned
         return m.MAVLink_local_position_ned_message(p.t_us // 1000, x[0], x[1], x[2], v[0], v[1], v[2])
 
     def odometry(self):
-        p = self._pub
+        p = self.ctx.vehicle.published()
         x, q, r = p.pos_ned, p.q_ned, p.rates_frd
         vb = _body(q, p.vel_ned)
         return m.MAVLink_odometry_message(p.t_us, m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_BODY_FRD, x[0], x[1], x[2],
@@ -146,7 +142,7 @@ class Builders:
                                           m.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
 
     def global_position_int(self):
-        p = self._pub
+        p = self.ctx.vehicle.published()
         x, v = p.pos_ned, p.vel_ned
         lat, lon = self._latlon(x[0], x[1])
         alt0 = self._home()[2]
@@ -156,7 +152,7 @@ class Builders:
                                                      _i16(v[0] * 100), _i16(v[1] * 100), _i16(v[2] * 100), hdg)
 
     def highres_imu(self):
-        p = self._pub
+        p = self.ctx.vehicle.published()
         a, w = p.accel_frd, p.rates_frd
         mag = _body(p.q_ned, MAG_NED_GAUSS)
         alt = self._home()[2] - p.pos_ned[2]
@@ -207,7 +203,7 @@ class Builders:
         return m.MAVLink_timesync_message(0, self._t_us() * 1000)
 
     def vfr_hud(self):
-        p = self._pub
+        p = self.ctx.vehicle.published()
         v = p.vel_ned
         gs = math.hypot(v[0], v[1])
         hdg = int(round(math.degrees(p.euler_ned[2]))) % 360
@@ -248,7 +244,7 @@ class Builders:
                                                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self._t_us())
 
     def gps_raw_int(self):
-        p = self._pub
+        p = self.ctx.vehicle.published()
         x, v = p.pos_ned, p.vel_ned
         lat, lon = self._latlon(x[0], x[1])
         alt = self._home()[2] - x[2]
@@ -284,7 +280,7 @@ class Scheduler:
         for name in STREAM_ORDER:
             self.interval[name] = self._from_hz(default_hz.get(name, 0.0))
             self.next_due[name] = 0
-        self._next_any = 0
+        self.next_any = 0  # earliest due time of any stream: nothing is due before it
 
     @staticmethod
     def _from_hz(hz: float) -> Optional[int]:
@@ -314,13 +310,13 @@ class Scheduler:
     def _set(self, name: str, iv: Optional[int], t_us: int) -> None:
         self.interval[name] = iv
         self.next_due[name] = t_us  # send at once, then every interval
-        self._next_any = min(self._next_any, t_us)
+        self.next_any = min(self.next_any, t_us)
 
     def get_interval(self, name: str) -> Optional[int]:
         return self.interval.get(name)
 
     def due(self, t_us: int) -> list[str]:
-        if t_us < self._next_any:
+        if t_us < self.next_any:
             return ()  # type: ignore[return-value]
         out = []
         nxt = 1 << 62
@@ -339,5 +335,5 @@ class Scheduler:
                 self.next_due[name] = d
             if d < nxt:
                 nxt = d
-        self._next_any = nxt
+        self.next_any = nxt
         return out

@@ -61,14 +61,14 @@ class Published:
     """
 
     __slots__ = ("t_us", "pos_ned", "vel_ned", "euler_ned", "rates_frd", "_eul", "_rates_flu", "_pos", "_vel",
-                 "_resid", "_f_world", "_q", "_acc", "_state", "_t_s")
+                 "_resid", "_x", "_x_prev", "_gz", "_q", "_acc", "_state", "_t_s")
 
-    def __init__(self, t_us, pos, vel, eul, rates_flu, resid, f_world):
+    def __init__(self, t_us, pos, vel, eul, rates_flu, resid, x, x_prev, gz):
         self.t_us = t_us
         self._t_s = t_us * 1e-6
         self._pos, self._vel, self._eul, self._rates_flu = pos, vel, eul, rates_flu
         self._resid = resid
-        self._f_world = f_world
+        self._x, self._x_prev, self._gz = x, x_prev, gz  # for the specific force, on first use
         self.pos_ned = (pos[0], -pos[1], -pos[2])
         self.vel_ned = (vel[0], -vel[1], -vel[2])
         self.euler_ned = (eul[0], -eul[1], -eul[2])
@@ -84,8 +84,10 @@ class Published:
     @property
     def accel_frd(self):
         if self._acc is None:
+            x, x0 = self._x, self._x_prev  # world acceleration: finite difference of the last step's velocity
+            f_world = ((x[7] - x0[7]) / DT_S, (x[9] - x0[9]) / DT_S, (x[11] - x0[11]) / DT_S + self._gz)
             q_nwu = frames.quat_ned_to_nwu(self.q_ned)
-            self._acc = frames.flu_to_frd(frames.rotate_world_to_body(q_nwu, self._f_world))
+            self._acc = frames.flu_to_frd(frames.rotate_world_to_body(q_nwu, f_world))
         return self._acc
 
     @property
@@ -234,10 +236,8 @@ class SimVehicle:
                              rates_flu[2] + g(0, n.gyro_rad_s))
         else:
             eul = (eul[0], eul[1], frames.wrap_pi(eul[2]))
-        gz = self.params.gravity_m_s2
-        x0 = self._x_prev  # world acceleration: finite difference of the last step's velocity
-        f_world = ((x[7] - x0[7]) / DT_S, (x[9] - x0[9]) / DT_S, (x[11] - x0[11]) / DT_S + gz)
-        p = Published(self.t_us, pos, vel, eul, rates_flu, x[12] - x[13] + x[14] - x[15], f_world)
+        p = Published(self.t_us, pos, vel, eul, rates_flu, x[12] - x[13] + x[14] - x[15], x, self._x_prev,
+                      self.params.gravity_m_s2)
         self._pub = p
         return p
 
