@@ -10,7 +10,8 @@ zero initial history. Three methods share one protocol:
 - ``"gl"``: Grünwald-Letnikov with optional short memory (:mod:`.grunwald`).
 
 ``make_operator`` builds a streaming bank (one ``step`` per sample, possibly mixing kinds and orders per
-channel); ``apply`` runs a whole signal.
+channel); ``make_operator_sum`` a bank whose channels are sums of operators on several inputs, stepped as
+``history()`` / ``commit(x)`` (:mod:`.sums`); ``apply`` runs a whole signal.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from . import grunwald, oustaloup, sumexp
+from . import grunwald, oustaloup, sumexp, sums
 
 METHODS = ("sumexp", "oustaloup", "gl")
 KINDS = ("D", "I")
@@ -31,7 +32,7 @@ _OPTIONS = {
     "gl": {"memory_s": None},
 }
 
-__all__ = ["METHODS", "KINDS", "FractionalOperator", "make_operator", "apply"]
+__all__ = ["METHODS", "KINDS", "FractionalOperator", "OperatorSum", "make_operator", "make_operator_sum", "apply"]
 
 
 @runtime_checkable
@@ -42,6 +43,28 @@ class FractionalOperator(Protocol):
 
     def step(self, x) -> np.ndarray:
         """Feed the samples x(t_n), shape (channels,); return the operators' values at t_n (new float64 array)."""
+
+    def reset(self) -> None:
+        """Return to the initial state (zero history)."""
+
+
+@runtime_checkable
+class OperatorSum(Protocol):
+    """A bank of ``channels`` sums of fractional operators on ``inputs`` inputs, split as history + gain · x."""
+
+    channels: int
+    inputs: int
+    gain: tuple[float, ...]
+    """Per input, the coefficient of this step's x_n in y_n (it changes after the first sample)."""
+
+    def history(self) -> np.ndarray:
+        """The part of y_n fixed by the samples before x_n, shape (channels,) (new array; no side effect)."""
+
+    def commit(self, x) -> None:
+        """Feed x_n, shape (inputs,), and advance one step."""
+
+    def step(self, x) -> np.ndarray:
+        """``history()`` plus each channel's ``gain · x_n``, then ``commit(x)``; shape (channels,)."""
 
     def reset(self) -> None:
         """Return to the initial state (zero history)."""
@@ -126,13 +149,43 @@ def make_operator(kind, order, dt, method="sumexp", channels=1, **options) -> Fr
     kinds, orders, dt, opts = _validate(kind, order, dt, method, channels, options)
     if method == "gl":
         return grunwald.GLBank(kinds, orders, dt, opts["memory_s"])
-    unique = {}  # one design per distinct (kind, order)
+    return sumexp.ExpBank(_designs(kinds, orders, dt, method, opts))
+
+
+def _designs(kinds, orders, dt, method, opts) -> list[sumexp.Channel]:
+    """The one-pole-recursion design of each (kind, order), one per distinct pair (sumexp, oustaloup)."""
+    unique = {}
     for k, a in dict.fromkeys(zip(kinds, orders)):
         if method == "sumexp":
             unique[k, a] = sumexp.sumexp_channel(k, a, dt, opts["tol"], opts["horizon_s"])
         else:
             unique[k, a] = oustaloup.oustaloup_channel(k, a, dt, opts["n"], opts["band_rad_s"])
-    return sumexp.ExpBank([unique[key] for key in zip(kinds, orders)])
+    return [unique[key] for key in zip(kinds, orders)]
+
+
+def make_operator_sum(kind, order, channel, dt, method="sumexp", **options) -> OperatorSum:
+    """Streaming bank of sums: ``y_c = sum_{i: channel[i] = c} op_i[x_i]``, ``op_i`` of ``kind[i]``, ``order[i]``.
+
+    ``channel`` (a sequence of non-negative integers, every channel 0..max used) fixes the number of inputs;
+    ``kind`` and ``order`` are scalars or per-input sequences; options as :func:`make_operator`. Each term gives
+    the same values as its own :func:`make_operator` channel (to rounding); see :class:`OperatorSum` and
+    :mod:`.sums`.
+    """
+    chans = _as_list(channel)
+    if not chans or any(isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 0 for c in chans):
+        raise ValueError(f"channel={channel!r} must be a non-empty sequence of non-negative integers")
+    chans = [int(c) for c in chans]
+    missing = sorted(set(range(max(chans) + 1)) - set(chans))
+    if missing:
+        raise ValueError(f"channel={channel!r} leaves channel(s) {missing} without a term")
+    for name, value in (("kind", kind), ("order", order)):
+        seq = _as_list(value)
+        if seq is not None and len(seq) != len(chans):
+            raise ValueError(f"{name} has {len(seq)} entries but channel has {len(chans)} (one per input)")
+    kinds, orders, dt, opts = _validate(kind, order, dt, method, len(chans), options)
+    if method == "gl":
+        return sums.GLSum(grunwald.GLBank(kinds, orders, dt, opts["memory_s"]), chans)
+    return sums.ExpSum(_designs(kinds, orders, dt, method, opts), chans)
 
 
 def apply(kind, order, signal, dt, method="sumexp", **options) -> np.ndarray:

@@ -24,7 +24,11 @@ def weights(kind: str, order: float, count: int) -> np.ndarray:
 
 
 class GLBank:
-    """Streaming GL bank; a ring buffer written twice so the window is one contiguous slice."""
+    """Streaming GL bank; a ring buffer written twice so the window is one contiguous slice.
+
+    Stepped as ``history()`` (every tap but the newest), ``gain`` (the newest tap's weight) and ``commit(x)``,
+    the split of :mod:`.sums`; ``step`` is those three.
+    """
 
     def __init__(self, kinds: list[str], orders: list[float], dt: float, memory_s: float | None):
         self.channels = len(kinds)
@@ -32,6 +36,9 @@ class GLBank:
         self._scale = np.array([dt**-a if k == "D" else dt**a for k, a in zip(kinds, orders)])
         self._caputo = np.array([k == "D" for k in kinds])
         self._taps = None if memory_s is None else int(round(memory_s / dt)) + 1
+        # gain on x_n (weight g_0 = 1 times the scale); on the first sample a Caputo channel sees x_0 - x_0 = 0
+        self._running_gain = tuple(self._scale.tolist())
+        self._start_gain = tuple(0.0 if c else g for c, g in zip(self._caputo, self._running_gain))
         self.reset()
 
     def _alloc(self, length: int) -> None:
@@ -49,26 +56,47 @@ class GLBank:
         self._alloc(self._taps or _FULL_CAPACITY)
         self._x0 = np.zeros(self.channels)
         self._n = 0
+        self.gain = self._start_gain
 
-    def step(self, x) -> np.ndarray:
-        """Feed x(t_n); return the GL sum at t_n."""
-        if self._n == 0:
-            np.multiply(x, self._caputo, out=self._x0)
-        f = np.subtract(x, self._x0)
+    def history(self) -> np.ndarray:
+        """The part of y_n fixed by the samples before x_n: every tap but the newest, minus its weight times
+        x(0) for Caputo channels (a new array, shape (channels,))."""
         n = self._n
+        if n == 0:
+            return np.zeros(self.channels)
+        if self._taps is None:
+            h = np.einsum("ij,ij->i", self._w[:, n:0:-1], self._buf[:, :n])
+        else:
+            q = n % self._taps
+            h = np.einsum("ij,ij->i", self._w[:, :-1], self._buf[:, q + 1 : q + self._taps])
+        h -= self._scale * self._x0
+        return h
+
+    def commit(self, x) -> None:
+        """Feed x(t_n) and advance one step."""
+        n = self._n
+        if n == 0:
+            np.multiply(x, self._caputo, out=self._x0)
+            self.gain = self._running_gain
+        f = np.subtract(x, self._x0)
         self._n += 1
         if self._taps is None:
-            if n == self._buf.shape[1]:  # full memory grows: amortised doubling
-                old = self._buf
-                self._alloc(2 * n)
-                self._buf[:, :n] = old
             self._buf[:, n] = f
-            return np.einsum("ij,ij->i", self._w[:, n::-1], self._buf[:, : n + 1])
-        taps = self._taps
-        q = n % taps
+            if n + 1 == self._buf.shape[1]:  # full memory grows (amortised doubling): history needs w_(n+1)
+                old = self._buf
+                self._alloc(2 * (n + 1))
+                self._buf[:, : n + 1] = old
+            return
+        q = n % self._taps
         self._buf[:, q] = f
-        self._buf[:, q + taps] = f
-        return np.einsum("ij,ij->i", self._w, self._buf[:, q + 1 : q + 1 + taps])
+        self._buf[:, q + self._taps] = f
+
+    def step(self, x) -> np.ndarray:
+        """Feed x(t_n); return the GL sum at t_n: ``history() + gain * x_n``, then ``commit``."""
+        y = self.history()
+        y += np.multiply(self.gain, x)
+        self.commit(x)
+        return y
 
     def run(self, x: np.ndarray) -> np.ndarray:
         """Whole signal (n, channels) from zero state, by FFT convolution per distinct (kind, order)."""
