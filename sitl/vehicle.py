@@ -190,8 +190,9 @@ class SimVehicle:
             x1 = self.plant.step(x0, self.omega_cmd, d, DT_S)
         except (ValueError, OverflowError, ZeroDivisionError):
             x1 = None
-        # every value within ±_STATE_LIMIT (min/max are exact when there is no NaN; a NaN makes the sum NaN)
-        if x1 is None or not (-_STATE_LIMIT < min(x1) and max(x1) < _STATE_LIMIT and math.isfinite(sum(x1))):
+        # every value within ±_STATE_LIMIT (false for NaN); the norm bounds them all, so a norm within the limit
+        # accepts at once (a tenth of the cost of comparing the 16 values one by one)
+        if x1 is None or not (math.hypot(*x1) < _STATE_LIMIT or all(-_STATE_LIMIT < v < _STATE_LIMIT for v in x1)):
             self.counters["physics_guard"] += 1
             x1 = tuple(x0[i] if i in (0, 2, 4, 6, 8, 10) else 0.0 for i in range(12)) + tuple(x0[12:16])
         self._x_prev = x0

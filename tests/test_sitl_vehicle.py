@@ -69,3 +69,24 @@ def test_bad_disturbance_blocks_count_an_error_per_step_and_add_nothing():
     assert v.current_disturbance() == (1.0,) * 6
     v.t_us = 1_000_000
     assert v.current_disturbance() is NO_DISTURBANCE and v.counters["disturbance_error"] == 1
+
+
+@pytest.mark.parametrize("value, at, accepted", [
+    (9.0e5, range(16), True),  # every value within the limit, the norm far beyond it
+    (-9.999e5, (3,), True),
+    (1.0e6, (5,), False),
+    (-1.0e6, (0,), False),
+    (math.inf, (7,), False),
+    (-math.inf, (7, 8), False),
+    (math.nan, (15,), False),
+    (1e300, (1, 2), False),
+])
+def test_physics_guard_bounds_each_value(value, at, accepted):
+    v = SimVehicle(load_vehicle())
+    x0 = tuple(v.x)
+    x1 = tuple(value if i in at else 1.0 for i in range(16))
+    v.plant.step = lambda x, w, d, dt: x1
+    v.step((0.0, 0.0, 0.0, 0.0))
+    assert (v.x == x1) is accepted and v.counters["physics_guard"] == (0 if accepted else 1)
+    if not accepted:
+        assert v.x[12:] == x0[12:]
