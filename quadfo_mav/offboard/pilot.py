@@ -112,6 +112,9 @@ class Pilot:
         self._answered = True
         self._t0: float | None = None
         self._scn = None
+        self._ref_at: tuple | None = None
+        """(scenario time, reference) of the last :meth:`_reference`: the land detector and the controller ask for
+        the same sample's reference."""
         self.origin_nwu_m: tuple[float, float, float] | None = None
         self.origin_yaw_rad: float | None = None
         self.land_config = land_detector
@@ -296,7 +299,7 @@ class Pilot:
     def _check_landed(self, state: VehicleState, now: float, out: list) -> None:
         t = state.t_s - self._t0
         try:
-            ref = self._scn.reference(t)
+            ref = self._reference(t)
             landed = self.land.update(t, state.pos_nwu_m, state.vel_nwu_m_s, ref.pos_nwu_m[2], ref.vel_nwu_m_s[2],
                                       self._last_thrust_n)
         except Exception:  # noqa: BLE001 - the controller step reports a bad state; never land on an error
@@ -385,7 +388,7 @@ class Pilot:
                     self.controller.update(VehicleState(ti, held.pos_nwu_m, held.vel_nwu_m_s, held.euler_rad,
                                                         held.euler_rate_rad_s, held.rotor_residual_rad_s),
                                            self._scn.reference(ti))
-            ref = self._scn.reference(t)
+            ref = self._reference(t)
             co = self.controller.update(local, ref)
             cmd = co.command
             self._last_thrust_n = cmd.thrust_n
@@ -402,6 +405,12 @@ class Pilot:
         except Exception as exc:  # a controller error must not escape: hold, failsafe
             return None, None, f"controller error at vehicle time {state.t_s:.3f} s: {type(exc).__name__}: {exc}"
         return sp, (t, ref, co), None
+
+    def _reference(self, t: float):
+        at = self._ref_at
+        if at is None or at[0] != t:
+            at = self._ref_at = (t, self._scn.reference(t))
+        return at[1]
 
     def _record(self, state: VehicleState, stream: Stream, sp, row) -> None:
         if row is None:

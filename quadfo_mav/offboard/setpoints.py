@@ -115,11 +115,13 @@ def actuator_setpoint(time_usec: int, thrust_n: float, torque_flu_nm: Vec3, vehi
     ``scales``: :func:`actuator_scales` of ``vehicle``, precomputed by callers that run every tick."""
     mx, my, mz, tmax = actuator_scales(vehicle) if scales is None else scales
     tx, ty, tz = flu_to_frd(torque_flu_nm)
-    raw = (tx / mx, ty / my, tz / mz, thrust_n / tmax)
-    if not all(math.isfinite(v) for v in raw):  # never clamp an infinity into a valid full-scale command
+    r, p, y, f = tx / mx, ty / my, tz / mz, thrust_n / tmax
+    isfinite = math.isfinite
+    if not (isfinite(r) and isfinite(p) and isfinite(y) and isfinite(f)):
+        # never clamp an infinity into a valid full-scale command
         return ActuatorSetpoint(int(time_usec), (math.nan, math.nan, math.nan, math.nan)), False
-    c = (_clamp(raw[0], -1.0, 1.0), _clamp(raw[1], -1.0, 1.0), _clamp(raw[2], -1.0, 1.0), _clamp(raw[3], 0.0, 1.0))
-    return ActuatorSetpoint(int(time_usec), c), c != raw
+    c = (_clamp(r, -1.0, 1.0), _clamp(p, -1.0, 1.0), _clamp(y, -1.0, 1.0), _clamp(f, 0.0, 1.0))
+    return ActuatorSetpoint(int(time_usec), c), c != (r, p, y, f)
 
 
 def idle_attitude(time_boot_ms: int, yaw_nwu_rad: float, thrust_norm: float = 0.0) -> AttitudeSetpoint:

@@ -42,7 +42,7 @@ holding the last state over the periods no kept sample answered: :mod:`.pilot`).
 from __future__ import annotations
 
 import math
-from collections import Counter
+from collections import Counter, deque
 
 from ..frames import quat_to_euler, rotate_body_to_world, state_from_ned
 from ..state import VehicleState
@@ -78,6 +78,18 @@ def _finite(*vals: float) -> bool:
     return True
 
 
+def _finite3(a: tuple, b: tuple) -> bool:
+    """Every value of two 3-vectors is finite (checked in order: a non-number raises TypeError)."""
+    isfinite = math.isfinite
+    return (isfinite(a[0]) and isfinite(a[1]) and isfinite(a[2])
+            and isfinite(b[0]) and isfinite(b[1]) and isfinite(b[2]))
+
+
+def _within(a: tuple, limit_a: float, b: tuple, limit_b: float) -> bool:
+    return (abs(a[0]) <= limit_a and abs(a[1]) <= limit_a and abs(a[2]) <= limit_a
+            and abs(b[0]) <= limit_b and abs(b[1]) <= limit_b and abs(b[2]) <= limit_b)
+
+
 class TelemetryAssembler:
     """Turns vehicle messages into controller states; :meth:`feed` returns a state when a tick is due."""
 
@@ -108,7 +120,7 @@ class TelemetryAssembler:
         """Wall (monotonic) time of the last accepted attitude sample (the watchdog's, per stream)."""
         self.last_position_mono: float | None = None
         """Wall (monotonic) time of the last accepted position sample."""
-        self._rx_stamps: list[int] = []
+        self._rx_stamps: deque[int] = deque(maxlen=_RATE_WINDOW)
         self.position_age_s = 0.0
         """Vehicle-time age of the position used in the last tick, relative to its attitude."""
         self.tick_stamp_us = 0
@@ -157,17 +169,13 @@ class TelemetryAssembler:
 
     def _attitude(self, stamp_us: int, euler: tuple, rates: tuple) -> bool:
         c = self.counters
-        if not _finite(*euler, *rates):
+        if not _finite3(euler, rates):
             c["attitude_nonfinite"] += 1
             return False
-        if max(abs(euler[0]), abs(euler[1]), abs(euler[2])) > _MAX_ANGLE_RAD or \
-                max(abs(rates[0]), abs(rates[1]), abs(rates[2])) > _MAX_RATE_RAD_S:
+        if not _within(euler, _MAX_ANGLE_RAD, rates, _MAX_RATE_RAD_S):
             c["attitude_implausible"] += 1
             return False
-        rx = self._rx_stamps
-        rx.append(stamp_us)
-        if len(rx) > _RATE_WINDOW:
-            del rx[0]
+        self._rx_stamps.append(stamp_us)
         if not self._admit(self.att, stamp_us, "attitude"):
             return False
         self.att = (stamp_us, euler, rates)
@@ -176,11 +184,10 @@ class TelemetryAssembler:
 
     def _position(self, stamp_us: int, pos: tuple, vel: tuple) -> bool:
         c = self.counters
-        if not _finite(*pos, *vel):
+        if not _finite3(pos, vel):
             c["position_nonfinite"] += 1
             return False
-        if max(abs(pos[0]), abs(pos[1]), abs(pos[2])) > _MAX_POS_M or \
-                max(abs(vel[0]), abs(vel[1]), abs(vel[2])) > _MAX_VEL_M_S:
+        if not _within(pos, _MAX_POS_M, vel, _MAX_VEL_M_S):
             c["position_implausible"] += 1
             return False
         if not self._admit(self.pos, stamp_us, "position"):
