@@ -103,3 +103,59 @@ def test_non_finite_rotor_command_is_refused():
     plant = Plant(P)
     with pytest.raises(ValueError, match="not finite"):
         plant.step(plant.initial_state(), (math.nan, 0.0, 0.0, 0.0), NO_DISTURBANCE, 1e-3)
+
+
+def _spec_derivative(y, thrust, torque, residual, d):
+    """SPEC §2 (paper eq. 9 and 14) written out from Table 1's definitions, independently of the plant."""
+    ixx, iyy, izz = P.inertia_kg_m2
+    kax, kay, kaz = P.drag_rotational_n_m_s2
+    kdx, kdy, kdz = P.drag_translational_n_s_m
+    jr, m, g, l = P.rotor_inertia_kg_m2, P.mass_kg, P.gravity_m_s2, P.arm_length_m
+    phi, dphi, th, dth, psi, dpsi, _, vx, _, vy, _, vz = y
+    tau_phi, tau_th, tau_psi = torque[0] / l, torque[1] / l, torque[2]  # T1 − T3, T2 − T4, τψ
+    return (
+        dphi, (iyy - izz) / ixx * dth * dpsi - jr / ixx * residual * dth - kax / ixx * dphi ** 2
+        + l / ixx * tau_phi + d[3],
+        dth, (izz - ixx) / iyy * dphi * dpsi + jr / iyy * residual * dphi - kay / iyy * dth ** 2
+        + l / iyy * tau_th + d[4],
+        dpsi, (ixx - iyy) / izz * dphi * dth - kaz / izz * dpsi ** 2 + tau_psi / izz + d[5],
+        vx, -kdx / m * vx + thrust / m * (math.cos(phi) * math.sin(th) * math.cos(psi)
+                                          + math.sin(phi) * math.sin(psi)) + d[0],
+        vy, -kdy / m * vy + thrust / m * (math.cos(phi) * math.sin(th) * math.sin(psi)
+                                          - math.sin(phi) * math.cos(psi)) + d[1],
+        vz, -kdz / m * vz + thrust / m * math.cos(phi) * math.cos(th) - g + d[2],
+    )
+
+
+_STATE = st.tuples(*[st.floats(-2.0, 2.0)] * 12)
+_DIST = st.tuples(*[st.floats(-1.0, 1.0)] * 6)
+
+
+@given(_STATE, st.floats(0.0, 40.0), st.tuples(*[st.floats(-1.0, 1.0)] * 3), st.floats(-200.0, 200.0), _DIST)
+def test_derivative_is_the_papers_model(y, thrust, torque, residual, d):
+    got = Plant(P).derivative(y, thrust, torque, residual, d)
+    assert got == pytest.approx(_spec_derivative(y, thrust, torque, residual, d), rel=1e-12, abs=1e-12)
+
+
+@given(_STATE, st.tuples(*[st.floats(0.0, 600.0)] * 4), st.tuples(*[st.floats(0.0, 600.0)] * 4), _DIST,
+       st.sampled_from([1e-3, 4e-3]))
+def test_step_is_rk4_of_the_model_with_exact_rotor_lag(y, w0, cmd, d, dt):
+    """Airborne: one step is classical RK4 of SPEC §2 under the wrench model.mix gives for the rotor speeds
+    of the first-order lag at the stage times t, t + dt/2, t + dt."""
+    y = y[:10] + (5.0 + y[10], y[11])  # well above the ground
+    lo, hi = P.rotor_speed_min_rad_s, P.rotor_speed_max_rad_s
+    c = [min(max(v, lo), hi) for v in cmd]
+
+    def f(state, tau):
+        a = math.exp(-tau / P.motor_time_constant_s)
+        w = tuple(ci + (wi - ci) * a for wi, ci in zip(w0, c))
+        return _spec_derivative(state, *mix(P, w), d), w
+
+    k1, _ = f(y, 0.0)
+    k2, _ = f([a + 0.5 * dt * b for a, b in zip(y, k1)], 0.5 * dt)
+    k3, _ = f([a + 0.5 * dt * b for a, b in zip(y, k2)], 0.5 * dt)
+    k4, w1 = f([a + dt * b for a, b in zip(y, k3)], dt)
+    want = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+    got = Plant(P).step(y + w0, cmd, d, dt)
+    assert got[:12] == pytest.approx(want, rel=1e-9, abs=1e-12)
+    assert got[12:] == pytest.approx(w1, rel=1e-12)
