@@ -19,6 +19,7 @@ Saturations, applied in this order (the paper has none; SPEC §3):
 from __future__ import annotations
 
 import math
+from math import asin, atan2, cos, sin, sqrt
 from dataclasses import dataclass, field
 
 from ..model import VehicleParams
@@ -66,7 +67,7 @@ def thrust_vector_limited(ua: float, ub: float, uc: float, psi_d: float, mass_kg
     if uc < limits.uc_min_m_s2:
         uc = limits.uc_min_m_s2
         flags |= SAT_VERTICAL
-    h = math.sqrt(ua * ua + ub * ub)
+    h = sqrt(ua * ua + ub * ub)
     hmax = uc * limits.tan_tilt_max
     if h > hmax:
         s = hmax / h
@@ -74,11 +75,11 @@ def thrust_vector_limited(ua: float, ub: float, uc: float, psi_d: float, mass_kg
         ub *= s
         h = hmax
         flags |= SAT_TILT
-    norm = math.sqrt(h * h + uc * uc)
-    sp, cp = math.sin(psi_d), math.cos(psi_d)
+    norm = sqrt(h * h + uc * uc)
+    sp, cp = sin(psi_d), cos(psi_d)
     s_phi = (ua * sp - ub * cp) / norm
-    phi_d = math.asin(1.0 if s_phi > 1.0 else -1.0 if s_phi < -1.0 else s_phi)
-    theta_d = math.atan2(ua * cp + ub * sp, uc)
+    phi_d = asin(1.0 if s_phi > 1.0 else -1.0 if s_phi < -1.0 else s_phi)
+    theta_d = atan2(ua * cp + ub * sp, uc)
     thrust = mass_kg * norm
     if thrust > limits.thrust_max_n:
         thrust = limits.thrust_max_n
@@ -106,7 +107,9 @@ def torque_limits(vehicle: VehicleParams):
 
     def clamp(thrust_n: float, tx: float, ty: float, tz: float) -> tuple[float, float, float, bool]:
         sat = False
-        r = min(0.5 * thrust_n - 2.0 * f_lo, 2.0 * f_hi - 0.5 * thrust_n)
+        # conditional expressions, not min/max: the same values (min(x, y) is y if y < x else x) at half the cost
+        r, r2 = 0.5 * thrust_n - 2.0 * f_lo, 2.0 * f_hi - 0.5 * thrust_n
+        r = r2 if r2 < r else r
         r = l * (r if r > 0.0 else 0.0)
         if tx > r:
             tx, sat = r, True
@@ -117,13 +120,15 @@ def torque_limits(vehicle: VehicleParams):
         elif ty < -r:
             ty, sat = -r, True
         ax, ay = abs(tx) / l, abs(ty) / l
-        y_lo = max(2.0 * (2.0 * f_lo + ax) - thrust_n, thrust_n - 2.0 * (2.0 * f_hi - ay))
-        y_hi = min(2.0 * (2.0 * f_hi - ax) - thrust_n, thrust_n - 2.0 * (2.0 * f_lo + ay))
+        y_lo, y2 = 2.0 * (2.0 * f_lo + ax) - thrust_n, thrust_n - 2.0 * (2.0 * f_hi - ay)
+        y_lo = y2 if y2 > y_lo else y_lo
+        y_hi, y2 = 2.0 * (2.0 * f_hi - ax) - thrust_n, thrust_n - 2.0 * (2.0 * f_lo + ay)
+        y_hi = y2 if y2 < y_hi else y_hi
         y = tz * yaw_k
         if y > y_hi:
-            tz, sat = max(y_hi, 0.0) / yaw_k, True
+            tz, sat = (0.0 if 0.0 > y_hi else y_hi) / yaw_k, True
         elif y < y_lo:
-            tz, sat = min(y_lo, 0.0) / yaw_k, True
+            tz, sat = (0.0 if 0.0 < y_lo else y_lo) / yaw_k, True
         return tx, ty, tz, sat
 
     return clamp
