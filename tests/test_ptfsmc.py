@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 from quadfo_mav.config import ConfigError, load_vehicle
 from quadfo_mav.controllers import CONTROLLERS, build_controller, load_gains
 from quadfo_mav.controllers.predefined import phi
-from quadfo_mav.controllers.ptfsmc import PTFSMCChannel
+from quadfo_mav.controllers.ptfsmc import PTFSMCChannel, fractional_options
 from quadfo_mav.controllers.switching_gain import fractional_switching_gain, jump_mask
 from quadfo_mav.fractional import apply
 from quadfo_mav.model import Coefficients, allocate
@@ -109,14 +109,22 @@ def test_on_the_manifold_the_error_is_second_order_not_predefined_time(name):
     assert t2 > Tc  # the paper's predefined-time claim for e does not hold on its own manifold
 
 
-def test_six_channel_controller_matches_the_single_channel_law():
-    """The inlined six-channel update computes, channel by channel, what PTFSMCChannel computes."""
+@pytest.mark.parametrize("method,powers", [("sumexp", None), ("oustaloup", None), ("gl", None),
+                                           ("sumexp", {"q": 0.3, "qs": 0.7})])
+def test_six_channel_controller_matches_the_single_channel_law(method, powers):
+    """The inlined six-channel update computes, channel by channel, what PTFSMCChannel computes (each operator
+    its own make_operator bank, stepped twice per tick): with every fractional method, and off the default
+    q = qs = 1/2 (where the controller takes square roots instead of powers)."""
     gains = load_gains("ptfsmc")
-    ctrl = build_controller("ptfsmc", P, DT, gains=gains)
+    for loop in ("position", "attitude") if powers else ():
+        gains[loop] = {**gains[loop], **powers}
+    ctrl = build_controller("ptfsmc", P, DT, gains=gains, fractional_method=method)
+    assert ctrl._half_powers == (powers is None)
     h = ctrl.switching_gain
-    cx = PTFSMCChannel(gains["position"], DT, h[0], 1.0)
-    cz = PTFSMCChannel(gains["position"], DT, h[2], 1.0)
-    cphi = PTFSMCChannel(gains["attitude"], DT, h[3], C.b[0])
+    opts = fractional_options(gains, method)
+    cx = PTFSMCChannel(gains["position"], DT, h[0], 1.0, method, **opts)
+    cz = PTFSMCChannel(gains["position"], DT, h[2], 1.0, method, **opts)
+    cphi = PTFSMCChannel(gains["attitude"], DT, h[3], C.b[0], method, **opts)
     plant = Plant(P)
     x = plant.initial_state()
     for k in range(1500):

@@ -13,14 +13,16 @@ its derivatives come from the reference. The attitude channels φ, θ, ψ (``b1 
 N) and τψ (N m); the command carries physical torques ``(l τφ, l τθ, τψ)`` clamped to what the rotors can
 produce at the commanded thrust (``SAT_TORQUE``).
 
-Fractional operators (``quadfo_mav.fractional``), batched across both loops: stage 1 is one bank of twelve
-(``I^α`` on Φ(e) for x, y, z, φ, θ, ψ, then ``D^(1−α)`` on ``γe + ė`` for the same six; linearity turns the
-paper's ``γ D^(1−α) e + D^(1−α) ė`` into one operator, exactly for these linear schemes), stage 2 one bank of
-six (``I^(1−α)`` on the reaching term): two ``step`` calls per tick. Both loops fit in one bank because the
-attitude references at a tick are the command filter's state, which depends on the position loop's output of
-earlier ticks only (the filter's ``φ̈d``, which does use this tick's output, enters τ_eq, not an operator);
-this is the same arithmetic as one bank per loop, with half the per-call overhead. The derivative is Caputo
-(the operators start from the first sample), so no ``t^(α−1)`` start-up spike reaches σ; σ(0) = 0.
+Fractional operators (``quadfo_mav.fractional``): one operator-sum bank (:func:`make_operator_sum`) of
+twelve channels, σ for x, y, z, φ, θ, ψ (``I^α`` on Φ(e) plus ``D^(1−α)`` on ``γe + ė``; linearity turns the
+paper's ``γ D^(1−α) e + D^(1−α) ė`` into one operator, exactly for these linear schemes), then the six
+integrals ``I^(1−α)`` of the reaching term. Each value is ``history + gain·input``: the bank's ``history()``
+(fixed by earlier ticks) is read at the start of the tick, the gains are applied in scalar arithmetic as σ and
+the reaching term become known, and one ``commit`` feeds all eighteen inputs; with the default ``sumexp``
+the two terms of σ share one state (same kernel). Both loops fit in one bank because the attitude references
+at a tick are the command filter's state, which depends on the position loop's output of earlier ticks only
+(the filter's ``φ̈d``, which does use this tick's output, enters τ_eq, not an operator). The derivative is
+Caputo (the operators start from the first sample), so no ``t^(α−1)`` start-up spike reaches σ; σ(0) = 0.
 
 Recorded errors (``ControlOutput.error``) are ``e = y − yd`` as the law uses them: for φ and θ relative to the
 filtered references ``Command.euler_sp_rad``, not the raw thrust-vector angles.
@@ -43,11 +45,12 @@ and lands/disarms).
 from __future__ import annotations
 
 import math
+from math import copysign, sqrt
 from typing import Any, Mapping
 
 import numpy as np
 
-from ..fractional import make_operator
+from ..fractional import make_operator, make_operator_sum
 from ..model import Coefficients, VehicleParams
 from ..state import SAT_TORQUE, Command, ControlOutput, Reference, VehicleState
 from .attitude_reference import CommandFilter
@@ -101,11 +104,11 @@ class PTFSMCChannel:
     def update(self, e: float, de: float, ydd_d_minus_f: float) -> tuple[float, float]:
         gam, kc, pc1, pc2, ks, ps1, ps2 = self._k
         a = abs(e)
-        f = math.copysign(kc * (a ** pc1 + a ** pc2), e)
+        f = copysign(kc * (a ** pc1 + a ** pc2), e)
         y = self._op1.step(np.array((f, gam * e + de))).tolist()
         sigma = y[0] + y[1]
         a = abs(sigma)
-        w = math.copysign(ks * (a ** ps1 + a ** ps2) + self.h, sigma) if a > 0.0 else 0.0
+        w = copysign(ks * (a ** ps1 + a ** ps2) + self.h, sigma) if a > 0.0 else 0.0
         v = self._op2.step(np.array((w,))).tolist()[0]
         return (ydd_d_minus_f - gam * de - f - v) / self.b, sigma
 
@@ -127,13 +130,17 @@ class PTFSMC:
         ap, aa = pos["alpha"], att["alpha"]
         dt = self.dt_s
         self.fractional_options = opts = fractional_options(gains, method)
-        # stage 1: I^α on Φc(e) for x, y, z, φ, θ, ψ, then D^(1−α) on γe + ė for the same six
-        self._stage1 = make_operator(["I"] * 6 + ["D"] * 6, [ap] * 3 + [aa] * 3 + [1.0 - ap] * 3 + [1.0 - aa] * 3,
-                                     dt, method=method, **opts)
-        # stage 2: I^(1−α) on the reaching term for the six channels
-        self._stage2 = make_operator("I", [1.0 - ap] * 3 + [1.0 - aa] * 3, dt, method=method, **opts)
+        # inputs: Φc(e) into σ (I^α), γe + ė into σ (D^(1−α)), the reaching term into channels 6..11 (I^(1−α)),
+        # each for x, y, z, φ, θ, ψ
+        self._ops = make_operator_sum(["I"] * 6 + ["D"] * 6 + ["I"] * 6,
+                                      [ap] * 3 + [aa] * 3 + [1.0 - ap] * 3 + [1.0 - aa] * 3 + [1.0 - ap] * 3
+                                      + [1.0 - aa] * 3, [0, 1, 2, 3, 4, 5] * 2 + [6, 7, 8, 9, 10, 11],
+                                      dt, method=method, **opts)
         self._kp = _loop_constants(pos)
         self._ka = _loop_constants(att)
+        # The default q = qs = 1/2 in both loops: the power pairs of Φ and Φs are a square root (decided here,
+        # not per call; the same values to rounding, ~2.5x cheaper than two powers).
+        self._half_powers = all(g[k] == 0.5 for g in (pos, att) for k in ("q", "qs"))
 
         hp, ha = pos["h"], att["h"]
         auto = None
@@ -166,8 +173,7 @@ class PTFSMC:
 
     def reset(self) -> None:
         """Forget all history: operators, command filter."""
-        self._stage1.reset()
-        self._stage2.reset()
+        self._ops.reset()
         self._filter.reset()
 
     def update(self, state: VehicleState, ref: Reference) -> ControlOutput:
@@ -204,40 +210,81 @@ class PTFSMC:
         d4 = d4 if -L < d4 < L else (L if d4 > 0.0 else -L)
         d5 = d5 if -L < d5 < L else (L if d5 > 0.0 else -L)
 
-        # ---- stage 1, both loops in one bank: σ = I^α[Φc(e)] + D^(1−α)[γ e + ė]
+        # ---- σ = I^α[Φc(e)] + D^(1−α)[γ e + ė], both loops: history + gain · input
+        ops = self._ops
+        hs = ops.history().tolist()
+        k = ops.gain
         gp, kcp, p1p, p2p, ksp, s1p, s2p = self._kp
         ga, kca, p1a, p2a, ksa, s1a, s2a = self._ka
-        a = abs(e0)
-        f0 = math.copysign(kcp * (a ** p1p + a ** p2p), e0)
-        a = abs(e1)
-        f1 = math.copysign(kcp * (a ** p1p + a ** p2p), e1)
-        a = abs(e2)
-        f2 = math.copysign(kcp * (a ** p1p + a ** p2p), e2)
-        a = abs(e3)
-        f3 = math.copysign(kca * (a ** p1a + a ** p2a), e3)
-        a = abs(e4)
-        f4 = math.copysign(kca * (a ** p1a + a ** p2a), e4)
-        a = abs(e5)
-        f5 = math.copysign(kca * (a ** p1a + a ** p2a), e5)
-        s = self._stage1.step(np.array((f0, f1, f2, f3, f4, f5, gp * e0 + d0, gp * e1 + d1, gp * e2 + d2,
-                                        ga * e3 + d3, ga * e4 + d4, ga * e5 + d5))).tolist()
-        s0, s1, s2, s3, s4, s5 = s[0] + s[6], s[1] + s[7], s[2] + s[8], s[3] + s[9], s[4] + s[10], s[5] + s[11]
+        if self._half_powers:  # q = 1/2: |e|^(1/2) + |e|^(3/2) = √|e| (1 + |e|)
+            a = abs(e0)
+            f0 = copysign(kcp * sqrt(a) * (1.0 + a), e0)
+            a = abs(e1)
+            f1 = copysign(kcp * sqrt(a) * (1.0 + a), e1)
+            a = abs(e2)
+            f2 = copysign(kcp * sqrt(a) * (1.0 + a), e2)
+            a = abs(e3)
+            f3 = copysign(kca * sqrt(a) * (1.0 + a), e3)
+            a = abs(e4)
+            f4 = copysign(kca * sqrt(a) * (1.0 + a), e4)
+            a = abs(e5)
+            f5 = copysign(kca * sqrt(a) * (1.0 + a), e5)
+        else:
+            a = abs(e0)
+            f0 = copysign(kcp * (a ** p1p + a ** p2p), e0)
+            a = abs(e1)
+            f1 = copysign(kcp * (a ** p1p + a ** p2p), e1)
+            a = abs(e2)
+            f2 = copysign(kcp * (a ** p1p + a ** p2p), e2)
+            a = abs(e3)
+            f3 = copysign(kca * (a ** p1a + a ** p2a), e3)
+            a = abs(e4)
+            f4 = copysign(kca * (a ** p1a + a ** p2a), e4)
+            a = abs(e5)
+            f5 = copysign(kca * (a ** p1a + a ** p2a), e5)
+        g0, g1, g2, g3, g4, g5 = gp * e0 + d0, gp * e1 + d1, gp * e2 + d2, ga * e3 + d3, ga * e4 + d4, ga * e5 + d5
+        s0 = hs[0] + k[0] * f0 + k[6] * g0
+        s1 = hs[1] + k[1] * f1 + k[7] * g1
+        s2 = hs[2] + k[2] * f2 + k[8] * g2
+        s3 = hs[3] + k[3] * f3 + k[9] * g3
+        s4 = hs[4] + k[4] * f4 + k[10] * g4
+        s5 = hs[5] + k[5] * f5 + k[11] * g5
 
-        # ---- stage 2, both loops in one bank: I^(1−α)[Φs(σ) + h sign σ]
+        # ---- I^(1−α)[Φs(σ) + h sign σ], both loops; then the tick's inputs are all known: commit them
         h = self.switching_gain
-        a = abs(s0)
-        w0 = math.copysign(ksp * (a ** s1p + a ** s2p) + h[0], s0) if a > 0.0 else 0.0
-        a = abs(s1)
-        w1 = math.copysign(ksp * (a ** s1p + a ** s2p) + h[1], s1) if a > 0.0 else 0.0
-        a = abs(s2)
-        w2 = math.copysign(ksp * (a ** s1p + a ** s2p) + h[2], s2) if a > 0.0 else 0.0
-        a = abs(s3)
-        w3 = math.copysign(ksa * (a ** s1a + a ** s2a) + h[3], s3) if a > 0.0 else 0.0
-        a = abs(s4)
-        w4 = math.copysign(ksa * (a ** s1a + a ** s2a) + h[4], s4) if a > 0.0 else 0.0
-        a = abs(s5)
-        w5 = math.copysign(ksa * (a ** s1a + a ** s2a) + h[5], s5) if a > 0.0 else 0.0
-        v0, v1, v2, v3, v4, v5 = self._stage2.step(np.array((w0, w1, w2, w3, w4, w5))).tolist()
+        if self._half_powers:  # qs = 1/2
+            a = abs(s0)
+            w0 = copysign(ksp * sqrt(a) * (1.0 + a) + h[0], s0) if a > 0.0 else 0.0
+            a = abs(s1)
+            w1 = copysign(ksp * sqrt(a) * (1.0 + a) + h[1], s1) if a > 0.0 else 0.0
+            a = abs(s2)
+            w2 = copysign(ksp * sqrt(a) * (1.0 + a) + h[2], s2) if a > 0.0 else 0.0
+            a = abs(s3)
+            w3 = copysign(ksa * sqrt(a) * (1.0 + a) + h[3], s3) if a > 0.0 else 0.0
+            a = abs(s4)
+            w4 = copysign(ksa * sqrt(a) * (1.0 + a) + h[4], s4) if a > 0.0 else 0.0
+            a = abs(s5)
+            w5 = copysign(ksa * sqrt(a) * (1.0 + a) + h[5], s5) if a > 0.0 else 0.0
+        else:
+            a = abs(s0)
+            w0 = copysign(ksp * (a ** s1p + a ** s2p) + h[0], s0) if a > 0.0 else 0.0
+            a = abs(s1)
+            w1 = copysign(ksp * (a ** s1p + a ** s2p) + h[1], s1) if a > 0.0 else 0.0
+            a = abs(s2)
+            w2 = copysign(ksp * (a ** s1p + a ** s2p) + h[2], s2) if a > 0.0 else 0.0
+            a = abs(s3)
+            w3 = copysign(ksa * (a ** s1a + a ** s2a) + h[3], s3) if a > 0.0 else 0.0
+            a = abs(s4)
+            w4 = copysign(ksa * (a ** s1a + a ** s2a) + h[4], s4) if a > 0.0 else 0.0
+            a = abs(s5)
+            w5 = copysign(ksa * (a ** s1a + a ** s2a) + h[5], s5) if a > 0.0 else 0.0
+        v0 = hs[6] + k[12] * w0
+        v1 = hs[7] + k[13] * w1
+        v2 = hs[8] + k[14] * w2
+        v3 = hs[9] + k[15] * w3
+        v4 = hs[10] + k[16] * w4
+        v5 = hs[11] + k[17] * w5
+        ops.commit((f0, f1, f2, f3, f4, f5, g0, g1, g2, g3, g4, g5, w0, w1, w2, w3, w4, w5))
 
         # ---- position law: Ua, Ub, Uc (b = 1, Uc includes g)
         rax, ray, raz = ref.acc_nwu_m_s2
