@@ -54,7 +54,7 @@ class TlogWriter:
         us = int(t * 1e6)
         if us < 0:
             us = 0
-        self._f.write(_TS.pack(us & 0xFFFFFFFFFFFFFFFF) + bytes(frame))
+        self._f.write(_TS.pack(us & 0xFFFFFFFFFFFFFFFF) + frame)  # bytes + (bytes or bytearray) is bytes
         self.records += 1
         if t - self._last_flush >= self._flush_interval:
             self._last_flush = t
