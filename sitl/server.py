@@ -666,19 +666,19 @@ def measure_lockstep_cost(periods: int = 2500, period_us: int = 4000, mode: str 
 
 
 def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: str = "actuator",
-                             reps: int = 5) -> dict:
+                             reps: int = 5, scenario: Optional[str] = None) -> dict:
     """In-process cost of one lockstep period, without sockets (best of ``reps``, CPU time, µs).
 
     ``plant_us``: the plant's RK4 steps alone (``quadfo_mav/plant.py``); ``period_us_total``: applying a
     setpoint (``mode`` as in :func:`measure_lockstep_cost`), the physics steps with the autopilot and the
     schedulers, and building + encoding the frame (ATTITUDE, LOCAL_POSITION_NED) — everything but the two
     socket calls and the decode; ``decode_us``: decoding the setpoint frame; ``sitl_overhead_us`` = total −
-    plant.
+    plant. ``scenario`` (a name or file): its disturbance acts from the start, as in a flight (None: none).
     """
     from quadfo_mav.mavlink.codec import Codec as _Codec
 
     steps = period_us // DT_US
-    s = Sitl(SitlOptions(links=(), params={"COM_DISARM_PRFLT": -1.0}))
+    s = Sitl(SitlOptions(links=(), scenario=scenario, dist_start="boot", params={"COM_DISARM_PRFLT": -1.0}))
     ap = s.autopilot
     ap.arm(force=True)
     peer = _Codec(255, 190)
@@ -718,5 +718,5 @@ def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: s
     plant_us = best(lambda: [plant.step(x, w, d, DT_US * 1e-6) for _ in range(steps)], periods)
     rx = _Codec(1, 1)
     decode_us = best(lambda: rx.decode(frame), periods)
-    return {"mode": mode, "period_us_total": total, "plant_us": plant_us, "sitl_overhead_us": total - plant_us,
+    return {"mode": mode, "scenario": scenario, "period_us_total": total, "plant_us": plant_us, "sitl_overhead_us": total - plant_us,
             "decode_us": decode_us, "steps_per_period": steps}

@@ -10,6 +10,11 @@ def test_period_breakdown():
     assert r["decode_us"] > 0
 
 
+def test_period_breakdown_with_the_scenario_disturbance():
+    r = measure_period_breakdown(periods=200, reps=2, scenario="paper")
+    assert r["scenario"] == "paper" and 0 < r["plant_us"] < r["period_us_total"] < 5000
+
+
 def test_lockstep_cost_over_udp():
     r = measure_lockstep_cost(periods=700, client="inline")
     assert r["periods"] >= 200 and r["mode_at_end"] == "OFFBOARD"
