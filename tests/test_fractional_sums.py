@@ -81,6 +81,17 @@ def test_sumexp_shares_one_state_for_i_a_plus_d_one_minus_a():
     assert ops._u.shape[1] == 3
 
 
+@pytest.mark.parametrize("method,opts", METHOD_OPTIONS)
+def test_two_terms_of_one_design_in_one_channel(method, opts):
+    """I^a f + I^a g + D^b h in one channel (the same design twice keeps two inputs) = I^a (f + g) + D^b h."""
+    x = _signal(n=800, inputs=3)
+    ops = fr.make_operator_sum(["I", "I", "D"], [0.4, 0.4, 0.7], [0, 0, 0], DT, method=method, **opts)
+    bank = fr.make_operator(["I", "D"], [0.4, 0.7], DT, method=method, **opts)
+    y = np.array([ops.step(row) for row in x])[:, 0]
+    ref = np.array([bank.step((row[0] + row[1], row[2])) for row in x]).sum(axis=1)
+    assert np.max(np.abs(y - ref)) <= 1e-13 * np.max(np.abs(ref))
+
+
 def test_channel_validation():
     with pytest.raises(ValueError, match=r"channel=\[0, 2\] leaves channel\(s\) \[1\] without a term"):
         fr.make_operator_sum("I", 0.5, [0, 2], DT)
