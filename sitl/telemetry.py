@@ -281,6 +281,7 @@ class Scheduler:
             self.interval[name] = self._from_hz(default_hz.get(name, 0.0))
             self.next_due[name] = 0
         self.next_any = 0  # earliest due time of any stream: nothing is due before it
+        self._active = self._streams_on()
 
     @staticmethod
     def _from_hz(hz: float) -> Optional[int]:
@@ -311,6 +312,11 @@ class Scheduler:
         self.interval[name] = iv
         self.next_due[name] = t_us  # send at once, then every interval
         self.next_any = min(self.next_any, t_us)
+        self._active = self._streams_on()
+
+    def _streams_on(self) -> tuple[str, ...]:
+        """The streams with an interval, in STREAM_ORDER (the only ones :meth:`due` needs to look at)."""
+        return tuple(name for name in STREAM_ORDER if self.interval[name] is not None)
 
     def get_interval(self, name: str) -> Optional[int]:
         return self.interval.get(name)
@@ -321,18 +327,17 @@ class Scheduler:
         out = []
         nxt = 1 << 62
         ex = self.excluded
-        for name in STREAM_ORDER:
-            iv = self.interval[name]
-            if iv is None:
-                continue
-            d = self.next_due[name]
+        interval, next_due = self.interval, self.next_due
+        for name in self._active:
+            iv = interval[name]
+            d = next_due[name]
             if d <= t_us:
                 if name not in ex:
                     out.append(name)
                 d += iv
                 if d <= t_us:  # fell behind (e.g. interval set in the past): restart the grid
                     d = t_us + iv
-                self.next_due[name] = d
+                next_due[name] = d
             if d < nxt:
                 nxt = d
         self.next_any = nxt
