@@ -158,36 +158,42 @@ class Scenario:
 
     def reference_arrays(self, t: np.ndarray) -> dict[str, np.ndarray]:
         """The reference on a time grid: ``pos``, ``vel``, ``acc`` of shape (N, 3) and ``yaw``,
-        ``yaw_rate``, ``yaw_acc`` of shape (N,); same values as :meth:`reference` at each time."""
+        ``yaw_rate``, ``yaw_acc`` of shape (N,); same values as :meth:`reference` at each time.
+
+        Each sample's waypoint is looked up once and its segment gathered with ``np.take`` (the simulation
+        calls this for every block of samples and for its whole record: one pass per array, not per waypoint).
+        """
         t = np.asarray(t, dtype=float)
         n = t.shape[0]
-        pos = np.empty((n, 3))
-        pos[:] = self.start_pos_nwu_m
-        yaw = np.full(n, self.start_yaw_rad)
-        vel, acc = np.zeros((n, 3)), np.zeros((n, 3))
-        yaw_rate, yaw_acc = np.zeros(n), np.zeros(n)
-        k_of = np.searchsorted(np.asarray(self.waypoint_times_s), t, side="right") - 1
-        for k in range(len(self.waypoint_times_s)):
-            m = k_of == k
-            if not m.any():
-                continue
-            prev, prev_yaw, p, yw = self._segment(k)
-            if self.transition == "min_jerk":
-                T = self.transition_s
-                tau = np.minimum((t[m] - self.waypoint_times_s[k]) / T, 1.0)
-                s, ds, dds = _min_jerk(tau)
-                ds, dds = ds / T, dds / (T * T)
-            else:
-                s, ds, dds = np.ones(m.sum()), np.zeros(m.sum()), np.zeros(m.sum())
-            d = np.subtract(p, prev)
-            pos[m] = np.asarray(prev) + np.outer(s, d)
-            vel[m] = np.outer(ds, d)
-            acc[m] = np.outer(dds, d)
-            dy = yw - prev_yaw
-            yaw[m] = prev_yaw + dy * s
-            yaw_rate[m] = dy * ds
-            yaw_acc[m] = dy * dds
-        return {"pos": pos, "vel": vel, "acc": acc, "yaw": yaw, "yaw_rate": yaw_rate, "yaw_acc": yaw_acc}
+        if not self.waypoint_times_s:
+            return {"pos": np.tile(np.asarray(self.start_pos_nwu_m, dtype=float), (n, 1)),
+                    "vel": np.zeros((n, 3)), "acc": np.zeros((n, 3)), "yaw": np.full(n, self.start_yaw_rad),
+                    "yaw_rate": np.zeros(n), "yaw_acc": np.zeros(n)}
+        times = np.asarray(self.waypoint_times_s, dtype=float)
+        segs = [self._segment(j) for j in range(times.shape[0])]
+        prev = np.array([sg[0] for sg in segs], dtype=float)
+        delta = np.array([np.subtract(sg[2], sg[0]) for sg in segs], dtype=float)
+        prev_yaw = np.array([sg[1] for sg in segs], dtype=float)
+        dyaw = np.array([sg[3] - sg[1] for sg in segs], dtype=float)
+        k = np.searchsorted(times, t, side="right") - 1
+        kc = np.maximum(k, 0)
+        if self.transition == "min_jerk":
+            T = self.transition_s
+            s, ds, dds = _min_jerk(np.minimum((t - np.take(times, kc)) / T, 1.0))
+            ds, dds = ds / T, dds / (T * T)
+        else:
+            s, ds, dds = np.ones(n), np.zeros(n), np.zeros(n)
+        d = np.take(delta, kc, axis=0)
+        dy = np.take(dyaw, kc)
+        out = {"pos": np.take(prev, kc, axis=0) + s[:, None] * d, "vel": ds[:, None] * d, "acc": dds[:, None] * d,
+               "yaw": np.take(prev_yaw, kc) + dy * s, "yaw_rate": dy * ds, "yaw_acc": dy * dds}
+        before = k < 0  # before the first waypoint the start holds
+        if before.any():
+            out["pos"][before] = self.start_pos_nwu_m
+            out["yaw"][before] = self.start_yaw_rad
+            for key in ("vel", "acc", "yaw_rate", "yaw_acc"):
+                out[key][before] = 0.0
+        return out
 
     # -------------------------------------------------------------------------------- disturbances
     def disturbance(self, t: float) -> tuple[float, float, float, float, float, float]:

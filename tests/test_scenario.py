@@ -73,6 +73,23 @@ def test_reference_arrays_agree_with_scalar():
             assert a["yaw"][i] == pytest.approx(r.yaw_rad, abs=1e-15)
 
 
+
+@pytest.mark.parametrize("name", ["paper", "paper_smooth"])
+def test_reference_arrays_hold_the_start_before_the_first_waypoint_and_take_any_order(name):
+    s = load_scenario(name)
+    s = s.replace(waypoint_times_s=tuple(t + 2.0 for t in s.waypoint_times_s))  # a start phase, t < 2 s
+    t = np.random.default_rng(1).permutation(np.r_[np.linspace(-1.0, 85.0, 861), s.waypoint_times_s])
+    a = s.reference_arrays(t)
+    for i in range(t.size):
+        r = s.reference(float(t[i]))
+        assert a["pos"][i] == pytest.approx(r.pos_nwu_m, abs=1e-15)
+        assert a["vel"][i] == pytest.approx(r.vel_nwu_m_s, abs=1e-15)
+        assert (a["yaw"][i], a["yaw_rate"][i], a["yaw_acc"][i]) == pytest.approx(
+            (r.yaw_rad, r.yaw_rate_rad_s, r.yaw_acc_rad_s2), abs=1e-15)
+    still = s.replace(waypoint_times_s=(), waypoint_pos_nwu_m=(), waypoint_yaw_rad=()).reference_arrays(t)
+    assert np.array_equal(still["pos"], np.tile(s.start_pos_nwu_m, (t.size, 1)))
+    assert not still["vel"].any() and np.all(still["yaw"] == s.start_yaw_rad)
+
 def test_min_jerk_is_continuous_and_derivatives_are_exact():
     s = load_scenario("paper_smooth")
     T = s.transition_s
