@@ -80,6 +80,7 @@ def test_bad_disturbance_blocks_count_an_error_per_step_and_add_nothing():
     (-math.inf, (7, 8), False),
     (math.nan, (15,), False),
     (1e300, (1, 2), False),
+    (1.7e308, range(16), False),  # the norm overflows to inf: no exception, the value-by-value test decides
 ])
 def test_physics_guard_bounds_each_value(value, at, accepted):
     v = SimVehicle(load_vehicle())
