@@ -101,6 +101,11 @@ class Text:
         return value if isinstance(value, str) else None
 
 
+def _printable(key: str) -> str:
+    """A key as it can be shown on one line: control characters (a YAML key may hold any) escaped."""
+    return key if key.isprintable() else key.encode("unicode_escape").decode("ascii")
+
+
 def _fmt(x: float) -> str:
     return "inf" if x == math.inf else "-inf" if x == -math.inf else f"{x:g}"
 
@@ -113,7 +118,8 @@ def validate(data: Any, schema: Mapping[str, Any], source: str, prefix: str = ""
         raise ConfigError(f"{source}: {where} must be a mapping of keys to values, got {data!r}")
     unknown = sorted(str(k) for k in set(data) - set(schema))
     if unknown:
-        raise ConfigError(f"{source}: unknown key '{prefix}{unknown[0]}'; allowed keys: {', '.join(prefix + k for k in schema)}")
+        key = _printable(unknown[0])
+        raise ConfigError(f"{source}: unknown key '{prefix}{key}'; allowed keys: {', '.join(prefix + k for k in schema)}")
     out: dict[str, Any] = {}
     for key, spec in schema.items():
         name = prefix + key

@@ -34,3 +34,11 @@ def test_missing_and_malformed_files(tmp_path):
         load_vehicle(write(tmp_path, "mass_kg: [1,\n"))
     with pytest.raises(ConfigError, match="unknown section 'vehicel'"):
         load_overrides(write(tmp_path, "vehicel: {mass_kg: 1}\n"))
+
+
+def test_unknown_key_with_control_characters_is_named_on_one_line():
+    from quadfo_mav.config import Num, validate
+
+    with pytest.raises(ConfigError) as e:
+        validate({"b": 1.0, "a\n\t": 2.0}, {"b": Num()}, "f.yaml", "position.")
+    assert str(e.value) == "f.yaml: unknown key 'position.a\\n\\t'; allowed keys: position.b"
