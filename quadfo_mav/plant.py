@@ -25,7 +25,7 @@ Inputs = tuple[float, float, float, float, float, float]
 
 
 def _dynamics(p: VehicleParams, c: Coefficients) -> tuple[Callable[..., Inputs], Callable[..., Inputs],
-                                                           Callable[..., tuple[float, ...]]]:
+                                                           Callable[..., tuple[float, ...]], Callable[..., float]]:
     """The model as functions with the vehicle's constants bound once (an RK4 step evaluates the rotor
     inputs 3 times and the stage 4 times):
 
@@ -33,7 +33,9 @@ def _dynamics(p: VehicleParams, c: Coefficients) -> tuple[Callable[..., Inputs],
     - ``rotor_inputs(w1, w2, w3, w4)``: those of rotor speeds, ``wrench_inputs(*mix(p, w))`` with
       :func:`quadfo_mav.model.mix` inlined (the same expressions);
     - ``stage(y, k, h, u, d)``: dy/dt of the 12 rigid-body states (paper eq. 9 and 14) at the RK4 stage
-      state y + h·k under inputs ``u`` and disturbance ``d`` (positions do not enter the dynamics).
+      state y + h·k under inputs ``u`` and disturbance ``d`` (positions do not enter the dynamics);
+    - ``lift(y, u, d)``: the z row of ``stage(y, y, 0.0, u, d)`` alone, for the ground check (same
+      expressions, so the same value and the same NaN for a non-finite state).
     """
     l1, l2, l3, l4, l5, l6, l7, l8, l9, l10, l11 = c.lam
     ixx, iyy, izz = p.inertia_kg_m2
@@ -65,7 +67,11 @@ def _dynamics(p: VehicleParams, c: Coefficients) -> tuple[Callable[..., Inputs],
             vz, l11 * vz + tm * cphi * cth - g + d[2],
         )
 
-    return wrench_inputs, rotor_inputs, stage
+    def lift(y: Sequence[float], u: Inputs, d: Disturbance) -> float:
+        phi, th, vz = y[0] + 0.0 * y[0], y[2] + 0.0 * y[2], y[11] + 0.0 * y[11]
+        return l11 * vz + u[0] * cos(phi) * cos(th) - g + d[2]
+
+    return wrench_inputs, rotor_inputs, stage, lift
 
 
 class Plant:
@@ -74,7 +80,7 @@ class Plant:
     def __init__(self, params: VehicleParams):
         self.params = params
         self.coefficients = Coefficients.of(params)
-        self._wrench_inputs, self._rotor_inputs, self._stage = _dynamics(params, self.coefficients)
+        self._wrench_inputs, self._rotor_inputs, self._stage, self._lift = _dynamics(params, self.coefficients)
         self._rotor_range = (params.rotor_speed_min_rad_s, params.rotor_speed_max_rad_s)
         self._lag_dt = self._lag = 0.0
 
@@ -127,8 +133,7 @@ class Plant:
             y[10] = 0.0
             if y[11] < 0.0:
                 y[11] = 0.0
-            lift = f(y, y, 0.0, u1, d)[11]
-            if lift <= 0.0:  # resting on the ground: it holds the vehicle level and still
+            if self._lift(y, u1, d) <= 0.0:  # resting on the ground: it holds the vehicle level and still
                 y[0] = y[1] = y[2] = y[3] = y[5] = y[7] = y[9] = y[11] = 0.0
                 if x[10] <= 0.0 and x[11] <= 0.0:  # was resting already: no creep either
                     y[4], y[6], y[8] = x[4], x[6], x[8]
