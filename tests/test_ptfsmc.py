@@ -114,12 +114,11 @@ def test_on_the_manifold_the_error_is_second_order_not_predefined_time(name):
 def test_six_channel_controller_matches_the_single_channel_law(method, powers):
     """The inlined six-channel update computes, channel by channel, what PTFSMCChannel computes (each operator
     its own make_operator bank, stepped twice per tick): with every fractional method, and off the default
-    q = qs = 1/2 (where the controller takes square roots instead of powers)."""
+    q = qs = 1/2."""
     gains = load_gains("ptfsmc")
     for loop in ("position", "attitude") if powers else ():
         gains[loop] = {**gains[loop], **powers}
     ctrl = build_controller("ptfsmc", P, DT, gains=gains, fractional_method=method)
-    assert ctrl._half_powers == (powers is None)
     h = ctrl.switching_gain
     opts = fractional_options(gains, method)
     cx = PTFSMCChannel(gains["position"], DT, h[0], 1.0, method, **opts)

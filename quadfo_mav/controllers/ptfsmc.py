@@ -45,7 +45,7 @@ and lands/disarms).
 from __future__ import annotations
 
 import math
-from math import copysign, sqrt
+from math import copysign
 from typing import Any, Mapping
 
 import numpy as np
@@ -138,9 +138,6 @@ class PTFSMC:
                                       dt, method=method, **opts)
         self._kp = _loop_constants(pos)
         self._ka = _loop_constants(att)
-        # The default q = qs = 1/2 in both loops: the power pairs of Φ and Φs are a square root (decided here,
-        # not per call; the same values to rounding, ~2.5x cheaper than two powers).
-        self._half_powers = all(g[k] == 0.5 for g in (pos, att) for k in ("q", "qs"))
 
         hp, ha = pos["h"], att["h"]
         auto = None
@@ -216,32 +213,18 @@ class PTFSMC:
         k = ops.gain
         gp, kcp, p1p, p2p, ksp, s1p, s2p = self._kp
         ga, kca, p1a, p2a, ksa, s1a, s2a = self._ka
-        if self._half_powers:  # q = 1/2: |e|^(1/2) + |e|^(3/2) = √|e| (1 + |e|)
-            a = abs(e0)
-            f0 = copysign(kcp * sqrt(a) * (1.0 + a), e0)
-            a = abs(e1)
-            f1 = copysign(kcp * sqrt(a) * (1.0 + a), e1)
-            a = abs(e2)
-            f2 = copysign(kcp * sqrt(a) * (1.0 + a), e2)
-            a = abs(e3)
-            f3 = copysign(kca * sqrt(a) * (1.0 + a), e3)
-            a = abs(e4)
-            f4 = copysign(kca * sqrt(a) * (1.0 + a), e4)
-            a = abs(e5)
-            f5 = copysign(kca * sqrt(a) * (1.0 + a), e5)
-        else:
-            a = abs(e0)
-            f0 = copysign(kcp * (a ** p1p + a ** p2p), e0)
-            a = abs(e1)
-            f1 = copysign(kcp * (a ** p1p + a ** p2p), e1)
-            a = abs(e2)
-            f2 = copysign(kcp * (a ** p1p + a ** p2p), e2)
-            a = abs(e3)
-            f3 = copysign(kca * (a ** p1a + a ** p2a), e3)
-            a = abs(e4)
-            f4 = copysign(kca * (a ** p1a + a ** p2a), e4)
-            a = abs(e5)
-            f5 = copysign(kca * (a ** p1a + a ** p2a), e5)
+        a = abs(e0)
+        f0 = copysign(kcp * (a ** p1p + a ** p2p), e0)
+        a = abs(e1)
+        f1 = copysign(kcp * (a ** p1p + a ** p2p), e1)
+        a = abs(e2)
+        f2 = copysign(kcp * (a ** p1p + a ** p2p), e2)
+        a = abs(e3)
+        f3 = copysign(kca * (a ** p1a + a ** p2a), e3)
+        a = abs(e4)
+        f4 = copysign(kca * (a ** p1a + a ** p2a), e4)
+        a = abs(e5)
+        f5 = copysign(kca * (a ** p1a + a ** p2a), e5)
         g0, g1, g2, g3, g4, g5 = gp * e0 + d0, gp * e1 + d1, gp * e2 + d2, ga * e3 + d3, ga * e4 + d4, ga * e5 + d5
         s0 = hs[0] + k[0] * f0 + k[6] * g0
         s1 = hs[1] + k[1] * f1 + k[7] * g1
@@ -252,32 +235,18 @@ class PTFSMC:
 
         # ---- I^(1−α)[Φs(σ) + h sign σ], both loops; then the tick's inputs are all known: commit them
         h = self.switching_gain
-        if self._half_powers:  # qs = 1/2
-            a = abs(s0)
-            w0 = copysign(ksp * sqrt(a) * (1.0 + a) + h[0], s0) if a > 0.0 else 0.0
-            a = abs(s1)
-            w1 = copysign(ksp * sqrt(a) * (1.0 + a) + h[1], s1) if a > 0.0 else 0.0
-            a = abs(s2)
-            w2 = copysign(ksp * sqrt(a) * (1.0 + a) + h[2], s2) if a > 0.0 else 0.0
-            a = abs(s3)
-            w3 = copysign(ksa * sqrt(a) * (1.0 + a) + h[3], s3) if a > 0.0 else 0.0
-            a = abs(s4)
-            w4 = copysign(ksa * sqrt(a) * (1.0 + a) + h[4], s4) if a > 0.0 else 0.0
-            a = abs(s5)
-            w5 = copysign(ksa * sqrt(a) * (1.0 + a) + h[5], s5) if a > 0.0 else 0.0
-        else:
-            a = abs(s0)
-            w0 = copysign(ksp * (a ** s1p + a ** s2p) + h[0], s0) if a > 0.0 else 0.0
-            a = abs(s1)
-            w1 = copysign(ksp * (a ** s1p + a ** s2p) + h[1], s1) if a > 0.0 else 0.0
-            a = abs(s2)
-            w2 = copysign(ksp * (a ** s1p + a ** s2p) + h[2], s2) if a > 0.0 else 0.0
-            a = abs(s3)
-            w3 = copysign(ksa * (a ** s1a + a ** s2a) + h[3], s3) if a > 0.0 else 0.0
-            a = abs(s4)
-            w4 = copysign(ksa * (a ** s1a + a ** s2a) + h[4], s4) if a > 0.0 else 0.0
-            a = abs(s5)
-            w5 = copysign(ksa * (a ** s1a + a ** s2a) + h[5], s5) if a > 0.0 else 0.0
+        a = abs(s0)
+        w0 = copysign(ksp * (a ** s1p + a ** s2p) + h[0], s0) if a > 0.0 else 0.0
+        a = abs(s1)
+        w1 = copysign(ksp * (a ** s1p + a ** s2p) + h[1], s1) if a > 0.0 else 0.0
+        a = abs(s2)
+        w2 = copysign(ksp * (a ** s1p + a ** s2p) + h[2], s2) if a > 0.0 else 0.0
+        a = abs(s3)
+        w3 = copysign(ksa * (a ** s1a + a ** s2a) + h[3], s3) if a > 0.0 else 0.0
+        a = abs(s4)
+        w4 = copysign(ksa * (a ** s1a + a ** s2a) + h[4], s4) if a > 0.0 else 0.0
+        a = abs(s5)
+        w5 = copysign(ksa * (a ** s1a + a ** s2a) + h[5], s5) if a > 0.0 else 0.0
         v0 = hs[6] + k[12] * w0
         v1 = hs[7] + k[13] * w1
         v2 = hs[8] + k[14] * w2
