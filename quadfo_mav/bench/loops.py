@@ -113,14 +113,11 @@ def _sitl_side(repeats: int, quick: bool) -> dict:
         from sitl.server import measure_lockstep_cost
     except Exception as e:
         return {"not_measured": f"sitl.server.measure_lockstep_cost is not available ({type(e).__name__}: {e})"}
-    if quick:
-        return {"not_measured": "skipped with --quick: each sitl.server.measure_lockstep_cost call waits about 5 s "
-                                "for its client to time out after measuring"}
     periods = 600 if quick else 2500
     runs = []
-    # Each call also waits ~5 s for its client process to time out after the measurement: few repeats.
+    # Each call also starts and stops a SITL and a client process (~1 s): few repeats.
     try:
-        for _ in range(min(repeats, 3)):
+        for _ in range(1 if quick else min(repeats, 3)):
             runs.append(measure_lockstep_cost(periods=periods, period_us=4000, mode="actuator"))
     except Exception as e:
         return {"not_measured": f"the SITL lockstep measurement failed to run: {type(e).__name__}: {e}"}
