@@ -14,6 +14,9 @@ control:
   output_connect: attitude  # --output default with --connect: SET_ATTITUDE_TARGET, what autopilots accept
   output_embedded: torque   # --output default against the bundled SITL: the paper's full cascade
   tilt_max_deg: 35.0        # last limit on the attitude setpoint sent (SPEC §3 default 35 deg)
+  realtime_priority: 0      # SCHED_FIFO priority 1-99 of the client's loop, 0: the normal scheduler. On a loaded
+                            # companion 10 cut the latency p99 from 5.7 to 0.70 ms (docs/performance.md); needs
+                            # CAP_SYS_NICE, and the run is refused when it cannot be set (offboard/priority.py)
 
 telemetry:
   attitude_source: ATTITUDE            # ATTITUDE | ATTITUDE_QUATERNION | ODOMETRY

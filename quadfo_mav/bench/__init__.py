@@ -248,6 +248,15 @@ def format_table(r: dict) -> str:
             target = TARGETS["lockstep"] if k.startswith("rtf") else TARGETS["latency p99"] if k.endswith("p99") else ""
             rows.append((label, _fmt(r[k]), "", rec.get("spread_text", ""), str(rec.get("samples", "")),
                          rec.get("note", "") + (f"; {target}" if target else "")))
+    rt = det.get("latency", {}).get("realtime")
+    if rt and r.get("latency_us_p99") is not None:
+        label = f"loop latency p99, client SCHED_FIFO {rt['priority']} [us]"
+        if "not_measured" in rt:
+            rows.append((label, "-", "", "", "", f"not measured: {rt['not_measured']}"))
+        else:
+            rows.append((label, _fmt(rt["p99_us"]), "", f"p50 {_fmt(rt['p50_us'])}, {rt['spread_text']}",
+                         str(rt["samples"]), "the same flight with the client's loop real-time "
+                         "(control.realtime_priority, docs/offboard.md)"))
     ss = det.get("lockstep", {}).get("sitl_side")
     if ss:
         if "not_measured" in ss:

@@ -209,23 +209,27 @@ def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
     return {"rtf_mavlink_lockstep": rtf["median"], "details": details, "not_measured": {}}
 
 
-def mavlink_latency(ctx: dict, repeats: int, quick: bool) -> dict:
-    keys = ("latency_us_p50", "latency_us_p99")
-    f, why = _hook("latency")
-    if f is None:
-        return {**{k: None for k in keys}, "details": {}, "not_measured": {k: why for k in keys}}
-    duration = LATENCY_S[quick]
+REALTIME_PRIORITY = 10
+"""SCHED_FIFO priority of the client in the second latency flight (the value docs/offboard.md suggests)."""
+
+
+def _latency_flight(f, duration: float, priority: int) -> tuple[dict | None, str]:
+    """(result, "") of one free-running flight, or (None, why it gave no figure)."""
     try:
-        r = f(duration_s=duration, rate_hz=250.0, controller="ptfsmc")
+        r = f(duration_s=duration, rate_hz=250.0, controller="ptfsmc", realtime_priority=priority)
     except Exception as e:
-        why = f"quadfo_mav.offboard.bench.measure_latency failed: {type(e).__name__}: {e}"
-        return {**{k: None for k in keys}, "details": {"error": why}, "not_measured": {k: why for k in keys}}
+        return None, f"quadfo_mav.offboard.bench.measure_latency failed: {type(e).__name__}: {e}"
     lat = r.get("latency") or {}
     if r.get("exit_code") != 0 or not lat.get("count"):
-        why = (f"the free-running flight ended with exit code {r.get('exit_code')!r} after {lat.get('count', 0)} "
-               f"setpoints ({r.get('reason') or 'no reason returned'}; load average {r.get('load_avg')})")
-        return {**{k: None for k in keys}, "details": {"error": why, "raw": r}, "not_measured": {k: why for k in keys}}
-    details = {
+        return None, (f"the free-running flight ended with exit code {r.get('exit_code')!r} after "
+                      f"{lat.get('count', 0)} setpoints ({r.get('reason') or 'no reason returned'}; load average "
+                      f"{r.get('load_avg')})")
+    return r, ""
+
+
+def _latency_details(r: dict, duration: float) -> dict:
+    lat = r["latency"]
+    return {
         "what": f"{r.get('what')}: telemetry datagram received -> setpoint datagram sent, wall clock, percentiles "
                 "over every control tick of one flight (quadfo_mav.offboard.bench.measure_latency)",
         "unit": "us",
@@ -240,5 +244,22 @@ def mavlink_latency(ctx: dict, repeats: int, quick: bool) -> dict:
         "note": f"one flight at real time ({duration:g} s scenario requested; {lat['count']} ticks = "
                 f"{lat['count'] / 250.0:.1f} s at 250 Hz incl. take-off and landing); n = control ticks",
     }
+
+
+def mavlink_latency(ctx: dict, repeats: int, quick: bool) -> dict:
+    """The headline flight under the normal scheduler; then the same with the client at SCHED_FIFO (details)."""
+    keys = ("latency_us_p50", "latency_us_p99")
+    f, why = _hook("latency")
+    if f is None:
+        return {**{k: None for k in keys}, "details": {}, "not_measured": {k: why for k in keys}}
+    duration = LATENCY_S[quick]
+    r, why = _latency_flight(f, duration, 0)
+    if r is None:
+        return {**{k: None for k in keys}, "details": {"error": why}, "not_measured": {k: why for k in keys}}
+    details = _latency_details(r, duration)
+    rt, why = _latency_flight(f, duration, REALTIME_PRIORITY)
+    details["realtime"] = {"priority": REALTIME_PRIORITY, **(_latency_details(rt, duration) if rt else
+                                                             {"not_measured": why})}
+    lat = r["latency"]
     return {"latency_us_p50": _sig(lat["p50_us"]), "latency_us_p99": _sig(lat["p99_us"]), "details": details,
             "not_measured": {}}

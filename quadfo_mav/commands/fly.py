@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
     from ..mavlink.link import LinkError, parse_url
     from ..mavlink.signing import SigningKeyError, load_key
     from ..offboard.flight import plan_from_options
+    from ..offboard.priority import realtime
     from ..offboard.session import run_flight
 
     if args.connect is not None:
@@ -82,17 +83,18 @@ def run(args: argparse.Namespace) -> int:
             key = load_key(args.signing_key)
         except SigningKeyError as e:
             raise ConfigError(str(e)) from None
-    out = Path(args.out) if args.out else Path("runs") / time.strftime("fly-%Y%m%d-%H%M%S")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"--out {str(out)!r}: cannot create the run directory: {e.strerror}") from None
     require = args.require_signed or bool(plan.settings["signing"]["require_signed"] and key is not None)
-    try:
-        result = asyncio.run(run_flight(plan, out, url=args.connect, signing_key=key, require_signed=require,
-                                        log=_Printer(args.quiet)))
-    except LinkError as e:
-        print(f"quadfo-mav: {e}", file=sys.stderr)
-        return 2
+    with realtime(plan.settings["control"]["realtime_priority"]):  # refused here, before anything is written
+        out = Path(args.out) if args.out else Path("runs") / time.strftime("fly-%Y%m%d-%H%M%S")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"--out {str(out)!r}: cannot create the run directory: {e.strerror}") from None
+        try:
+            result = asyncio.run(run_flight(plan, out, url=args.connect, signing_key=key, require_signed=require,
+                                            log=_Printer(args.quiet)))
+        except LinkError as e:
+            print(f"quadfo-mav: {e}", file=sys.stderr)
+            return 2
     print(result.text, file=sys.stdout)
     return result.code

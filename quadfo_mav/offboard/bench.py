@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from .flight import plan_from_options
+from .priority import realtime
 from .rundir import latency_stats
 
 
@@ -137,14 +138,19 @@ async def _free_running_flight(plan, out: Path, sitl_args: list[str]):
 
 
 def measure_latency(duration_s: float = 20.0, rate_hz: float = 250.0, controller: str = "ptfsmc",
-                    output: str = "torque") -> dict[str, Any]:
-    """Free-running at real time: telemetry datagram in → setpoint datagram out (target p99 ≤ 1 ms)."""
+                    output: str = "torque", realtime_priority: int = 0) -> dict[str, Any]:
+    """Free-running at real time: telemetry datagram in → setpoint datagram out (target p99 ≤ 1 ms).
+
+    ``realtime_priority`` > 0 runs the client's loop under SCHED_FIFO (:mod:`.priority`; ConfigError when it
+    cannot be set); the SITL process keeps the normal scheduler.
+    """
     plan = plan_from_options(connect="udpin:127.0.0.1:0", controller=controller, output=output, rate_hz=rate_hz,
                              duration_s=duration_s)
-    with tempfile.TemporaryDirectory(prefix="quadfo-bench-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="quadfo-bench-") as tmp, realtime(realtime_priority):
         r = asyncio.run(_free_running_flight(plan, Path(tmp), []))
+    sched = f", client SCHED_FIFO {realtime_priority}" if realtime_priority else ""
     return {"what": f"free-running SITL (own process) at real time, {controller} {output}, {rate_hz:g} Hz, "
-                    f"{duration_s:g} s", "load_avg": _load(), "exit_code": r.code, "reason": r.reason,
+                    f"{duration_s:g} s{sched}", "load_avg": _load(), "exit_code": r.code, "reason": r.reason,
             "latency": latency_stats(
                         r.flight.latency_s), "metrics_rmse_m": _rmse(r)}
 

@@ -70,6 +70,7 @@ SCHEMA = {
         "output_connect": Choice(OUTPUTS),
         "output_embedded": Choice(OUTPUTS),
         "tilt_max_deg": Num(1.0, 80.0, unit="deg"),
+        "realtime_priority": Num(0, 99, integer=True, unit="SCHED_FIFO priority, 0: off"),
     },
     "telemetry": {
         "attitude_source": Choice(ATTITUDE_SOURCES),
