@@ -669,38 +669,61 @@ def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: s
                              reps: int = 5, scenario: Optional[str] = None) -> dict:
     """In-process cost of one lockstep period, without sockets (best of ``reps``, CPU time, µs).
 
-    ``plant_us``: the plant's RK4 steps alone (``quadfo_mav/plant.py``); ``period_us_total``: applying a
-    setpoint (``mode`` as in :func:`measure_lockstep_cost`), the physics steps with the autopilot and the
-    schedulers, and building + encoding the frame (ATTITUDE, LOCAL_POSITION_NED) — everything but the two
-    socket calls and the decode; ``decode_us``: decoding the setpoint frame; ``sitl_overhead_us`` = total −
-    plant. ``scenario`` (a name or file): its disturbance acts from the start, as in a flight (None: none).
+    Each period is what a flight's period costs the SITL: the setpoint datagram handed to the link as a
+    socket would (decode, dispatch, validation, the lockstep ack), the physics steps with the autopilot
+    and the schedulers, and the frame (ATTITUDE, LOCAL_POSITION_NED) built, encoded and flushed to a
+    transport that drops it; only the two socket calls are missing. The link carries no other stream.
+
+    ``period_us_total``: all of it; ``advance_us``: from the ack to the flushed frame (``Sitl._advance``,
+    the span a flight's ``ls_busy_s`` measures); ``intake_us`` = total − advance: datagram to ack;
+    ``plant_us``: the plant's RK4 steps alone (``quadfo_mav/plant.py``); ``sitl_overhead_us`` = total −
+    plant; ``decode_us``: decoding the setpoint datagram. ``mode`` as in :func:`measure_lockstep_cost`;
+    ``scenario`` (a name or file): its disturbance acts from the start, as in a flight (None: none).
     """
-    from quadfo_mav.mavlink.codec import Codec as _Codec
+    from quadfo_mav.mavlink.link import UdpLink, parse_url
+
+    class _DropTransport:
+        def sendto(self, data, addr) -> None:
+            pass
 
     steps = period_us // DT_US
-    s = Sitl(SitlOptions(links=(), scenario=scenario, dist_start="boot", params={"COM_DISARM_PRFLT": -1.0}))
+    s = Sitl(SitlOptions(links=(), lockstep=True, scenario=scenario, dist_start="boot",
+                         params={"COM_DISARM_PRFLT": -1.0}))
+    url = "udpin:127.0.0.1:0"
+    link = UdpLink(url, parse_url(url), Codec(s.sysid, s.compid), None, 4096)
+    link.transport, link.batching = _DropTransport(), True
+    ls = LinkState(s, link, 0)
+    link.set_handler(lambda rx: s._on_rx(ls, rx))
+    s.links.append(ls)
+    for name in STREAMABLE:
+        ls.sched.set_interval(name, -1, 0)
     ap = s.autopilot
     ap.arm(force=True)
-    peer = _Codec(255, 190)
+    peer = Codec(255, 190)
+    addr = ("127.0.0.1", 14540)
     if mode == "actuator":
         ap.actuator_setpoint(0, 0, (0.0, 0.0, 0.0, 0.5))
-        frame = peer.encode(peer.mav.set_actuator_control_target_encode(0, 0, 1, 1, [0, 0, 0, 0.5, 0, 0, 0, 0]))
+        setpoint = lambda t: peer.mav.set_actuator_control_target_encode(t, 0, 1, 1, [0, 0, 0, 0.5, 0, 0, 0, 0])
     else:
         ap.attitude_setpoint(0, 7, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
-        frame = peer.encode(peer.mav.set_attitude_target_encode(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.5))
+        setpoint = lambda t: peer.mav.set_attitude_target_encode(t // 1000, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.5)
     ap.set_mode(px4.MAIN_OFFBOARD, 0)
-    codec = _Codec(1, 1)
-    b = s.builders
+    link._on_data(peer.encode(peer.mav.command_long_encode(1, 1, px4.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                           m.MAVLINK_MSG_ID_ATTITUDE, period_us, 0, 0, 0, 0, 0)), addr)
 
-    def period():
-        t = s.vehicle.t_us
-        if mode == "actuator":
-            ap.actuator_setpoint(t, 0, (0.0, 0.0, 0.0, 0.5))
-        else:
-            ap.attitude_setpoint(t, 7, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, (0.0, 0.0, 0.0))
-        s._steps(steps)
-        codec.encode(b.attitude())
-        codec.encode(b.local_position_ned())
+    total = advance = float("inf")
+    for _ in range(reps):
+        t = s.ls_frame_t_us
+        frames = [peer.encode(setpoint(t + k * period_us)) for k in range(periods)]
+        p0, b0 = s.ls_periods, s.ls_busy_s
+        t0 = time.process_time()
+        for f in frames:
+            link._on_data(f, addr)
+        dt = time.process_time() - t0
+        if s.ls_periods - p0 != periods:
+            raise RuntimeError(f"lockstep did not advance every period (state {s.ls_state})")
+        if dt < total * periods:
+            total, advance = dt / periods, (s.ls_busy_s - b0) / periods
 
     def best(fn, n):
         out = float("inf")
@@ -711,12 +734,14 @@ def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: s
             out = min(out, (time.process_time() - t0) / n)
         return out * 1e6
 
-    total = best(period, periods)
     plant, x = s.vehicle.plant, s.vehicle.x
     w = s.vehicle.omega_cmd
     d = (0.0,) * 6
     plant_us = best(lambda: [plant.step(x, w, d, DT_US * 1e-6) for _ in range(steps)], periods)
-    rx = _Codec(1, 1)
+    frame = peer.encode(setpoint(0))
+    rx = Codec(1, 1)
     decode_us = best(lambda: rx.decode(frame), periods)
-    return {"mode": mode, "scenario": scenario, "period_us_total": total, "plant_us": plant_us, "sitl_overhead_us": total - plant_us,
+    total, advance = total * 1e6, advance * 1e6
+    return {"mode": mode, "scenario": scenario, "period_us_total": total, "advance_us": advance,
+            "intake_us": total - advance, "plant_us": plant_us, "sitl_overhead_us": total - plant_us,
             "decode_us": decode_us, "steps_per_period": steps}
