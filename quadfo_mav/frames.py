@@ -13,6 +13,7 @@ from .state import Vec3, VehicleState
 Quat = tuple[float, float, float, float]
 
 _MIN_COS_PITCH = 1e-6
+_sin, _cos = math.sin, math.cos
 
 
 def ned_to_nwu(v: Vec3) -> Vec3:
@@ -91,18 +92,16 @@ def quat_ned_to_nwu(q: Quat) -> Quat:
 quat_nwu_to_ned = quat_ned_to_nwu
 
 
-def _cos_pitch(theta: float) -> float:
-    c = math.cos(theta)
-    return c if abs(c) >= _MIN_COS_PITCH else math.copysign(_MIN_COS_PITCH, c)
-
-
 def body_rates_to_euler_rates(e: Vec3, rates: Vec3) -> Vec3:
     """(φ̇, θ̇, ψ̇) from body rates (p, q, r), both in one frame pair (FRD with NED angles, or FLU with NWU)."""
-    sphi, cphi = math.sin(e[0]), math.cos(e[0])
-    cth = _cos_pitch(e[1])
+    phi, theta = e[0], e[1]
+    sphi, cphi = _sin(phi), _cos(phi)
+    cth = _cos(theta)
+    if not abs(cth) >= _MIN_COS_PITCH:  # pitch at ±90° (or NaN): keep the sign, bound the division
+        cth = math.copysign(_MIN_COS_PITCH, cth)
     p, q, r = rates
     a = q * sphi + r * cphi
-    return (p + a * math.sin(e[1]) / cth, q * cphi - r * sphi, a / cth)
+    return (p + a * _sin(theta) / cth, q * cphi - r * sphi, a / cth)
 
 
 def euler_rates_to_body_rates(e: Vec3, de: Vec3) -> Vec3:
@@ -113,16 +112,14 @@ def euler_rates_to_body_rates(e: Vec3, de: Vec3) -> Vec3:
 
 def state_from_ned(t_s: float, pos_ned_m: Vec3, vel_ned_m_s: Vec3, euler_ned_rad: Vec3, rates_frd_rad_s: Vec3,
                    rotor_residual_rad_s: float = 0.0) -> VehicleState:
-    """The controller's state from what MAVLink reports (LOCAL_POSITION_NED, ATTITUDE)."""
-    euler = euler_ned_to_nwu(euler_ned_rad)
-    return VehicleState(
-        t_s=t_s,
-        pos_nwu_m=ned_to_nwu(pos_ned_m),
-        vel_nwu_m_s=ned_to_nwu(vel_ned_m_s),
-        euler_rad=euler,
-        euler_rate_rad_s=body_rates_to_euler_rates(euler, frd_to_flu(rates_frd_rad_s)),
-        rotor_residual_rad_s=rotor_residual_rad_s,
-    )
+    """The controller's state from what MAVLink reports (LOCAL_POSITION_NED, ATTITUDE).
+
+    Runs once per tick of the offboard client: the sign flips of :func:`ned_to_nwu`, :func:`euler_ned_to_nwu`
+    and :func:`frd_to_flu` are written out here instead of three calls."""
+    p, v, e, w = pos_ned_m, vel_ned_m_s, euler_ned_rad, rates_frd_rad_s
+    euler = (e[0], -e[1], -e[2])
+    return VehicleState(t_s, (p[0], -p[1], -p[2]), (v[0], -v[1], -v[2]), euler,
+                        body_rates_to_euler_rates(euler, (w[0], -w[1], -w[2])), rotor_residual_rad_s)
 
 
 def state_to_ned(s: VehicleState) -> tuple[Vec3, Vec3, Vec3, Vec3]:

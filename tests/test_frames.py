@@ -83,3 +83,26 @@ def test_body_to_world_known_rotation():
     q = frames.euler_to_quat((0.0, 0.0, math.pi / 2))  # heading +90°: body x points along world y
     assert close(frames.rotate_body_to_world(q, (1.0, 0.0, 0.0)), (0.0, 1.0, 0.0), 1e-12)
     assert close(frames.rotate_world_to_body(q, (0.0, 1.0, 0.0)), (1.0, 0.0, 0.0), 1e-12)
+
+
+def test_state_from_ned_is_the_composed_conversions_bit_for_bit():
+    """state_from_ned writes the sign flips out (hot path): the same bits as composing the conversions, also for
+    NaN, infinities, ±0 and pitch at ±90° (where the Euler rates are bounded)."""
+    import random
+    import struct
+
+    rng = random.Random(2)
+    special = [math.nan, math.inf, -math.inf, 0.0, -0.0, math.pi / 2, -math.pi / 2, 1e308, 5e-324]
+
+    def v():
+        return tuple(rng.choice(special) if rng.random() < 0.3 else rng.uniform(-4.0, 4.0) for _ in range(3))
+
+    for _ in range(20000):
+        pos, vel, e, w = v(), v(), v(), v()
+        e = tuple(x if math.isfinite(x) else 0.5 for x in e)  # math.sin/cos of an infinity raise
+        euler = frames.euler_ned_to_nwu(e)
+        expected = (frames.ned_to_nwu(pos), frames.ned_to_nwu(vel), euler,
+                    frames.body_rates_to_euler_rates(euler, frames.frd_to_flu(w)))
+        s = frames.state_from_ned(1.0, pos, vel, e, w)
+        got = (s.pos_nwu_m, s.vel_nwu_m_s, s.euler_rad, s.euler_rate_rad_s)
+        assert [struct.pack("<3d", *a) for a in got] == [struct.pack("<3d", *a) for a in expected]
