@@ -65,7 +65,7 @@ from typing import Callable, NamedTuple, Optional
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["Codec", "mavlink2", "MAVError", "signing_timestamp_now", "DROP_KINDS"]
+__all__ = ["Codec", "Outgoing", "mavlink2", "MAVError", "signing_timestamp_now", "DROP_KINDS"]
 
 MAVError = mavlink2.MAVError
 
@@ -189,6 +189,53 @@ def _message_v2(frame: bytearray, msgid: int):
     return m
 
 
+def _args_packer(cls) -> Optional[Callable[..., bytes]]:
+    """payload(*constructor arguments) of message type ``cls``: its generated ``pack`` without the object.
+
+    Written from pymavlink's own layout (``ordered_fieldnames``, ``array_lengths``, ``unpacker``) the way its code
+    generator writes ``pack``, with the constructor's defaults; string fields are not handled (None)."""
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
+    if any(t == "char" for t in cls.fieldtypes):
+        return None
+    wire = ", ".join(", ".join(f"{f}[{k}]" for k in range(lengths[f])) if lengths[f] else f
+                     for f in cls.ordered_fieldnames)
+    ns = {"_pack": cls.unpacker.pack}
+    exec(f"def pack({', '.join(cls.fieldnames)}):\n    return _pack({wire})\n", ns)  # noqa: S102 - our text only
+    pack = ns["pack"]
+    pack.__defaults__ = cls.__init__.__defaults__
+    return pack
+
+
+_PACKERS: dict[type, Optional[Callable[..., bytes]]] = {}
+
+
+def _packer(cls) -> Optional[Callable[..., bytes]]:
+    try:
+        return _PACKERS[cls]
+    except KeyError:
+        pack = _PACKERS[cls] = _args_packer(cls)
+        return pack
+
+
+class Outgoing(NamedTuple):
+    """A message to send as its pymavlink class and constructor arguments, for the types sent on every tick:
+    :meth:`Codec.encode` packs the arguments straight into the frame, without building the pymavlink object
+    (the same bytes, tested). Anything else about the message (its fields, ``get_type``) is read from the
+    pymavlink object, built on demand."""
+
+    cls: type
+    args: tuple
+
+    def get_type(self) -> str:
+        return self.cls.msgname
+
+    def message(self) -> mavlink2.MAVLink_message:
+        return self.cls(*self.args)
+
+    def __getattr__(self, name: str):
+        return getattr(self.message(), name)
+
+
 class _Sink:
     """pymavlink wants a file to send to; we never use MAVLink.send, only pack."""
 
@@ -290,14 +337,22 @@ class Codec:
         }
 
     # ------------------------------------------------------------------ encode
-    def encode(self, msg: mavlink2.MAVLink_message) -> bytes:
+    def encode(self, msg: mavlink2.MAVLink_message | Outgoing) -> bytes:
         """Pack one message with our ids and the next sequence number (signed if signing is on).
 
-        Unsigned frames take a fast path: the message's own generated ``pack`` builds the payload, and
-        the header, zero-trimming and CRC are done here in one pass (byte-identical to pymavlink's
-        ``_pack``, tested; about twice as fast). Signed frames go through pymavlink unchanged.
+        Unsigned frames take a fast path: the payload is packed by the message's own generated ``pack`` (or,
+        for an :class:`Outgoing`, from its arguments without building the object), and the header,
+        zero-trimming and CRC are done here in one pass (byte-identical to pymavlink's ``_pack``, tested;
+        about twice as fast). Signed frames go through pymavlink unchanged.
         """
         mav = self.mav
+        if msg.__class__ is Outgoing:
+            cls = msg.cls
+            pack = _packer(cls)
+            if pack is None or mav.signing.sign_outgoing:
+                msg = msg.message()
+            else:
+                return self._sent(self._frame(mav, cls.id, cls.crc_extra, pack(*msg.args)))
         if mav.signing.sign_outgoing:
             if self._sign_wall:
                 # keep our timestamp ahead of the wall clock as the spec asks (never backwards)
@@ -312,6 +367,11 @@ class Codec:
                 buf = msg.pack(mav)
             finally:
                 del msg._pack
+        return self._sent(buf)
+
+    def _sent(self, buf: bytes) -> bytes:
+        """Count a frame handed out and advance the sequence number."""
+        mav = self.mav
         mav.seq = (mav.seq + 1) & 0xFF
         c = self.counters
         c["tx_frames"] += 1
@@ -321,8 +381,12 @@ class Codec:
     def _fast_pack(self, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
         if force_mavlink1:  # pragma: no cover - encode never asks for it
             raise ValueError("MAVLink 1 encoding is not supported")
+        return self._frame(mav, self._cur_id, crc_extra, payload)
+
+    @staticmethod
+    def _frame(mav, msgid: int, crc_extra: int, payload: bytes) -> bytes:
+        """An unsigned MAVLink 2 frame of ``payload`` (trailing zeros trimmed) with ``mav``'s ids and sequence."""
         p = payload.rstrip(b"\0") or payload[:1]
-        msgid = self._cur_id
         hdr = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
                                 msgid & 0xFFFF, msgid >> 16)
         body = hdr + p

@@ -11,7 +11,8 @@ the body FRD torques divided by the vehicle's full-scale torques (:attr:`Vehicle
 clamped to −1..1; control 3 is the thrust divided by :attr:`VehicleParams.thrust_max_n`, clamped to 0..1;
 controls 4..7 are 0.
 
-Both carry the vehicle stamp of the state they answer: ``time_boot_ms`` (ms) / ``time_usec`` (µs).
+Both carry the vehicle stamp of the state they answer: ``time_boot_ms`` (ms) / ``time_usec`` (µs). ``message()``
+gives a :class:`~quadfo_mav.mavlink.codec.Outgoing`: sent on every tick, it is packed without a pymavlink object.
 
 :class:`SetpointGuard` makes sure nothing non-finite ever goes out: a setpoint with a NaN or an infinity
 (or one the encoding could not build) is replaced by the last safe one, re-stamped, and reported so the
@@ -24,9 +25,13 @@ from dataclasses import dataclass
 
 from ..frames import euler_nwu_to_ned, euler_to_quat, flu_to_frd
 from ..mavlink import px4
-from ..mavlink.codec import mavlink2
+from ..mavlink.codec import Outgoing, mavlink2
 from ..model import VehicleParams
 from ..state import Vec3
+
+
+_ATTITUDE_TARGET = mavlink2.MAVLink_set_attitude_target_message
+_ACTUATOR_TARGET = mavlink2.MAVLink_set_actuator_control_target_message
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,8 +48,8 @@ class AttitudeSetpoint:
         return AttitudeSetpoint(time_boot_ms, self.q, self.thrust, self.type_mask)
 
     def message(self, target_system: int, target_component: int):
-        return mavlink2.MAVLink_set_attitude_target_message(
-            self.time_boot_ms, target_system, target_component, self.type_mask, self.q, 0.0, 0.0, 0.0, self.thrust)
+        return Outgoing(_ATTITUDE_TARGET, (self.time_boot_ms, target_system, target_component, self.type_mask, self.q,
+                                           0.0, 0.0, 0.0, self.thrust))
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,9 +65,8 @@ class ActuatorSetpoint:
         return ActuatorSetpoint(time_usec, self.controls)
 
     def message(self, target_system: int, target_component: int):
-        return mavlink2.MAVLink_set_actuator_control_target_message(
-            self.time_usec, px4.ACTUATOR_GROUP_FLIGHT_CONTROL, target_system, target_component,
-            (*self.controls, 0.0, 0.0, 0.0, 0.0))
+        return Outgoing(_ACTUATOR_TARGET, (self.time_usec, px4.ACTUATOR_GROUP_FLIGHT_CONTROL, target_system,
+                                           target_component, (*self.controls, 0.0, 0.0, 0.0, 0.0)))
 
 
 Setpoint = AttitudeSetpoint | ActuatorSetpoint
