@@ -352,3 +352,20 @@ def test_physics_guard_catches_a_state_beyond_physical_values():
     v.step((0.0, 0.0, 0.0, 0.0))
     assert v.counters["physics_guard"] == 1
     assert all(abs(a) < 1e3 for a in v.x) and v.x[10] == 5.0
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-2.0, 2.0) | st.sampled_from([-1.0, 1.0, 0.0, -1.001, 1.001, -0.0]), min_size=4, max_size=4),
+       st.sampled_from([None, "QF_MASS", "QF_TWR"]))
+def test_actuator_rotor_speeds_are_those_of_actuator_to_wrench(controls, changed):
+    """The autopilot's bound full scale gives the same rotor speeds, bit for bit, as the shared mapping,
+    also after a QF_* change of the true vehicle."""
+    from quadfo_mav.mavlink.actuator_scaling import actuator_to_wrench
+
+    s = make()
+    ap = s.autopilot
+    if changed is not None:
+        s.params.set(changed, s.params[changed] * 1.25)
+    thrust_n, torque = actuator_to_wrench(ap.vehicle, tuple(controls))
+    assert ap._actuator_omega(tuple(controls)) == ap.fc.rotor_speeds(thrust_n, torque)
+    assert ap._thrust_n == thrust_n
