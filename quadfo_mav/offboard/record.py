@@ -12,8 +12,12 @@ from array import array
 import numpy as np
 
 _NAN = math.nan
-_NAN3 = (_NAN, _NAN, _NAN)
-_NAN6 = _NAN3 + _NAN3
+_NO_REF = (_NAN,) * 10
+"""ref_pos, ref_vel, ref_acc, ref_yaw of a tick without a reference."""
+_NO_COMMAND = (_NAN,) * 7 + (0.0,) + (_NAN,) * 12
+"""thrust, torque, euler_sp, saturation (0), ctrl_error, sigma of a tick without a controller step."""
+_PAD = tuple((_NAN,) * (5 - k) for k in range(6))
+"""NaN padding of a setpoint of k values to the record's 5."""
 
 COLUMNS: tuple[tuple[str, int], ...] = (
     ("t_vehicle_s", 1), ("stamp_us", 1), ("phase", 1), ("stream", 1), ("t_scenario_s", 1),
@@ -38,19 +42,15 @@ class TickRecorder:
 
     def append(self, state, stamp_us: int, phase: int, stream: int, t_scenario_s: float, ref, co,
                setpoint: tuple, hover: float, position_age_s: float) -> None:
-        if ref is None:
-            r = _NAN3 + _NAN3 + _NAN3 + (_NAN,)
-        else:
-            r = (*ref.pos_nwu_m, *ref.vel_nwu_m_s, *ref.acc_nwu_m_s2, ref.yaw_rad)
+        r = _NO_REF if ref is None else (*ref.pos_nwu_m, *ref.vel_nwu_m_s, *ref.acc_nwu_m_s2, ref.yaw_rad)
         if co is None:
-            c = (_NAN,) + _NAN3 + _NAN3 + (0.0,) + _NAN6 + _NAN6
+            c = _NO_COMMAND
         else:
             cmd = co.command
             c = (cmd.thrust_n, *cmd.torque_flu_nm, *cmd.euler_sp_rad, float(cmd.saturation), *co.error, *co.sigma)
-        sp = tuple(setpoint) + (_NAN,) * (5 - len(setpoint))
         self._data.extend((state.t_s, float(stamp_us), float(phase), float(stream), t_scenario_s,
                            *state.pos_nwu_m, *state.vel_nwu_m_s, *state.euler_rad, *state.euler_rate_rad_s,
-                           *r, *c, *sp[:5], hover, position_age_s))
+                           *r, *c, *setpoint[:5], *_PAD[min(len(setpoint), 5)], hover, position_age_s))
         self.rows += 1
 
     def arrays(self) -> dict[str, np.ndarray]:

@@ -78,16 +78,17 @@ def _finite(*vals: float) -> bool:
     return True
 
 
-def _finite3(a: tuple, b: tuple) -> bool:
-    """Every value of two 3-vectors is finite (checked in order: a non-number raises TypeError)."""
+def _fault(a: tuple, limit_a: float, b: tuple, limit_b: float) -> str | None:
+    """None if every value of two 3-vectors is finite (checked first, in order: a non-number raises TypeError) and
+    within its limit; else the drop kind, 'nonfinite' or 'implausible'. One call per sample (hot path)."""
     isfinite = math.isfinite
-    return (isfinite(a[0]) and isfinite(a[1]) and isfinite(a[2])
-            and isfinite(b[0]) and isfinite(b[1]) and isfinite(b[2]))
-
-
-def _within(a: tuple, limit_a: float, b: tuple, limit_b: float) -> bool:
-    return (abs(a[0]) <= limit_a and abs(a[1]) <= limit_a and abs(a[2]) <= limit_a
-            and abs(b[0]) <= limit_b and abs(b[1]) <= limit_b and abs(b[2]) <= limit_b)
+    if not (isfinite(a[0]) and isfinite(a[1]) and isfinite(a[2])
+            and isfinite(b[0]) and isfinite(b[1]) and isfinite(b[2])):
+        return "nonfinite"
+    if not (abs(a[0]) <= limit_a and abs(a[1]) <= limit_a and abs(a[2]) <= limit_a
+            and abs(b[0]) <= limit_b and abs(b[1]) <= limit_b and abs(b[2]) <= limit_b):
+        return "implausible"
+    return None
 
 
 class TelemetryAssembler:
@@ -169,11 +170,9 @@ class TelemetryAssembler:
 
     def _attitude(self, stamp_us: int, euler: tuple, rates: tuple) -> bool:
         c = self.counters
-        if not _finite3(euler, rates):
-            c["attitude_nonfinite"] += 1
-            return False
-        if not _within(euler, _MAX_ANGLE_RAD, rates, _MAX_RATE_RAD_S):
-            c["attitude_implausible"] += 1
+        why = _fault(euler, _MAX_ANGLE_RAD, rates, _MAX_RATE_RAD_S)
+        if why is not None:
+            c["attitude_" + why] += 1
             return False
         self._rx_stamps.append(stamp_us)
         if not self._admit(self.att, stamp_us, "attitude"):
@@ -184,11 +183,9 @@ class TelemetryAssembler:
 
     def _position(self, stamp_us: int, pos: tuple, vel: tuple) -> bool:
         c = self.counters
-        if not _finite3(pos, vel):
-            c["position_nonfinite"] += 1
-            return False
-        if not _within(pos, _MAX_POS_M, vel, _MAX_VEL_M_S):
-            c["position_implausible"] += 1
+        why = _fault(pos, _MAX_POS_M, vel, _MAX_VEL_M_S)
+        if why is not None:
+            c["position_" + why] += 1
             return False
         if not self._admit(self.pos, stamp_us, "position"):
             return False
