@@ -18,7 +18,7 @@ from typing import Callable, Optional
 from quadfo_mav import frames
 from quadfo_mav.mavlink import px4
 from quadfo_mav.mavlink.actuator_scaling import normalized_from_thrust
-from quadfo_mav.mavlink.codec import mavlink2 as m
+from quadfo_mav.mavlink.codec import Outgoing, mavlink2 as m
 
 from .params import STREAM_RATE_PARAMS
 
@@ -117,10 +117,12 @@ class Builders:
         return m.MAVLink_heartbeat_message(px4.MAV_TYPE_QUADROTOR, px4.MAV_AUTOPILOT_PX4, ap.base_mode,
                                            ap.custom_mode, ap.system_status, 3)
 
+    # ATTITUDE and LOCAL_POSITION_NED make every lockstep frame: sent as their constructor arguments
+    # (codec.Outgoing), which the codec packs without building the pymavlink object (the same bytes)
     def attitude(self):
         p = self.ctx.vehicle.published()
         e, r = p.euler_ned, p.rates_frd
-        return m.MAVLink_attitude_message(p.t_us // 1000, e[0], e[1], e[2], r[0], r[1], r[2])
+        return Outgoing(m.MAVLink_attitude_message, (p.t_us // 1000, e[0], e[1], e[2], r[0], r[1], r[2]))
 
     def attitude_quaternion(self):
         p = self.ctx.vehicle.published()
@@ -131,7 +133,7 @@ class Builders:
     def local_position_ned(self):
         p = self.ctx.vehicle.published()
         x, v = p.pos_ned, p.vel_ned
-        return m.MAVLink_local_position_ned_message(p.t_us // 1000, x[0], x[1], x[2], v[0], v[1], v[2])
+        return Outgoing(m.MAVLink_local_position_ned_message, (p.t_us // 1000, x[0], x[1], x[2], v[0], v[1], v[2]))
 
     def odometry(self):
         p = self.ctx.vehicle.published()
