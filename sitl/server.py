@@ -667,7 +667,8 @@ def measure_lockstep_cost(periods: int = 2500, period_us: int = 4000, mode: str 
 
 def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: str = "actuator",
                              reps: int = 5, scenario: Optional[str] = None) -> dict:
-    """In-process cost of one lockstep period, without sockets (best of ``reps``, CPU time, µs).
+    """In-process cost of one lockstep period, without sockets (best of ``reps``, µs; CPU-bound loops timed
+    with ``perf_counter``, the clock of ``ls_busy_s``, so that the intake is the difference of one clock).
 
     Each period is what a flight's period costs the SITL: the setpoint datagram handed to the link as a
     socket would (decode, dispatch, validation, the lockstep ack), the physics steps with the autopilot
@@ -716,10 +717,10 @@ def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: s
         t = s.ls_frame_t_us
         frames = [peer.encode(setpoint(t + k * period_us)) for k in range(periods)]
         p0, b0 = s.ls_periods, s.ls_busy_s
-        t0 = time.process_time()
+        t0 = time.perf_counter()
         for f in frames:
             link._on_data(f, addr)
-        dt = time.process_time() - t0
+        dt = time.perf_counter() - t0
         if s.ls_periods - p0 != periods:
             raise RuntimeError(f"lockstep did not advance every period (state {s.ls_state})")
         if dt < total * periods:
@@ -728,10 +729,10 @@ def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: s
     def best(fn, n):
         out = float("inf")
         for _ in range(reps):
-            t0 = time.process_time()
+            t0 = time.perf_counter()
             for _ in range(n):
                 fn()
-            out = min(out, (time.process_time() - t0) / n)
+            out = min(out, (time.perf_counter() - t0) / n)
         return out * 1e6
 
     plant, x = s.vehicle.plant, s.vehicle.x
