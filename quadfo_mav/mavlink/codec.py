@@ -2,9 +2,10 @@
 
 API (shared by the SITL and the offboard client)::
 
-    from quadfo_mav.mavlink.codec import Codec, mavlink2
+    from quadfo_mav.mavlink.codec import Codec, Outgoing, mavlink2
     c = Codec(source_system=1, source_component=1)
     frame = c.encode(c.mav.heartbeat_encode(...))      # or c.encode(mavlink2.MAVLink_..._message(...))
+    frame = c.encode(Outgoing(mavlink2.MAVLink_..._message, args))  # the same bytes, without the object
     msgs = c.decode(datagram)                          # one UDP datagram -> list of messages, never raises
     msgs = c.feed(chunk)                               # byte stream (TCP, serial): keeps a partial frame
     c.counters                                         # Counter of what was received / dropped, by kind
