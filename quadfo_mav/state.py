@@ -5,33 +5,13 @@ Conversions to MAVLink's NED/FRD happen only in :mod:`quadfo_mav.frames`.
 """
 from __future__ import annotations
 
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import dataclass
 
 Vec3 = tuple[float, float, float]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
 
-def _slot_init(cls):
-    """Give a frozen slotted dataclass an ``__init__`` that stores each field through its slot's descriptor.
-
-    The generated one calls ``object.__setattr__`` by name for every field (frozen); these classes are built
-    several times per control tick (state, reference, command), and this one takes ~40 % less time. Same
-    signature and defaults; instances stay frozen (only ``__init__`` bypasses ``__setattr__``)."""
-    fs = fields(cls)
-    ns = {f"_set_{f.name}": cls.__dict__[f.name].__set__ for f in fs}
-    ns.update({f"_default_{f.name}": f.default for f in fs if f.default is not MISSING})
-    params = ", ".join(f.name if f.default is MISSING else f"{f.name}=_default_{f.name}" for f in fs)
-    body = "".join(f"    _set_{f.name}(self, {f.name})\n" for f in fs)
-    exec(f"def __init__(self, {params}):\n{body}", ns)  # noqa: S102 - our text only, like dataclasses itself
-    init = ns["__init__"]
-    init.__qualname__ = f"{cls.__qualname__}.__init__"
-    init.__annotations__ = cls.__init__.__annotations__
-    cls.__init__ = init
-    return cls
-
-
-@_slot_init
 @dataclass(frozen=True, slots=True)
 class VehicleState:
     """What a controller knows about the vehicle at time ``t_s`` (vehicle time, never wall time)."""
@@ -53,7 +33,6 @@ class VehicleState:
         return (phi, dphi, theta, dtheta, psi, dpsi, x, vx, y, vy, z, vz)
 
 
-@_slot_init
 @dataclass(frozen=True, slots=True)
 class Reference:
     """Desired position (with its first two derivatives) and yaw at time ``t_s``."""
@@ -82,7 +61,6 @@ the shell that allocates (simulation, SITL), not by controllers."""
 SAT_NAMES = {SAT_TILT: "tilt", SAT_THRUST: "thrust", SAT_VERTICAL: "vertical", SAT_TORQUE: "torque", SAT_ROTOR: "rotor"}
 
 
-@_slot_init
 @dataclass(frozen=True, slots=True)
 class Command:
     """A controller's output: total thrust and body torques, plus the attitude setpoint it tracked.
@@ -101,7 +79,6 @@ class Command:
     """Bitwise OR of the SAT_* flags active at this tick."""
 
 
-@_slot_init
 @dataclass(frozen=True, slots=True)
 class ControlOutput:
     """One controller tick: the command and the internals a run records (order x, y, z, φ, θ, ψ)."""
