@@ -1,4 +1,4 @@
-"""The state dataclasses keep the dataclass behaviour with their faster __init__ (state._slot_init)."""
+"""The state dataclasses keep their dataclass behaviour: signature, defaults, repr, equality, hash, immutability."""
 import copy
 import dataclasses
 import inspect
