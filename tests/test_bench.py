@@ -60,6 +60,14 @@ def test_loop_figures_are_consistent(quick):
     if quick["rtf_inprocess"] is not None:
         rec = quick["details"]["inprocess"]["ptfsmc"]["rtf"]
         assert rec["min"] <= quick["rtf_inprocess"] <= rec["max"]
+        lo = quick["details"]["inprocess"]["loop_overhead"]
+        assert lo["steps"] > 0 and _finite_positive(lo["loop_us_per_step"]["median"])
+        # the loop without a controller costs less per step than the whole PTFSMC run (CPU)
+        whole_us = 1e6 / quick["details"]["inprocess"]["ptfsmc"]["rtf_cpu"]["median"] * 1e-3
+        assert lo["loop_us_per_step"]["median"] + lo["plant_replay_us_per_step"]["median"] < whole_us
+    rt = quick["details"].get("latency", {}).get("realtime")
+    if rt is not None:
+        assert "not_measured" in rt or rt["p50_us"] <= rt["p99_us"]
 
 
 def test_fractional_figures_and_accuracy(quick):

@@ -236,6 +236,15 @@ def format_table(r: dict) -> str:
         rows.append((f"in-process {rec['simulated_s_per_repeat']:g} s scenario, {name} [x real time]",
                      _fmt(w["median"]), _fmt((rec.get("rtf_cpu") or {}).get("median")), _range(w), str(w["n"]),
                      "headline; cpu column: simulated s / CPU s; " + TARGETS["in-process ptfsmc"] if name == "ptfsmc" else ""))
+    lo = det.get("inprocess", {}).get("loop_overhead")
+    if lo:
+        label = "in-process loop overhead per step [us]"
+        if "not_measured" in lo:
+            rows.append((label, "-", "", "", "", f"not measured: {lo['not_measured']}"))
+        else:
+            w = lo["loop_us_per_step"]
+            rows.append((label, "", _fmt(w["median"]), _range(w), f"{lo['repeats']}x{lo['steps']}",
+                         "simulate() with a constant hover command minus its plant calls replayed (CPU)"))
     for k, label in (("rtf_inprocess", "in-process scenario [x real time]"),):
         if r.get(k) is None:
             missing(k, label)

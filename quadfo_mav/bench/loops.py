@@ -84,7 +84,62 @@ def inprocess(ctx: dict, repeats: int, quick: bool) -> dict:
             headline = rec["rtf"]["median"]
     if headline is None and "rtf_inprocess" not in not_measured:
         not_measured["rtf_inprocess"] = not_measured.get("rtf_inprocess.ptfsmc", "ptfsmc was not measured")
+    try:
+        details["loop_overhead"] = _loop_overhead(vehicle, scenario, duration, repeats if not quick else 1)
+    except Exception as e:
+        details["loop_overhead"] = {"not_measured": f"the constant-controller run failed: {type(e).__name__}: {e}"}
     return {"rtf_inprocess": headline, "details": details, "not_measured": not_measured}
+
+
+class _Hover:
+    """Always hover thrust and no torque: ``simulate()``'s loop with no control law in it."""
+
+    def __init__(self, vehicle):
+        from quadfo_mav.state import ZERO3, Command, ControlOutput
+
+        self._out = ControlOutput(Command(0.0, vehicle.mass_kg * vehicle.gravity_m_s2, ZERO3, ZERO3),
+                                  (0.0,) * 6, (0.0,) * 6)
+
+    def reset(self) -> None:
+        pass
+
+    def update(self, state, ref):
+        return self._out
+
+
+def _loop_overhead(vehicle, scenario, duration: float, repeats: int) -> dict:
+    """What ``simulate()`` costs per step beyond controller and plant: a run with :class:`_Hover`, minus a
+    replay of that run's own plant calls (recorded in an untimed run first; the runs are deterministic)."""
+    from quadfo_mav.plant import Plant
+    from quadfo_mav.simulate import simulate
+
+    calls = []
+    recorder = Plant(vehicle)
+    step = recorder.step
+    recorder.step = lambda x, w, d, dt: calls.append((x, w, d, dt)) or step(x, w, d, dt)
+    simulate(_Hover(vehicle), recorder, scenario, dt_s=DT_S, duration_s=duration)
+    runs, replays = [], []
+    for _ in range(max(1, min(repeats, 5))):
+        plant = Plant(vehicle)
+        c0 = time.thread_time()
+        res = simulate(_Hover(vehicle), plant, scenario, dt_s=DT_S, duration_s=duration)
+        runs.append(time.thread_time() - c0)
+        replay = Plant(vehicle).step
+        c0 = time.thread_time()
+        for x, w, d, dt in calls:
+            replay(x, w, d, dt)
+        replays.append(time.thread_time() - c0)
+    n = res.steps
+    per_step = [1e6 * (r - p) / n for r, p in zip(runs, replays)]
+    return {
+        "what": f"simulate() with a constant hover command ({duration:g} s of the paper scenario, no land detector) "
+                "minus a replay of its own plant calls, CPU time per 1 ms step",
+        "unit": "us", "steps": n, "repeats": len(runs),
+        "loop_us_per_step": spread(per_step),
+        "plant_replay_us_per_step": spread([1e6 * p / n for p in replays]),
+        "note": "with a real controller the loop costs more (controller and plant interleaved evict each other's "
+                "caches): compare rtf_cpu",
+    }
 
 
 # --- MAVLink ----------------------------------------------------------------------------------------------
