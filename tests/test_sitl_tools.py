@@ -4,23 +4,12 @@ import asyncio
 import os
 import re
 import shutil
-import socket
-import subprocess
-import sys
-import time
 
 import pytest
 
+from quadfo_mav.testing.e2e import free_udp_port
 from sitl.peer import until
 from sitl.server import Sitl, SitlOptions
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def test_mavproxy_heartbeat_params_mode_arm(tmp_path):

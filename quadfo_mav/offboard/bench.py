@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import asyncio
 import os
-import socket
 import subprocess
 import sys
 import tempfile
@@ -102,14 +101,6 @@ def measure_lockstep(duration_s: float = 80.0, rate_hz: float = 250.0, controlle
     return {"what": f"lockstep over UDP, {controller} {output}, {rate_hz:g} Hz setpoints, 1 kHz physics, "
                     f"{duration_s:g} s scenario", "load_avg": _load(), "best": best,
             "all_rtf": [r["real_time_factor"] for r in runs]}
-
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 async def _free_running_flight(plan, out: Path, sitl_args: list[str]):
