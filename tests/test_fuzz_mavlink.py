@@ -25,7 +25,7 @@ from collections import Counter
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from quadfo_mav.mavlink.codec import DROP_KINDS, Codec, mavlink2, signing_timestamp_now
+from quadfo_mav.mavlink.codec import Codec, mavlink2, signing_timestamp_now
 from quadfo_mav.testing import mavfuzz as fz
 
 # A hypothesis-drawn seed for a plain Random: fast enough for thousands of frames a second, and a failure
@@ -216,11 +216,9 @@ def test_codec_flood(rng):
         tx, rx = Codec(1, 1), Codec(255, 190)
         frames = [fz.random_frame(rng, tx, wild=0.3) for _ in range(20)]
         n = 500
-        t = time.perf_counter()
         got = 0
         for i in range(n):
             got += len(rx.decode(frames[i % 20]))
-        dt = time.perf_counter() - t
         TALLY["codec flood"] += n
         assert got == n and rx.counters["rx_frames"] == n
 

@@ -20,7 +20,6 @@ import asyncio
 import json
 import math
 import os
-import shutil
 import time
 from pathlib import Path
 

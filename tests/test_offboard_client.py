@@ -8,12 +8,10 @@ import asyncio
 import time
 
 import numpy as np
-import pytest
 
-from offboard_fake_vehicle import HOLD, OFFBOARD, FakeVehicle
+from offboard_fake_vehicle import FakeVehicle
 from quadfo_mav.mavlink import px4
 from quadfo_mav.mavlink.tlog import read_tlog
-from quadfo_mav.offboard.client import Client
 from quadfo_mav.offboard.flight import plan_from_options
 from quadfo_mav.offboard.replay import replay, replay_command
 from quadfo_mav.offboard.session import run_flight

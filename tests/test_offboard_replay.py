@@ -5,7 +5,6 @@ on purpose, the first test fails with the first differing setpoint: re-record th
 """
 from pathlib import Path
 
-import pytest
 
 from quadfo_mav.cli import main as cli_main
 from quadfo_mav.offboard.replay import replay

@@ -34,8 +34,7 @@ from quadfo_mav.metrics import compute_metrics
 from quadfo_mav.offboard.flight import plan_from_options
 from quadfo_mav.offboard.replay import replay
 from quadfo_mav.offboard.session import run_flight
-from quadfo_mav.offboard.state_machine import (EXIT_FAILSAFE, EXIT_INTERRUPTED, EXIT_LEFT_OFFBOARD, EXIT_OK,
-                                              Phase)
+from quadfo_mav.offboard.state_machine import EXIT_FAILSAFE, EXIT_INTERRUPTED, EXIT_LEFT_OFFBOARD, EXIT_OK
 
 DURATION_S = 4.0
 SETPOINTS = ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")

@@ -1,5 +1,4 @@
 """The flight sequence as a pure state machine: events in, actions out, no sockets, no clock."""
-import math
 
 import pytest
 from hypothesis import given, settings, strategies as st

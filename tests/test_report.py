@@ -24,7 +24,6 @@ def doc_with(better: str):
     good.euler_rad = good.euler_sp_rad + 0.5 * (base.euler_rad - base.euler_sp_rad)
     good.sigma = 0.5 * base.sigma
     good.torque_flu_nm = 0.25 * base.torque_flu_nm
-    worse = "pttsmm" if better == "ptfsmc" else "ptfsmc"
     return metrics_document({"scenario": "synthetic"}, {"ptfsmc": compute_metrics(good if better == "ptfsmc" else base),
                                                         "pttsmm": compute_metrics(good if better == "pttsmm" else base)})
 

@@ -1,9 +1,7 @@
 """Lockstep over real UDP: the protocol, bit-identical tlogs, failsafe timing on simulated time, loss of the client."""
 
 import asyncio
-import math
 
-import pytest
 
 from quadfo_mav.mavlink import px4
 from quadfo_mav.mavlink.codec import mavlink2 as m
