@@ -513,6 +513,7 @@ class Sitl:
                 if ls is self.ls:
                     continue
                 ls.link.send_frame(ls.beacon.encode(hb))
+                ls.link.flush()  # links batch until a period ends, and while frozen no period ends
         if self.ls_state in ("pending", "engaged") and now - self.ls_last_ack_mono > self.opts.lockstep_timeout_s:
             self.counters["lockstep_timeouts"] += 1
             self._lockstep_release(f"lockstep: no answer for {self.opts.lockstep_timeout_s:g}s, free-running")

@@ -321,3 +321,50 @@ def test_two_lockstep_flights_are_identical_up_to_the_release(tmp_path):
     assert ra.code == rb.code == EXIT_OK
     fa, fb = frames(ra.out), frames(rb.out)
     assert len(fa) > 1000 and fa == fb
+
+
+def test_lockstep_against_a_separate_sitl_process_flies_the_embedded_flight(tmp_path):
+    """``quadfo-sitl --lockstep`` in its own process, discovered by its HEARTBEAT beacon, and
+    ``quadfo-mav --connect udpin:... --lockstep``: the clock waits for the client as in one process, so the vehicle
+    states and setpoints are the embedded flight's, byte for byte, until the clock is handed back."""
+    import subprocess
+    import sys
+
+    import yaml
+
+    from quadfo_mav.testing.e2e import free_udp_port
+
+    def states_and_setpoints(run_dir):
+        out = []
+        for rec in read_tlog(run_dir / "flight.tlog"):
+            m = rec.msg
+            if m is None:
+                continue
+            if m.get_type() == "COMMAND_LONG" and m.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL and m.param2 == -1 \
+                    and int(m.param1) == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
+                break
+            if m.get_type() in ("ATTITUDE", "LOCAL_POSITION_NED") + SETPOINTS:
+                out.append((m.get_type(), bytes(rec.frame[10:10 + rec.frame[1]])))
+        return out
+
+    duration = 1.5
+    embedded, _ = fly(tmp_path / "embedded", duration=duration)
+    assert embedded.code == EXIT_OK, embedded.reason
+    port = free_udp_port()
+    plan = plan_from_options(connect=None, duration_s=duration)
+    scn = tmp_path / "scenario.yaml"
+    scn.write_text(yaml.safe_dump(plan.scenario.to_dict(), sort_keys=False), encoding="utf-8")
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", "--lockstep", "--link", f"udpout:127.0.0.1:{port}",
+                             "--scenario", str(scn), "--dist-start", "armed", "--param", "COM_DISARM_LAND=-1",
+                             "--speed", "50", "-q"], stderr=subprocess.PIPE, text=True)
+    try:
+        client = subprocess.run([sys.executable, "-m", "quadfo_mav.cli", "fly", "--connect", f"udpin:127.0.0.1:{port}",
+                                 "--lockstep", "--duration", str(duration), "--out", str(tmp_path / "separate"),
+                                 "--quiet"], capture_output=True, text=True, timeout=120)
+    finally:
+        sitl.terminate()
+        _, sitl_err = sitl.communicate(timeout=10)
+    assert client.returncode == EXIT_OK, client.stderr
+    assert "lockstep_periods=" in sitl_err and "lockstep_periods=0 " not in sitl_err, sitl_err
+    a, b = states_and_setpoints(embedded.out), states_and_setpoints(tmp_path / "separate")
+    assert len(a) > 3 * duration * 250 and a == b

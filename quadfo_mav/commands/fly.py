@@ -3,7 +3,7 @@
     quadfo-mav [fly] [--connect URL] [--scenario NAME|FILE] [--controller ptfsmc|pttsmm|pid]
                      [--output attitude|torque] [--rate HZ] [--config FILE] [--out DIR]
                      [--signing-key FILE] [--require-signed] [--dry-run] [--takeover] [--duration S]
-                     [--fractional-method M] [--quiet]
+                     [--fractional-method M] [--lockstep] [--quiet]
 
 Without ``--connect`` the bundled SITL is started on a free loopback port, in lockstep, and the paper's
 scenario is flown with the full torque cascade (``--output torque``); with ``--connect`` the output defaults to
@@ -44,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--takeover", action="store_true", help="accept a vehicle already armed in another mode")
     parser.add_argument("--duration", metavar="S", help="fly only the first S seconds of the scenario")
     parser.add_argument("--fractional-method", metavar="M", help="sumexp, oustaloup or gl (PTFSMC)")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="with --connect: the vehicle is a bundled SITL started with 'quadfo-sitl --lockstep' "
+                             "(its clock waits for our setpoints; output defaults to torque as for the embedded SITL)")
     parser.add_argument("--quiet", action="store_true", help="only warnings and errors on stderr")
 
 
@@ -76,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     plan = plan_from_options(connect=args.connect, scenario=args.scenario, controller=args.controller,
                              output=args.output, rate_hz=args.rate, config_file=args.config,
                              duration_s=args.duration, dry_run=args.dry_run, takeover=args.takeover,
-                             fractional_method=args.fractional_method)
+                             fractional_method=args.fractional_method, lockstep=args.lockstep)
     key = None
     if args.signing_key:
         try:

@@ -81,7 +81,9 @@ def _number(name: str, value: Any, lo: float, hi: float, unit: str) -> float:
 def plan_from_options(*, connect: str | None, scenario: str = "paper", controller: str = "ptfsmc",
                       output: str | None = None, rate_hz: Any = None, config_file: str | None = None,
                       duration_s: Any = None, dry_run: bool = False, takeover: bool = False,
-                      fractional_method: str | None = None) -> FlightPlan:
+                      fractional_method: str | None = None, lockstep: bool = False) -> FlightPlan:
+    """The plan of one flight from the command line's options. ``lockstep`` with ``connect``: the vehicle is a
+    bundled SITL started elsewhere with ``quadfo-sitl --lockstep`` (without ``connect`` it always is)."""
     from ..controllers import CONTROLLERS, load_gains
     from ..config import load_vehicle
     from ..mavlink.actuator_scaling import default_hover_thrust
@@ -92,6 +94,7 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
     if output is not None and output not in OUTPUTS:
         raise ConfigError(f"--output {output!r} is not allowed: expected one of {', '.join(OUTPUTS)}")
     overrides = load_overrides(config_file)
+    bundled = connect is None or lockstep  # the vehicle is our SITL in lockstep
     settings = load_offboard(overrides=overrides.get("offboard"))
     vehicle = load_vehicle(overrides=overrides.get("vehicle"))
     sc = load_scenario(scenario, overrides.get("scenario"))
@@ -102,12 +105,12 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
     rate = settings.rate_hz if rate_hz is None else _number("--rate", rate_hz, RATE_MIN_HZ, RATE_MAX_HZ, "Hz")
     ctl = settings["control"]
     if output is None:
-        output = ctl["output_connect"] if connect else ctl["output_embedded"]
+        output = ctl["output_embedded"] if bundled else ctl["output_connect"]
     # attitude output: the gains files' attitude_output values (an autopilot's attitude loop flies the setpoint)
     gains = load_gains(controller, overrides.get(controller), output=output)
     hover = settings["thrust_model"]["hover_thrust"]
     user = overrides.get("offboard", {}) or {}
-    if connect is None:
+    if bundled:
         if "hover_thrust" not in user.get("thrust_model", {}):
             hover = default_hover_thrust(vehicle)  # the bundled SITL's own model (quadfo_mav/mavlink/actuator_scaling)
         if "tick_on" not in user.get("telemetry", {}):
@@ -116,7 +119,7 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
             settings = offboard_from_dict(deep_merge(settings.raw, {"telemetry": {"tick_on": "attitude_and_position"}}),
                                           "config/offboard.yaml (embedded SITL)")
     setup = PilotSetup(output=output, rate_hz=rate, duration_s=sc.duration_s, hover_thrust=hover, dry_run=dry_run,
-                       allow_takeover=takeover or settings["sequence"]["allow_takeover"], lockstep=connect is None)
+                       allow_takeover=takeover or settings["sequence"]["allow_takeover"], lockstep=bundled)
     return FlightPlan(vehicle, sc, controller, gains, fractional_method, settings, setup,
                       facts={"connect": connect or "embedded SITL", "scenario_source": scenario,
                              "config_file": config_file}, land_detector=land)
