@@ -90,6 +90,22 @@ def fly(tmp_path, *, controller="ptfsmc", output="torque", duration=DURATION_S, 
     return asyncio.run(main())
 
 
+def exchanged_until_release(run_dir, types=None):
+    """(component, type, payload) of every message in the run's tlog until the client hands the lockstep clock back
+    (SET_MESSAGE_INTERVAL(ATTITUDE, -1)): all of them but the client's own wall-clock heartbeats, or only ``types``."""
+    out = []
+    for rec in read_tlog(run_dir / "flight.tlog"):
+        m = rec.msg
+        if m is None:
+            continue
+        if m.get_type() == "COMMAND_LONG" and m.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL and m.param2 == -1 \
+                and int(m.param1) == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
+            break
+        if (m.get_type() in types) if types is not None else (m.get_type() != "HEARTBEAT" or m.get_srcComponent() == 1):
+            out.append((m.get_srcComponent(), m.get_type(), bytes(rec.frame[10:10 + rec.frame[1]])))
+    return out
+
+
 def tlog_setpoints(path):
     return [rec for rec in read_tlog(path) if rec.msg is not None and rec.msg.get_type() in SETPOINTS]
 
@@ -300,26 +316,13 @@ def test_two_lockstep_flights_are_identical_up_to_the_release(tmp_path):
     """Everything the client sends between frames goes with its next answer (docs/sitl.md, lockstep ordering):
     the same flight twice gives the same vehicle messages and setpoints, byte for byte, until the clock is handed
     back for the landing."""
-    def frames(run_dir):
-        out = []
-        for rec in read_tlog(run_dir / "flight.tlog"):
-            m = rec.msg
-            if m is None:
-                continue
-            if m.get_type() == "COMMAND_LONG" and m.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL and m.param2 == -1 \
-                    and int(m.param1) == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
-                break
-            if m.get_type() != "HEARTBEAT" or m.get_srcComponent() == 1:
-                out.append((m.get_srcComponent(), m.get_type(), bytes(rec.frame[10:10 + rec.frame[1]])))
-        return out
-
     a_dir, b_dir = tmp_path / "a", tmp_path / "b"
     a_dir.mkdir()
     b_dir.mkdir()
     ra, _ = fly(a_dir, duration=1.5)
     rb, _ = fly(b_dir, duration=1.5)
     assert ra.code == rb.code == EXIT_OK
-    fa, fb = frames(ra.out), frames(rb.out)
+    fa, fb = exchanged_until_release(ra.out), exchanged_until_release(rb.out)
     assert len(fa) > 1000 and fa == fb
 
 
@@ -333,19 +336,6 @@ def test_lockstep_against_a_separate_sitl_process_flies_the_embedded_flight(tmp_
     import yaml
 
     from quadfo_mav.testing.e2e import free_udp_port
-
-    def states_and_setpoints(run_dir):
-        out = []
-        for rec in read_tlog(run_dir / "flight.tlog"):
-            m = rec.msg
-            if m is None:
-                continue
-            if m.get_type() == "COMMAND_LONG" and m.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL and m.param2 == -1 \
-                    and int(m.param1) == mavlink2.MAVLINK_MSG_ID_ATTITUDE:
-                break
-            if m.get_type() in ("ATTITUDE", "LOCAL_POSITION_NED") + SETPOINTS:
-                out.append((m.get_type(), bytes(rec.frame[10:10 + rec.frame[1]])))
-        return out
 
     duration = 1.5
     embedded, _ = fly(tmp_path / "embedded", duration=duration)
@@ -366,5 +356,7 @@ def test_lockstep_against_a_separate_sitl_process_flies_the_embedded_flight(tmp_
         _, sitl_err = sitl.communicate(timeout=10)
     assert client.returncode == EXIT_OK, client.stderr
     assert "lockstep_periods=" in sitl_err and "lockstep_periods=0 " not in sitl_err, sitl_err
-    a, b = states_and_setpoints(embedded.out), states_and_setpoints(tmp_path / "separate")
+    keep = ("ATTITUDE", "LOCAL_POSITION_NED") + SETPOINTS
+    a = exchanged_until_release(embedded.out, keep)
+    b = exchanged_until_release(tmp_path / "separate", keep)
     assert len(a) > 3 * duration * 250 and a == b
