@@ -47,10 +47,11 @@ class TickRecorder:
             c = _NO_COMMAND
         else:
             cmd = co.command
-            c = (cmd.thrust_n, *cmd.torque_flu_nm, *cmd.euler_sp_rad, float(cmd.saturation), *co.error, *co.sigma)
-        self._data.extend((state.t_s, float(stamp_us), float(phase), float(stream), t_scenario_s,
-                           *state.pos_nwu_m, *state.vel_nwu_m_s, *state.euler_rad, *state.euler_rate_rad_s,
-                           *r, *c, *setpoint[:5], *_PAD[min(len(setpoint), 5)], hover, position_age_s))
+            c = (cmd.thrust_n, *cmd.torque_flu_nm, *cmd.euler_sp_rad, cmd.saturation, *co.error, *co.sigma)
+        # one list for fromlist, the integers converted there: half the cost of extend() on a tuple (every tick)
+        self._data.fromlist([state.t_s, stamp_us, phase, stream, t_scenario_s,
+                             *state.pos_nwu_m, *state.vel_nwu_m_s, *state.euler_rad, *state.euler_rate_rad_s,
+                             *r, *c, *setpoint[:5], *_PAD[min(len(setpoint), 5)], hover, position_age_s])
         self.rows += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
