@@ -27,7 +27,7 @@ from ..mavlink import px4
 from ..mavlink.codec import Codec, mavlink2
 from ..mavlink.link import Link, open_link
 from ..mavlink.tlog import TlogWriter
-from .pilot import SETPOINT_TYPES, Pilot
+from .pilot import Pilot
 from .state_machine import EXIT_FAILED, EXIT_INTERRUPTED
 
 WATCHDOG_PERIOD_S = 0.01
@@ -89,17 +89,16 @@ class Client:
         pilot = self.pilot
         if pilot.finished is not None:
             return
+        sent = pilot.sent_setpoints
         try:
             out = pilot.handle(rx.msg, rx.mono_s)
         except Exception as exc:  # the pilot must never raise; if it does, fail safe
             out = pilot.fault(f"internal error: {type(exc).__name__}: {exc}", time.monotonic())
+            sent = pilot.sent_setpoints  # what the failed call had counted was not sent
         if out:
             self._send(out)
-            if self.measure_latency:
-                for m in out:
-                    if m.get_type() in SETPOINT_TYPES:
-                        self.latency_s.append(time.monotonic() - rx.mono_s)
-                        break
+            if self.measure_latency and pilot.sent_setpoints != sent:  # a setpoint went out (one per answer)
+                self.latency_s.append(time.monotonic() - rx.mono_s)
         self._check_done()
 
     async def _heartbeat(self, period: float) -> None:

@@ -52,6 +52,11 @@ from .thrust_model import ThrustModel
 
 PHASE_CODES = {p: i for i, p in enumerate(Phase)}
 
+# The members the per-tick path compares with, bound once: on Python 3.11 every attribute read on an Enum class goes
+# through EnumType's __getattr__ hook (about 0.1 µs, several per tick).
+_FLY, _PRESTREAM = Phase.FLY, Phase.PRESTREAM
+_NO_STREAM, _IDLE = Stream.NONE, Stream.IDLE
+
 SETPOINT_TYPES = ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")
 
 
@@ -180,15 +185,16 @@ class Pilot:
         or t + P depending on scheduling."""
         if not self.setup.lockstep:
             return
-        if self.seq.stream != Stream.NONE and self.sent_setpoints:
-            self._deferred.extend(out[mark:])
-            del out[mark:]
+        if self.seq.stream is not _NO_STREAM and self.sent_setpoints:
+            if len(out) > mark:
+                self._deferred.extend(out[mark:])
+                del out[mark:]
         elif self._deferred:
             out[mark:mark] = self._deferred
             self._deferred = []
 
     def _release_lockstep(self, out: list) -> None:
-        if self.setup.lockstep and not self._released and self.sent_setpoints and self.seq.stream == Stream.NONE:
+        if self.seq.stream is _NO_STREAM and self.setup.lockstep and not self._released and self.sent_setpoints:
             self._released = True
             out.append(mavlink2.MAVLink_command_long_message(
                 self.target[0], self.target[1], px4.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
@@ -251,23 +257,12 @@ class Pilot:
         if msg.get_srcSystem() != self.target[0] or msg.get_srcComponent() != self.target[1]:
             self.counters["ignored_other_source"] += 1
             return out
-        seq = self.seq
-        name = msg.get_type()
         state = self.telemetry.feed(msg, now)
         if state is not None:
-            self._state = state
-            self._stamp_us = self.telemetry.tick_stamp_us
-            self._answered = False
-            if self.land is not None and seq.phase == Phase.FLY:
-                self._check_landed(state, now, out)
-            stream = seq.on_tick(state.t_s, now,
-                                 self.telemetry.stream_rate_hz() if seq.phase == Phase.PRESTREAM else None)
-            self._run(seq.take(), out)
-            if stream != Stream.NONE:
-                self._answer(stream, out)
-            self._between_frames(out, len(out))
-            self._release_lockstep(out)
+            self._on_state(state, now, out)
             return out
+        seq = self.seq
+        name = msg.get_type()
         if name == "HEARTBEAT":
             try:
                 st = VehicleStatus(int(msg.type), int(msg.autopilot), int(msg.base_mode), int(msg.custom_mode),
@@ -296,6 +291,22 @@ class Pilot:
         self._release_lockstep(out)
         return out
 
+    def _on_state(self, state: VehicleState, now: float, out: list) -> None:
+        """A new state sample (a tick): the land detector, the sequence, the answer if streaming."""
+        seq = self.seq
+        self._state = state
+        self._stamp_us = self.telemetry.tick_stamp_us
+        self._answered = False
+        phase = seq.phase
+        if phase is _FLY and self.land is not None:
+            self._check_landed(state, now, out)
+        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None)
+        self._run(seq.take(), out)
+        if stream is not _NO_STREAM:
+            self._answer(stream, out)
+        self._between_frames(out, len(out))
+        self._release_lockstep(out)
+
     def _check_landed(self, state: VehicleState, now: float, out: list) -> None:
         t = state.t_s - self._t0
         try:
@@ -309,7 +320,7 @@ class Pilot:
 
     # ------------------------------------------------------------------ setpoints
     def _answer_pending(self, out: list) -> None:
-        if not self._answered and self._state is not None and self.seq.stream != Stream.NONE:
+        if not self._answered and self._state is not None and self.seq.stream is not _NO_STREAM:
             self._answer(self.seq.stream, out)
 
     def _answer(self, stream: Stream, out: list) -> None:
@@ -319,7 +330,7 @@ class Pilot:
             self._watch_from = self._now
         self._answered = True
         stamp = self._stamp_us
-        if stream == Stream.IDLE:
+        if stream is _IDLE:
             sp, ok, row = self._idle(state, stamp), True, None
         else:
             sp, row, err = self._control(state, stamp)
@@ -333,7 +344,7 @@ class Pilot:
                           out)
         if ok:
             self.guard.last_safe = sp
-            if row is not None and self.excursion is not None and self.seq.phase == Phase.FLY:
+            if row is not None and self.excursion is not None and self.seq.phase is _FLY:
                 why = self.excursion.update(row[0], state.pos_nwu_m, row[1].pos_nwu_m, self._tilt_limited)
                 if why is not None:  # F9: diverging; this setpoint is the last one
                     self._run(self.seq.on_fault(f"excursion: {why}", self._now), out)
