@@ -15,7 +15,7 @@ import pytest
 from quadfo_mav.config import ConfigError, load_vehicle
 from quadfo_mav.mavlink import px4
 from quadfo_mav.mavlink.codec import Codec, mavlink2 as m
-from quadfo_mav.offboard.excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit
+from quadfo_mav.offboard.excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit, tilt_limit_cos
 from quadfo_mav.offboard.pilot import Pilot, PilotSetup
 from quadfo_mav.offboard.settings import load_offboard
 from quadfo_mav.offboard.state_machine import EXIT_FAILSAFE, Phase
@@ -60,6 +60,10 @@ def test_tilt_limit_margin():
     assert at_tilt_limit((0.0, -math.radians(34.6), 0.0), TILT_MAX)
     assert not at_tilt_limit((math.radians(24.0), 0.0, 0.0), TILT_MAX)
     assert not at_tilt_limit((math.nan, 0.0, 0.0), TILT_MAX)  # non-finite: the setpoint guard's business
+    cos_limit = tilt_limit_cos(TILT_MAX)  # precomputed once per flight by the pilot: the same answers
+    for e in ((TILT_MAX, 0.0, 1.0), (0.0, -math.radians(34.6), 0.0), (math.radians(24.0), 0.0, 0.0),
+              (math.nan, 0.0, 0.0)):
+        assert at_tilt_limit(e, TILT_MAX, cos_limit) == at_tilt_limit(e, TILT_MAX)
 
 
 @pytest.mark.parametrize("key,value", [("max_position_error_m", -1), ("max_tilt_saturation_s", "3 s"),

@@ -87,6 +87,12 @@ def test_actuator_setpoint_clamps():
     assert clipped and sp.controls == (1.0, 1.0, -1.0, 1.0)
     sp, clipped = actuator_setpoint(0, -5.0, (0, 0, 0), VEHICLE)
     assert clipped and sp.controls[3] == 0.0
+    mx = VEHICLE.torque_max_flu_nm[0]
+    sp, clipped = actuator_setpoint(0, VEHICLE.thrust_max_n, (mx, 0, 0), VEHICLE)  # at the bounds: not clipped
+    assert not clipped and sp.controls == (1.0, 0.0, 0.0, 1.0)
+    for bad in (math.nan, math.inf):  # never clamped into a valid command
+        sp, clipped = actuator_setpoint(0, 1.0, (bad, 0, 0), VEHICLE)
+        assert not clipped and all(math.isnan(v) for v in sp.controls)
 
 
 # ---------------------------------------------------------------- guard
@@ -197,11 +203,14 @@ def test_non_finite_implausible_and_jumping_samples_are_dropped_and_counted():
     assert a.feed(att(4, roll=math.nan)) is None
     assert a.feed(att(4, p=1e6)) is None
     assert a.feed(pos(4, x=math.inf)) is None
+    assert a.feed(pos(4, x=2e5, vz=math.nan)) is None  # non-finite wins over implausible
+    assert a.feed(pos(4, vx=-250.0)) is None
     assert a.feed(att(4)) is not None
     assert a.feed(att(4 + 5000)) is None  # 5 s jump: a corrupt stamp must not lock out the real ones
     assert a.feed(att(8)) is not None
     c = a.counters
-    assert (c["attitude_nonfinite"], c["attitude_implausible"], c["position_nonfinite"], c["attitude_time_jump"]) == (1, 1, 1, 1)
+    assert (c["attitude_nonfinite"], c["attitude_implausible"], c["position_nonfinite"], c["attitude_time_jump"]) == (1, 1, 2, 1)
+    assert c["position_implausible"] == 1
 
 
 def test_faster_telemetry_is_decimated_to_the_control_rate_on_vehicle_time():

@@ -82,7 +82,14 @@ to the same 35° themselves (config/controllers/*.yaml ``tilt_max_deg``), so the
 limit at (not beyond) it, give or take rounding."""
 
 
-def at_tilt_limit(euler_sp_rad, tilt_max_rad: float) -> bool:
-    """The attitude setpoint (φ, θ, ψ) leans at or beyond ``tilt_max_rad`` (less the margin)."""
+def tilt_limit_cos(tilt_max_rad: float) -> float:
+    """cos of the lean from which :func:`at_tilt_limit` counts a setpoint as limited (the limit less the margin)."""
+    return math.cos(max(0.0, tilt_max_rad - TILT_LIMIT_MARGIN_RAD))
+
+
+def at_tilt_limit(euler_sp_rad, tilt_max_rad: float, cos_limit: float | None = None) -> bool:
+    """The attitude setpoint (φ, θ, ψ) leans at or beyond ``tilt_max_rad`` (less the margin).
+
+    ``cos_limit``: :func:`tilt_limit_cos` of ``tilt_max_rad``, precomputed by callers that run every tick."""
     zz = math.cos(euler_sp_rad[0]) * math.cos(euler_sp_rad[1])
-    return zz <= math.cos(max(0.0, tilt_max_rad - TILT_LIMIT_MARGIN_RAD))
+    return zz <= (tilt_limit_cos(tilt_max_rad) if cos_limit is None else cos_limit)

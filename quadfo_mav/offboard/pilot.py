@@ -45,7 +45,7 @@ from .settings import OffboardConfig
 from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attitude_setpoint, idle_actuator,
                         idle_attitude, limit_tilt)
 from .state_machine import Finish, FlightSequence, Log, Phase, SendCommand, Stream, VehicleStatus
-from .excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit
+from .excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit, tilt_limit_cos
 from .record import TickRecorder
 from .telemetry import TelemetryAssembler
 from .thrust_model import ThrustModel
@@ -109,6 +109,7 @@ class Pilot:
                                                     dry_run=setup.dry_run, allow_takeover=setup.allow_takeover))
         self.thrust = ThrustModel(settings.thrust_model(setup.hover_thrust), vehicle.mass_kg, vehicle.gravity_m_s2)
         self.tilt_max_rad = math.radians(settings["control"]["tilt_max_deg"])
+        self._tilt_limit_cos = tilt_limit_cos(self.tilt_max_rad)
         self.guard = SetpointGuard()
         self.torque_mode = setup.output == "torque"
         self._scales = actuator_scales(vehicle)
@@ -403,8 +404,8 @@ class Pilot:
             co = self.controller.update(local, ref)
             cmd = co.command
             self._last_thrust_n = cmd.thrust_n
-            self._tilt_limited = bool(cmd.saturation & SAT_TILT) or at_tilt_limit(cmd.euler_sp_rad,
-                                                                                  self.tilt_max_rad)
+            self._tilt_limited = bool(cmd.saturation & SAT_TILT) or at_tilt_limit(
+                cmd.euler_sp_rad, self.tilt_max_rad, self._tilt_limit_cos)
             if self.torque_mode:
                 sp, _clip = actuator_setpoint(stamp, cmd.thrust_n, cmd.torque_flu_nm, self.vehicle, self._scales)
             else:

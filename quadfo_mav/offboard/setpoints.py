@@ -120,6 +120,8 @@ def actuator_setpoint(time_usec: int, thrust_n: float, torque_flu_nm: Vec3, vehi
     mx, my, mz, tmax = actuator_scales(vehicle) if scales is None else scales
     tx, ty, tz = flu_to_frd(torque_flu_nm)
     r, p, y, f = tx / mx, ty / my, tz / mz, thrust_n / tmax
+    if -1.0 <= r <= 1.0 and -1.0 <= p <= 1.0 and -1.0 <= y <= 1.0 and 0.0 <= f <= 1.0:
+        return ActuatorSetpoint(int(time_usec), (r, p, y, f)), False  # in range (so finite): as it is, every tick
     isfinite = math.isfinite
     if not (isfinite(r) and isfinite(p) and isfinite(y) and isfinite(f)):
         # never clamp an infinity into a valid full-scale command

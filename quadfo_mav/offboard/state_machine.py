@@ -68,6 +68,11 @@ class Stream(enum.Enum):
     """The controller's setpoint."""
 
 
+# The phases :meth:`FlightSequence.on_tick` tests on every state sample, bound once: on Python 3.11 every attribute
+# read on an Enum class goes through EnumType's __getattr__ hook (about 0.1 µs each).
+_POSITION, _PRESTREAM, _FLY = Phase.POSITION, Phase.PRESTREAM, Phase.FLY
+
+
 @dataclass(frozen=True, slots=True)
 class VehicleStatus:
     """The parts of a vehicle HEARTBEAT the sequence needs."""
@@ -446,10 +451,10 @@ class FlightSequence:
         self._offboard.ticks += 1
         self._armed.ticks += 1
         self._precheck_position = True  # a complete, finite state sample: the position is valid
-        if self.phase == Phase.POSITION:
+        if self.phase is _POSITION:
             self._position_ok(now)
         ph = self.phase
-        if ph == Phase.PRESTREAM:
+        if ph is _PRESTREAM:
             if self._prestream_first is None:
                 self._prestream_first = t_s
             self._prestream_count += 1
@@ -471,7 +476,7 @@ class FlightSequence:
                     assert self.autopilot is not None
                     self._send(now, px4.MAV_CMD_DO_SET_MODE, _params(*self.autopilot.offboard_mode_params),
                                "set mode OFFBOARD")
-        elif ph == Phase.FLY:
+        elif ph is _FLY:
             if self.fly_t0_s is None:
                 self.fly_t0_s = t_s
                 self._log(f"scenario starts at vehicle time {t_s:.3f} s")
