@@ -7,6 +7,7 @@ to walk in a long flight, which kept the latency tail low), and come out as name
 from __future__ import annotations
 
 import math
+import struct
 from array import array
 
 import numpy as np
@@ -29,6 +30,8 @@ COLUMNS: tuple[tuple[str, int], ...] = (
 """(name, width) of each field of a row, in order. ``setpoint`` holds the normalised values sent: q (4) and
 thrust for SET_ATTITUDE_TARGET, controls 0..3 (then NaN) for SET_ACTUATOR_CONTROL_TARGET."""
 WIDTH = sum(w for _, w in COLUMNS)
+_ROW = struct.Struct(f"{WIDTH}d")
+"""One row as the array stores it (native doubles)."""
 _INT_FIELDS = {"stamp_us": np.int64, "phase": np.int16, "stream": np.int8, "saturation": np.int64}
 
 
@@ -48,10 +51,11 @@ class TickRecorder:
         else:
             cmd = co.command
             c = (cmd.thrust_n, *cmd.torque_flu_nm, *cmd.euler_sp_rad, cmd.saturation, *co.error, *co.sigma)
-        # one list for fromlist, the integers converted there: half the cost of extend() on a tuple (every tick)
-        self._data.fromlist([state.t_s, stamp_us, phase, stream, t_scenario_s,
-                             *state.pos_nwu_m, *state.vel_nwu_m_s, *state.euler_rad, *state.euler_rate_rad_s,
-                             *r, *c, *setpoint[:5], *_PAD[min(len(setpoint), 5)], hover, position_age_s])
+        # packed by one Struct (the integers converted there): a third of the cost of extend() on a tuple, which
+        # parses every item on its own (every tick)
+        self._data.frombytes(_ROW.pack(state.t_s, stamp_us, phase, stream, t_scenario_s,
+                                       *state.pos_nwu_m, *state.vel_nwu_m_s, *state.euler_rad, *state.euler_rate_rad_s,
+                                       *r, *c, *setpoint[:5], *_PAD[min(len(setpoint), 5)], hover, position_age_s))
         self.rows += 1
 
     def arrays(self) -> dict[str, np.ndarray]:
