@@ -532,7 +532,6 @@ class Autopilot:
         self.t_us = t_us
         self.on_ground = on_ground
         self._get_state = get_state
-        g = self.params
         if not on_ground:
             self.ground_since_us = None
             if altitude_m > 0.3:
@@ -559,6 +558,7 @@ class Autopilot:
         # auto disarm
         if on_ground and self.ground_since_us is not None:
             grounded_s = (t_us - self.ground_since_us) * 1e-6
+            g = self.params
             dl, dp = g["COM_DISARM_LAND"], g["COM_DISARM_PRFLT"]
             if self.ever_airborne and dl > 0 and grounded_s >= dl and self.mode != TAKEOFF:
                 self._disarm("Disarmed after landing")
@@ -597,24 +597,23 @@ class Autopilot:
 
     def _control(self, t_us: int, on_ground: bool) -> tuple:
         m = self.mode
-        step = t_us // 1000
-        fc = self.fc
-        if m == OFFBOARD:
+        offboard = m == OFFBOARD
+        if offboard:
             sp = self.sp
             if sp is None:
                 return self._idle()
-            if sp.kind == "actuator":
+            if sp.kind == "actuator":  # the torque-level path, every step of a flight: nothing else to do
                 if self._act_stale_us <= 1 or t_us - sp.t_us <= self._act_stale_us:
                     self._omega = sp.omega
                     return sp.omega
-                return self._stale_actuator_hold(t_us, step, sp, on_ground)
-            if step % ATT_DIV:
-                return self._omega
-        if step % ATT_DIV and step % POS_DIV:
+                return self._stale_actuator_hold(t_us, t_us // 1000, sp, on_ground)
+        step = t_us // 1000
+        if step % ATT_DIV and (offboard or step % POS_DIV):  # offboard setpoints fly at the attitude rate
             return self._omega
+        fc = self.fc
         s = self._get_state()
         self.state = s
-        if m == OFFBOARD:
+        if offboard:
             if sp.kind == "attitude":
                 self._thrust_n = sp.thrust_n
                 self._omega = fc.rotor_speeds(sp.thrust_n, fc.attitude(s, sp.euler_nwu, sp.thrust_n, sp.rate_ff))

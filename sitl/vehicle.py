@@ -55,30 +55,27 @@ class Noise:
 class Published:
     """What the vehicle's estimator publishes at ``t_us`` (MAVLink frames: NED/FRD), possibly noisy.
 
-    ``pos_ned``, ``vel_ned``, ``euler_ned``, ``rates_frd`` are computed at once (every lockstep frame needs
-    them); ``q_ned``, ``accel_frd`` (specific force, m/s²) and ``state`` (the same in the paper frame) on
-    first use. The noise is drawn once, at construction, so what is drawn never depends on what is read.
+    ``pos_ned``, ``vel_ned``, ``euler_ned``, ``rates_frd`` are given (every lockstep frame sends them);
+    ``q_ned``, ``accel_frd`` (specific force, m/s²) and ``state`` (the same in the paper frame: the sign flips
+    undone, which gives back the very floats) are computed on first use. The noise is drawn once, before
+    construction, so what is drawn never depends on what is read.
     """
 
-    __slots__ = ("t_us", "pos_ned", "vel_ned", "euler_ned", "rates_frd", "_eul", "_rates_flu", "_pos", "_vel",
-                 "_resid", "_x", "_x_prev", "_gz", "_q", "_acc", "_state", "_t_s")
+    __slots__ = ("t_us", "pos_ned", "vel_ned", "euler_ned", "rates_frd", "_resid", "_x", "_x_prev", "_gz", "_q",
+                 "_acc", "_state")
 
-    def __init__(self, t_us, pos, vel, eul, rates_flu, resid, x, x_prev, gz):
+    def __init__(self, t_us, pos_ned, vel_ned, euler_ned, rates_frd, resid, x, x_prev, gz):
         self.t_us = t_us
-        self._t_s = t_us * 1e-6
-        self._pos, self._vel, self._eul, self._rates_flu = pos, vel, eul, rates_flu
+        self.pos_ned, self.vel_ned, self.euler_ned, self.rates_frd = pos_ned, vel_ned, euler_ned, rates_frd
         self._resid = resid
         self._x, self._x_prev, self._gz = x, x_prev, gz  # for the specific force, on first use
-        self.pos_ned = (pos[0], -pos[1], -pos[2])
-        self.vel_ned = (vel[0], -vel[1], -vel[2])
-        self.euler_ned = (eul[0], -eul[1], -eul[2])
-        self.rates_frd = (rates_flu[0], -rates_flu[1], -rates_flu[2])
         self._q = self._acc = self._state = None
 
     @property
     def q_ned(self):
         if self._q is None:
-            self._q = frames.quat_nwu_to_ned(frames.euler_to_quat(self._eul))
+            e = self.euler_ned
+            self._q = frames.quat_nwu_to_ned(frames.euler_to_quat((e[0], -e[1], -e[2])))
         return self._q
 
     @property
@@ -93,8 +90,11 @@ class Published:
     @property
     def state(self) -> VehicleState:
         if self._state is None:
-            deul = frames.body_rates_to_euler_rates(self._eul, self._rates_flu)
-            self._state = VehicleState(self._t_s, self._pos, self._vel, self._eul, deul, self._resid)
+            p, v, e, r = self.pos_ned, self.vel_ned, self.euler_ned, self.rates_frd
+            eul = (e[0], -e[1], -e[2])
+            deul = frames.body_rates_to_euler_rates(eul, (r[0], -r[1], -r[2]))
+            self._state = VehicleState(self.t_us * 1e-6, (p[0], -p[1], -p[2]), (v[0], -v[1], -v[2]), eul, deul,
+                                       self._resid)
         return self._state
 
 
@@ -147,12 +147,12 @@ class SimVehicle:
         if self.disturbance is None or self.dist_t0_us is None or self.dist_scale == 0.0:
             return NO_DISTURBANCE
         rel_us = self.t_us - self.dist_t0_us
-        k, off = divmod(rel_us - self._dist_from_us, DT_US)
+        k = rel_us - self._dist_from_us  # µs into the cached block: a whole number of steps within it
         rows = self._dist_rows
-        if off or not 0 <= k < len(rows) or self._dist_rows_scale != self.dist_scale:
+        if k % DT_US or not 0 <= k < DT_US * len(rows) or self._dist_rows_scale != self.dist_scale:
             rows = self._dist_block(rel_us)
             k = 0
-        d = rows[k] if rows else None
+        d = rows[k // DT_US] if rows else None
         if d is None:
             self.counters["disturbance_error"] += 1
             return NO_DISTURBANCE
@@ -200,7 +200,8 @@ class SimVehicle:
         self.t_us += DT_US
         self._pub = None
         if self.armed and self.battery_remaining > self.battery_min:
-            self.battery_remaining = max(self.battery_min, self.battery_remaining - DT_S / self.battery_drain_s)
+            b = self.battery_remaining - DT_S / self.battery_drain_s
+            self.battery_remaining = b if b > self.battery_min else self.battery_min  # max(), without the call
 
     # ------------------------------------------------------------------ state
     def true_state(self) -> VehicleState:
@@ -218,13 +219,10 @@ class SimVehicle:
         if p is not None:
             return p
         x = self.x
-        pos = (x[6], x[8], x[10])
-        vel = (x[7], x[9], x[11])
-        eul = (x[0], x[2], x[4])
-        deul = (x[1], x[3], x[5])
-        rates_flu = frames.euler_rates_to_body_rates(eul, deul)
+        w = frames.euler_rates_to_body_rates((x[0], x[2], x[4]), (x[1], x[3], x[5]))  # FLU
         n = self.noise
         if n.any:
+            pos, vel, eul = (x[6], x[8], x[10]), (x[7], x[9], x[11]), (x[0], x[2], x[4])
             g = self.rng.gauss
             if n.pos_m:
                 pos = (pos[0] + g(0, n.pos_m), pos[1] + g(0, n.pos_m), max(0.0, pos[2] + g(0, n.pos_m)))
@@ -233,12 +231,13 @@ class SimVehicle:
             if n.att_rad:
                 eul = (eul[0] + g(0, n.att_rad), eul[1] + g(0, n.att_rad), frames.wrap_pi(eul[2] + g(0, n.att_rad)))
             if n.gyro_rad_s:
-                rates_flu = (rates_flu[0] + g(0, n.gyro_rad_s), rates_flu[1] + g(0, n.gyro_rad_s),
-                             rates_flu[2] + g(0, n.gyro_rad_s))
-        else:
-            eul = (eul[0], eul[1], frames.wrap_pi(eul[2]))
-        p = Published(self.t_us, pos, vel, eul, rates_flu, x[12] - x[13] + x[14] - x[15], x, self._x_prev,
-                      self.params.gravity_m_s2)
+                w = (w[0] + g(0, n.gyro_rad_s), w[1] + g(0, n.gyro_rad_s), w[2] + g(0, n.gyro_rad_s))
+            p = Published(self.t_us, (pos[0], -pos[1], -pos[2]), (vel[0], -vel[1], -vel[2]),
+                          (eul[0], -eul[1], -eul[2]), (w[0], -w[1], -w[2]), x[12] - x[13] + x[14] - x[15], x,
+                          self._x_prev, self.params.gravity_m_s2)
+        else:  # NWU/FLU → NED/FRD written out: the frame of every lockstep period is built from these
+            p = Published(self.t_us, (x[6], -x[8], -x[10]), (x[7], -x[9], -x[11]), (x[0], -x[2], -frames.wrap_pi(x[4])),
+                          (w[0], -w[1], -w[2]), x[12] - x[13] + x[14] - x[15], x, self._x_prev,
+                          self.params.gravity_m_s2)
         self._pub = p
         return p
-
