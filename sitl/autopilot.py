@@ -548,12 +548,14 @@ class Autopilot:
 
         # offboard loss failsafe (stream_live(t_us), inline: this runs every physics step)
         live = self.last_live_us
-        if self.mode == OFFBOARD and (live is None or t_us - live > self._loss_us):
+        offboard = self.mode == OFFBOARD
+        if offboard and (live is None or t_us - live > self._loss_us):
             self._offboard_lost(t_us)
             if not self.armed:
                 return (0.0, 0.0, 0.0, 0.0)
             if self.terminated:
                 return (0.0, 0.0, 0.0, 0.0)
+            offboard = self.mode == OFFBOARD  # the failsafe's mode
 
         # auto disarm
         if on_ground and self.ground_since_us is not None:
@@ -564,11 +566,11 @@ class Autopilot:
                 self._disarm("Disarmed after landing")
                 return (0.0, 0.0, 0.0, 0.0)
             if (not self.ever_airborne and dp > 0 and (t_us - self.armed_at_us) * 1e-6 >= dp
-                    and self.mode != TAKEOFF and not (self.mode == OFFBOARD and self._sp_lifting())):
+                    and self.mode != TAKEOFF and not (offboard and self._sp_lifting())):
                 self._disarm("Disarmed: no takeoff")
                 return (0.0, 0.0, 0.0, 0.0)
 
-        return self._control(t_us, on_ground)
+        return self._control(t_us, on_ground, offboard)
 
     def _sp_lifting(self) -> bool:
         sp = self.sp
@@ -595,9 +597,8 @@ class Autopilot:
             self._enter(target or LAND)
         self.failsafe = "offboard_loss"
 
-    def _control(self, t_us: int, on_ground: bool) -> tuple:
+    def _control(self, t_us: int, on_ground: bool, offboard: bool) -> tuple:
         m = self.mode
-        offboard = m == OFFBOARD
         if offboard:
             sp = self.sp
             if sp is None:

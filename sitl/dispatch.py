@@ -69,7 +69,8 @@ class Dispatcher:
     # ------------------------------------------------------------------ entry
     def handle(self, ls, rx) -> None:
         msg = rx.msg
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        h = msg._header  # what get_srcSystem/get_srcComponent/get_msgId read, once (every setpoint comes here)
+        src = (h.srcSystem, h.srcComponent)
         c = self.s.counters
         if src[0] == 0:
             c["from_sysid0"] += 1  # MAVSDK ignores these too
@@ -77,7 +78,7 @@ class Dispatcher:
         if src[0] == self.sysid and src[1] == self.compid:
             c["own_echo"] += 1  # our own frames looped back
             return
-        fn = self.table.get(msg.get_msgId())
+        fn = self.table.get(h.msgId)
         if fn is None:
             c["rx_ignored"] += 1
             return

@@ -31,6 +31,7 @@ burst.
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import math
 import time
@@ -171,7 +172,6 @@ class Sitl:
             self.autopilot.set_vehicle(vp)
         elif name.startswith("SIM_") and name.endswith("_NOISE"):
             v.noise = self._noise()
-            v._pub = None
         elif name == "SIM_DIST_SCALE":
             v.dist_scale = value
         elif name == "SIM_BAT_DRAIN":
@@ -198,7 +198,7 @@ class Sitl:
                 link = await open_link(url, codec=codec, tlog=self.tlog)
                 link.batching = True
                 ls = LinkState(self, link, i)
-                link.set_handler(lambda rx, ls=ls: self._on_rx(ls, rx))
+                link.set_handler(functools.partial(self._on_rx, ls))  # no Python frame of its own per message
                 self.links.append(ls)
         except BaseException:
             await self.aclose()
@@ -695,7 +695,7 @@ def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: s
     link = UdpLink(url, parse_url(url), Codec(s.sysid, s.compid), None, 4096)
     link.transport, link.batching = _DropTransport(), True
     ls = LinkState(s, link, 0)
-    link.set_handler(lambda rx: s._on_rx(ls, rx))
+    link.set_handler(functools.partial(s._on_rx, ls))
     s.links.append(ls)
     for name in STREAMABLE:
         ls.sched.set_interval(name, -1, 0)

@@ -109,7 +109,7 @@ class SimVehicle:
         self.plant = Plant(params)
         self.x = self.plant.initial_state()
         self.t_us = 0
-        self.noise = noise
+        self.noise = noise  # (property: also sets _noisy)
         self.rng = random.Random(seed)
         self.disturbance = disturbance
         self.dist_scale = dist_scale
@@ -132,6 +132,16 @@ class SimVehicle:
         """Change the true vehicle at once, keeping the state."""
         self.params = params
         self.plant = Plant(params)
+        self._pub = None
+
+    @property
+    def noise(self) -> Noise:
+        return self._noise
+
+    @noise.setter
+    def noise(self, noise: Noise) -> None:
+        """A new noise (SIM_*_NOISE changed): whether there is any is known once, not asked every publication."""
+        self._noise, self._noisy = noise, noise.any
         self._pub = None
 
     def start_disturbance(self) -> None:
@@ -220,8 +230,8 @@ class SimVehicle:
             return p
         x = self.x
         w = frames.euler_rates_to_body_rates((x[0], x[2], x[4]), (x[1], x[3], x[5]))  # FLU
-        n = self.noise
-        if n.any:
+        if self._noisy:
+            n = self._noise
             pos, vel, eul = (x[6], x[8], x[10]), (x[7], x[9], x[11]), (x[0], x[2], x[4])
             g = self.rng.gauss
             if n.pos_m:
