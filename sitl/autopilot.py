@@ -598,7 +598,6 @@ class Autopilot:
         self.failsafe = "offboard_loss"
 
     def _control(self, t_us: int, on_ground: bool, offboard: bool) -> tuple:
-        m = self.mode
         if offboard:
             sp = self.sp
             if sp is None:
@@ -611,6 +610,7 @@ class Autopilot:
         step = t_us // 1000
         if step % ATT_DIV and (offboard or step % POS_DIV):  # offboard setpoints fly at the attitude rate
             return self._omega
+        m = self.mode
         fc = self.fc
         s = self._get_state()
         self.state = s

@@ -98,6 +98,8 @@ class Published:
         return self._state
 
 
+_UNCACHED = object()  # a disturbance time outside the cached block
+
 _STATE_LIMIT = 1e6
 """Bound of every plant state value (rad, rad/s, m, m/s, rotor rad/s) that the guard accepts."""
 
@@ -114,8 +116,7 @@ class SimVehicle:
         self.disturbance = disturbance
         self.dist_scale = dist_scale
         self.dist_t0_us: Optional[int] = None  # disturbance time origin (None: inactive)
-        self._dist_rows: list = []  # scaled disturbance of the steps from _dist_from_us on (None: unusable)
-        self._dist_from_us = 0  # disturbance time (µs since dist_t0_us) of _dist_rows[0]
+        self._dist_rows: dict = {}  # disturbance time (µs since dist_t0_us) → scaled row (None: unusable)
         self._dist_rows_scale = 1.0  # the dist_scale _dist_rows were scaled by
         self.omega_cmd = (0.0, 0.0, 0.0, 0.0)
         self.counters: Counter = Counter()
@@ -157,43 +158,43 @@ class SimVehicle:
         if self.disturbance is None or self.dist_t0_us is None or self.dist_scale == 0.0:
             return NO_DISTURBANCE
         rel_us = self.t_us - self.dist_t0_us
-        k = rel_us - self._dist_from_us  # µs into the cached block: a whole number of steps within it
-        rows = self._dist_rows
-        if k % DT_US or not 0 <= k < DT_US * len(rows) or self._dist_rows_scale != self.dist_scale:
-            rows = self._dist_block(rel_us)
-            k = 0
-        d = rows[k // DT_US] if rows else None
+        d = self._dist_rows.get(rel_us, _UNCACHED)
+        if d is _UNCACHED or self._dist_rows_scale != self.dist_scale:
+            d = self._dist_block(rel_us).get(rel_us)
         if d is None:
             self.counters["disturbance_error"] += 1
             return NO_DISTURBANCE
         return d
 
-    def _dist_block(self, rel_us: int) -> list:
-        """Evaluate and cache the scaled disturbance of the DIST_BLOCK steps from ``rel_us`` on ([] if the
-        block function failed: nothing cached, the next step tries again)."""
+    def _dist_block(self, rel_us: int) -> dict:
+        """Evaluate and cache the scaled disturbance of the DIST_BLOCK steps from ``rel_us`` on, by disturbance
+        time (µs; one lookup per step), None for a non-finite row ({} if the block function failed: nothing
+        cached, the next step tries again)."""
         s = self.dist_scale
         t_s = (rel_us + DT_US * np.arange(DIST_BLOCK, dtype=np.int64)) * 1e-6  # = (rel_us + k DT_US) * 1e-6
         try:
             d = np.asarray(self.disturbance(t_s), dtype=float)
         except Exception:
-            return []
+            return {}
         if d.shape != (DIST_BLOCK, 6):
-            return []
+            return {}
         d = d * s
         ok = np.isfinite(d).all(axis=1).tolist()
-        rows = list(zip(*d.T.tolist()))
+        rows = zip(*d.T.tolist())
         if not all(ok):
-            rows = [r if good else None for r, good in zip(rows, ok)]
-        self._dist_rows, self._dist_from_us, self._dist_rows_scale = rows, rel_us, s
-        return rows
+            rows = (r if good else None for r, good in zip(rows, ok))
+        self._dist_rows = dict(zip(range(rel_us, rel_us + DIST_BLOCK * DT_US, DT_US), rows))
+        self._dist_rows_scale = s
+        return self._dist_rows
 
     def step(self, omega_cmd: tuple) -> None:
         """Advance one 1 ms physics step with the rotor speed commands (rad/s, rotors 1..4)."""
-        w1, w2, w3, w4 = omega_cmd
-        if math.isfinite(w1 + w2 + w3 + w4):
-            self.omega_cmd = omega_cmd
-        else:
-            self.counters["nonfinite_command"] += 1
+        if omega_cmd is not self.omega_cmd:  # the command held since the last step was checked then
+            w1, w2, w3, w4 = omega_cmd
+            if math.isfinite(w1 + w2 + w3 + w4):
+                self.omega_cmd = omega_cmd
+            else:
+                self.counters["nonfinite_command"] += 1
         d = NO_DISTURBANCE if self.dist_t0_us is None else self.current_disturbance()
         x0 = self.x
         try:
