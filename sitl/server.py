@@ -364,19 +364,24 @@ class Sitl:
     def _steps(self, n: int) -> None:
         """``n`` physics steps, each: autopilot, plant, the telemetry due on every link, events, status.
 
-        One loop for the steps of a lockstep period (lookups hoisted out of it: this is the SITL's hot path).
+        One loop for the steps of a lockstep period (lookups hoisted out of it: this is the SITL's hot path),
+        with the time of the next status report and whether the disturbance still waits for its start known
+        once (only the report itself and the start change them).
         """
         v = self.vehicle
         ap = self.autopilot
         links = self.links
         get_state = self._pub_state
+        dist_waits = v.dist_t0_us is None and v.disturbance is not None
+        status_at = self._last_status_t_us + self._status_interval_us
         for _ in range(n):
             x = v.x
             omega = ap.update(v.t_us, get_state, x[10] <= 0.0 and x[11] <= 0.0, x[10])  # = plant.on_ground
             v.armed = ap.armed
-            if v.dist_t0_us is None and v.disturbance is not None:
+            if dist_waits:
                 if (self.opts.dist_start == "offboard" and ap.mode == OFFBOARD) or (self.opts.dist_start == "armed" and ap.armed):
                     v.start_disturbance()
+                    dist_waits = False
             v.step(omega)
             t = v.t_us
             for ls in links:
@@ -385,8 +390,9 @@ class Sitl:
                     break
             if ap.events:
                 self.flush_events()
-            if t - self._last_status_t_us >= self._status_interval_us:
+            if t >= status_at:
                 self._status_report()
+                status_at = self._last_status_t_us + self._status_interval_us
 
     def _emit_due(self) -> None:
         t = self.vehicle.t_us

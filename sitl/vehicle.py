@@ -61,14 +61,13 @@ class Published:
     construction, so what is drawn never depends on what is read.
     """
 
-    __slots__ = ("t_us", "pos_ned", "vel_ned", "euler_ned", "rates_frd", "_resid", "_x", "_x_prev", "_gz", "_q",
-                 "_acc", "_state")
+    __slots__ = ("t_us", "pos_ned", "vel_ned", "euler_ned", "rates_frd", "_x", "_x_prev", "_gz", "_q", "_acc",
+                 "_state")
 
-    def __init__(self, t_us, pos_ned, vel_ned, euler_ned, rates_frd, resid, x, x_prev, gz):
+    def __init__(self, t_us, pos_ned, vel_ned, euler_ned, rates_frd, x, x_prev, gz):
         self.t_us = t_us
         self.pos_ned, self.vel_ned, self.euler_ned, self.rates_frd = pos_ned, vel_ned, euler_ned, rates_frd
-        self._resid = resid
-        self._x, self._x_prev, self._gz = x, x_prev, gz  # for the specific force, on first use
+        self._x, self._x_prev, self._gz = x, x_prev, gz  # for the specific force and the rotor residual, on first use
         self._q = self._acc = self._state = None
 
     @property
@@ -93,8 +92,9 @@ class Published:
             p, v, e, r = self.pos_ned, self.vel_ned, self.euler_ned, self.rates_frd
             eul = (e[0], -e[1], -e[2])
             deul = frames.body_rates_to_euler_rates(eul, (r[0], -r[1], -r[2]))
+            x = self._x
             self._state = VehicleState(self.t_us * 1e-6, (p[0], -p[1], -p[2]), (v[0], -v[1], -v[2]), eul, deul,
-                                       self._resid)
+                                       x[12] - x[13] + x[14] - x[15])
         return self._state
 
 
@@ -244,11 +244,10 @@ class SimVehicle:
             if n.gyro_rad_s:
                 w = (w[0] + g(0, n.gyro_rad_s), w[1] + g(0, n.gyro_rad_s), w[2] + g(0, n.gyro_rad_s))
             p = Published(self.t_us, (pos[0], -pos[1], -pos[2]), (vel[0], -vel[1], -vel[2]),
-                          (eul[0], -eul[1], -eul[2]), (w[0], -w[1], -w[2]), x[12] - x[13] + x[14] - x[15], x,
-                          self._x_prev, self.params.gravity_m_s2)
+                          (eul[0], -eul[1], -eul[2]), (w[0], -w[1], -w[2]), x, self._x_prev,
+                          self.params.gravity_m_s2)
         else:  # NWU/FLU → NED/FRD written out: the frame of every lockstep period is built from these
             p = Published(self.t_us, (x[6], -x[8], -x[10]), (x[7], -x[9], -x[11]), (x[0], -x[2], -frames.wrap_pi(x[4])),
-                          (w[0], -w[1], -w[2]), x[12] - x[13] + x[14] - x[15], x, self._x_prev,
-                          self.params.gravity_m_s2)
+                          (w[0], -w[1], -w[2]), x, self._x_prev, self.params.gravity_m_s2)
         self._pub = p
         return p
