@@ -510,8 +510,7 @@ class Autopilot:
         c = (c0, c1, c2, c3)
         if not (-1.001 <= c0 <= 1.001 and -1.001 <= c1 <= 1.001 and -1.001 <= c2 <= 1.001 and -1e-3 <= c3 <= 1.001):
             self.counters["actuator_clamped"] += 1
-        sp = Setpoint("actuator", t_us, controls=c, type_mask=0)
-        sp.omega = self._actuator_omega(c)
+        sp = Setpoint("actuator", t_us, controls=c, omega=self._actuator_omega(c))
         self._accept_sp(sp)
         self._live(t_us)
         return "ok"

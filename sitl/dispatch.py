@@ -185,8 +185,10 @@ class Dispatcher:
             c["setpoint_not_live"] += 1
         else:
             c[f"setpoint_{verdict}"] += 1
-        self.s.flush_events()
-        self.s.setpoint_received(ls, src, t_us)
+        s = self.s
+        if s.autopilot.events:  # rarely: most setpoints say nothing
+            s.flush_events()
+        s.setpoint_received(ls, src, t_us)
 
     def _set_attitude_target(self, ls, src, msg, rx) -> None:
         if not self._for_us_strict(msg.target_system, msg.target_component):
