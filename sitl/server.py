@@ -494,15 +494,19 @@ class Sitl:
         if sim_duration_s is not None:
             self._stop_at_us = self.vehicle.t_us + int(sim_duration_s * 1e6)
         stop, wake = self._stop, self._wake
+        loop = asyncio.get_running_loop()
         while not stop.is_set():
             self._update_load()
             if self._frozen():
                 self._lockstep_housekeeping()
+                # until kicked, at most 50 ms: a timer that sets the event costs a third of wait_for (no task,
+                # no cancellation), and this wakes every 50 ms of wall time however fast the clients are
                 wake.clear()
+                timer = loop.call_later(0.05, wake.set)
                 try:
-                    await asyncio.wait_for(wake.wait(), 0.05)
-                except asyncio.TimeoutError:
-                    pass
+                    await wake.wait()
+                finally:
+                    timer.cancel()
                 continue
             delay = self._free_run_slice()
             if delay > 0:
