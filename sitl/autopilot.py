@@ -510,8 +510,7 @@ class Autopilot:
         c = (c0, c1, c2, c3)
         if not (-1.001 <= c0 <= 1.001 and -1.001 <= c1 <= 1.001 and -1.001 <= c2 <= 1.001 and -1e-3 <= c3 <= 1.001):
             self.counters["actuator_clamped"] += 1
-        sp = Setpoint("actuator", t_us, controls=c, type_mask=0)
-        sp.omega = self._actuator_omega(c)
+        sp = Setpoint("actuator", t_us, controls=c, omega=self._actuator_omega(c))
         self._accept_sp(sp)
         self._live(t_us)
         return "ok"
@@ -532,7 +531,6 @@ class Autopilot:
         self.t_us = t_us
         self.on_ground = on_ground
         self._get_state = get_state
-        g = self.params
         if not on_ground:
             self.ground_since_us = None
             if altitude_m > 0.3:
@@ -549,26 +547,29 @@ class Autopilot:
 
         # offboard loss failsafe (stream_live(t_us), inline: this runs every physics step)
         live = self.last_live_us
-        if self.mode == OFFBOARD and (live is None or t_us - live > self._loss_us):
+        offboard = self.mode == OFFBOARD
+        if offboard and (live is None or t_us - live > self._loss_us):
             self._offboard_lost(t_us)
             if not self.armed:
                 return (0.0, 0.0, 0.0, 0.0)
             if self.terminated:
                 return (0.0, 0.0, 0.0, 0.0)
+            offboard = self.mode == OFFBOARD  # the failsafe's mode
 
         # auto disarm
         if on_ground and self.ground_since_us is not None:
             grounded_s = (t_us - self.ground_since_us) * 1e-6
+            g = self.params
             dl, dp = g["COM_DISARM_LAND"], g["COM_DISARM_PRFLT"]
             if self.ever_airborne and dl > 0 and grounded_s >= dl and self.mode != TAKEOFF:
                 self._disarm("Disarmed after landing")
                 return (0.0, 0.0, 0.0, 0.0)
             if (not self.ever_airborne and dp > 0 and (t_us - self.armed_at_us) * 1e-6 >= dp
-                    and self.mode != TAKEOFF and not (self.mode == OFFBOARD and self._sp_lifting())):
+                    and self.mode != TAKEOFF and not (offboard and self._sp_lifting())):
                 self._disarm("Disarmed: no takeoff")
                 return (0.0, 0.0, 0.0, 0.0)
 
-        return self._control(t_us, on_ground)
+        return self._control(t_us, on_ground, offboard)
 
     def _sp_lifting(self) -> bool:
         sp = self.sp
@@ -595,26 +596,24 @@ class Autopilot:
             self._enter(target or LAND)
         self.failsafe = "offboard_loss"
 
-    def _control(self, t_us: int, on_ground: bool) -> tuple:
-        m = self.mode
-        step = t_us // 1000
-        fc = self.fc
-        if m == OFFBOARD:
+    def _control(self, t_us: int, on_ground: bool, offboard: bool) -> tuple:
+        if offboard:
             sp = self.sp
             if sp is None:
                 return self._idle()
-            if sp.kind == "actuator":
+            if sp.kind == "actuator":  # the torque-level path, every step of a flight: nothing else to do
                 if self._act_stale_us <= 1 or t_us - sp.t_us <= self._act_stale_us:
                     self._omega = sp.omega
                     return sp.omega
-                return self._stale_actuator_hold(t_us, step, sp, on_ground)
-            if step % ATT_DIV:
-                return self._omega
-        if step % ATT_DIV and step % POS_DIV:
+                return self._stale_actuator_hold(t_us, t_us // 1000, sp, on_ground)
+        step = t_us // 1000
+        if step % ATT_DIV and (offboard or step % POS_DIV):  # offboard setpoints fly at the attitude rate
             return self._omega
+        m = self.mode
+        fc = self.fc
         s = self._get_state()
         self.state = s
-        if m == OFFBOARD:
+        if offboard:
             if sp.kind == "attitude":
                 self._thrust_n = sp.thrust_n
                 self._omega = fc.rotor_speeds(sp.thrust_n, fc.attitude(s, sp.euler_nwu, sp.thrust_n, sp.rate_ff))

@@ -69,7 +69,8 @@ class Dispatcher:
     # ------------------------------------------------------------------ entry
     def handle(self, ls, rx) -> None:
         msg = rx.msg
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        h = msg._header  # what get_srcSystem/get_srcComponent/get_msgId read, once (every setpoint comes here)
+        src = (h.srcSystem, h.srcComponent)
         c = self.s.counters
         if src[0] == 0:
             c["from_sysid0"] += 1  # MAVSDK ignores these too
@@ -77,7 +78,7 @@ class Dispatcher:
         if src[0] == self.sysid and src[1] == self.compid:
             c["own_echo"] += 1  # our own frames looped back
             return
-        fn = self.table.get(msg.get_msgId())
+        fn = self.table.get(h.msgId)
         if fn is None:
             c["rx_ignored"] += 1
             return
@@ -184,8 +185,10 @@ class Dispatcher:
             c["setpoint_not_live"] += 1
         else:
             c[f"setpoint_{verdict}"] += 1
-        self.s.flush_events()
-        self.s.setpoint_received(ls, src, t_us)
+        s = self.s
+        if s.autopilot.events:  # rarely: most setpoints say nothing
+            s.flush_events()
+        s.setpoint_received(ls, src, t_us)
 
     def _set_attitude_target(self, ls, src, msg, rx) -> None:
         if not self._for_us_strict(msg.target_system, msg.target_component):

@@ -31,6 +31,7 @@ burst.
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import math
 import time
@@ -171,7 +172,6 @@ class Sitl:
             self.autopilot.set_vehicle(vp)
         elif name.startswith("SIM_") and name.endswith("_NOISE"):
             v.noise = self._noise()
-            v._pub = None
         elif name == "SIM_DIST_SCALE":
             v.dist_scale = value
         elif name == "SIM_BAT_DRAIN":
@@ -198,7 +198,7 @@ class Sitl:
                 link = await open_link(url, codec=codec, tlog=self.tlog)
                 link.batching = True
                 ls = LinkState(self, link, i)
-                link.set_handler(lambda rx, ls=ls: self._on_rx(ls, rx))
+                link.set_handler(functools.partial(self._on_rx, ls))  # no Python frame of its own per message
                 self.links.append(ls)
         except BaseException:
             await self.aclose()
@@ -364,19 +364,24 @@ class Sitl:
     def _steps(self, n: int) -> None:
         """``n`` physics steps, each: autopilot, plant, the telemetry due on every link, events, status.
 
-        One loop for the steps of a lockstep period (lookups hoisted out of it: this is the SITL's hot path).
+        One loop for the steps of a lockstep period (lookups hoisted out of it: this is the SITL's hot path),
+        with the time of the next status report and whether the disturbance still waits for its start known
+        once (only the report itself and the start change them).
         """
         v = self.vehicle
         ap = self.autopilot
         links = self.links
         get_state = self._pub_state
+        dist_waits = v.dist_t0_us is None and v.disturbance is not None
+        status_at = self._last_status_t_us + self._status_interval_us
         for _ in range(n):
             x = v.x
             omega = ap.update(v.t_us, get_state, x[10] <= 0.0 and x[11] <= 0.0, x[10])  # = plant.on_ground
             v.armed = ap.armed
-            if v.dist_t0_us is None and v.disturbance is not None:
+            if dist_waits:
                 if (self.opts.dist_start == "offboard" and ap.mode == OFFBOARD) or (self.opts.dist_start == "armed" and ap.armed):
                     v.start_disturbance()
+                    dist_waits = False
             v.step(omega)
             t = v.t_us
             for ls in links:
@@ -385,8 +390,9 @@ class Sitl:
                     break
             if ap.events:
                 self.flush_events()
-            if t - self._last_status_t_us >= self._status_interval_us:
+            if t >= status_at:
                 self._status_report()
+                status_at = self._last_status_t_us + self._status_interval_us
 
     def _emit_due(self) -> None:
         t = self.vehicle.t_us
@@ -488,15 +494,19 @@ class Sitl:
         if sim_duration_s is not None:
             self._stop_at_us = self.vehicle.t_us + int(sim_duration_s * 1e6)
         stop, wake = self._stop, self._wake
+        loop = asyncio.get_running_loop()
         while not stop.is_set():
             self._update_load()
             if self._frozen():
                 self._lockstep_housekeeping()
+                # until kicked, at most 50 ms: a timer that sets the event costs a third of wait_for (no task,
+                # no cancellation), and this wakes every 50 ms of wall time however fast the clients are
                 wake.clear()
+                timer = loop.call_later(0.05, wake.set)
                 try:
-                    await asyncio.wait_for(wake.wait(), 0.05)
-                except asyncio.TimeoutError:
-                    pass
+                    await wake.wait()
+                finally:
+                    timer.cancel()
                 continue
             delay = self._free_run_slice()
             if delay > 0:
@@ -695,7 +705,7 @@ def measure_period_breakdown(periods: int = 2000, period_us: int = 4000, mode: s
     link = UdpLink(url, parse_url(url), Codec(s.sysid, s.compid), None, 4096)
     link.transport, link.batching = _DropTransport(), True
     ls = LinkState(s, link, 0)
-    link.set_handler(lambda rx: s._on_rx(ls, rx))
+    link.set_handler(functools.partial(s._on_rx, ls))
     s.links.append(ls)
     for name in STREAMABLE:
         ls.sched.set_interval(name, -1, 0)
