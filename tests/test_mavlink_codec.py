@@ -5,7 +5,7 @@ import struct
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from quadfo_mav.mavlink.codec import Codec, mavlink2, signing_timestamp_now
+from quadfo_mav.mavlink.codec import Codec, Counts, mavlink2, signing_timestamp_now
 
 KEY = bytes(range(32))
 
@@ -28,6 +28,20 @@ def test_round_trip_ids_and_seq():
     assert [m.get_seq() for m in msgs] == [0, 1]
     assert msgs[1].time_boot_ms == 1234 and msgs[1].roll == pytest.approx(0.1)
     assert rx.counters["rx_frames"] == 2 and tx.counters["tx_frames"] == 2
+
+
+def test_counts_is_a_counter_with_dict_item_assignment():
+    """The codec's counters: a Counter (missing kinds read 0, Counter equality and arithmetic), whose item
+    assignment is dict's own C slot, not a Python-level dispatch (the point of the class)."""
+    from collections import Counter
+
+    c = Counts()
+    c["rx_frames"] += 2
+    assert c["garbage"] == 0 and "garbage" not in c and c == Counter(rx_frames=2, garbage=0)
+    assert isinstance(Codec(1, 1).counters, Counts) and (c + Counter(rx_frames=1))["rx_frames"] == 3
+    assert Counts.__setitem__ is dict.__setitem__ and Counts.__delitem__ is dict.__delitem__
+    with pytest.raises(KeyError):
+        del c["garbage"]
 
 
 def test_drop_kinds_counted():

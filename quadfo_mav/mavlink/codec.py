@@ -8,7 +8,7 @@ API (shared by the SITL and the offboard client)::
     frame = c.encode(Outgoing(mavlink2.MAVLink_..._message, args))  # the same bytes, without the object
     msgs = c.decode(datagram)                          # one UDP datagram -> list of messages, never raises
     msgs = c.feed(chunk)                               # byte stream (TCP, serial): keeps a partial frame
-    c.counters                                         # Counter of what was received / dropped, by kind
+    c.counters                                         # Counts (a Counter) of what was received / dropped, by kind
     c.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
     c.signing_counters()                               # {'goodsig', 'badsig', 'unsigned', 'reject'}
 
@@ -66,7 +66,7 @@ from typing import Callable, NamedTuple, Optional
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["Codec", "Outgoing", "mavlink2", "MAVError", "signing_timestamp_now", "DROP_KINDS"]
+__all__ = ["Codec", "Counts", "Outgoing", "mavlink2", "MAVError", "signing_timestamp_now", "DROP_KINDS"]
 
 MAVError = mavlink2.MAVError
 
@@ -122,6 +122,17 @@ def signing_timestamp_now(wall_s: Optional[float] = None) -> int:
     if wall_s is None:
         wall_s = time.time()
     return max(0, int((wall_s - _SIGNING_EPOCH_S) * 100_000))
+
+
+class Counts(Counter):
+    """A :class:`~collections.Counter` whose ``c[kind] += 1`` is a plain dict store.
+
+    Counter overrides ``__delitem__`` (to not raise on a missing key), and a class that overrides either half of
+    item assignment has every ``c[k] = v`` dispatched through a Python-level method lookup: about 2000 machine
+    instructions per count, twice the cost of the increment itself, a dozen times per lockstep period. Deleting a
+    missing key raises ``KeyError`` here, as for a dict; everything else is Counter's."""
+
+    __delitem__ = dict.__delitem__
 
 
 class _Layout(NamedTuple):
@@ -265,7 +276,7 @@ class Codec:
         # decoding object: never given the key, so pymavlink does not check signatures itself
         self._rx = mavlink2.MAVLink(_Sink(), srcSystem=source_system, srcComponent=source_component)
         self.accept_mavlink1 = accept_mavlink1
-        self.counters: Counter = Counter()
+        self.counters: Counter = Counts()
         self._stream_buf = bytearray()
         self._stream_skip = 0  # resync: end (in _stream_buf) of a bad frame being re-searched
         self._ext_skip: dict = {}  # the same for caller buffers (feed(buf=...)): id -> (buf, end), rare
