@@ -78,25 +78,21 @@ _SIG_LEN = 13
 _IFLAG_SIGNED = 0x01
 _MAP = mavlink2.mavlink_map
 _HDR2_STRUCT = struct.Struct("<BBBBBBBHB")
+_IDS_STRUCT = struct.Struct("<BBBBBB")  # a MAVLink 2 header after the magic: len, incompat, compat, seq, sysid, compid
 _CRC_STRUCT = struct.Struct("<H")
 
+# The X.25 checksum of a frame's bytes after the magic followed by its message type's CRC extra byte: fastcrc's
+# MCRF4XX is that CRC (initial 0xFFFF), called directly. One call over a copy costs half of two calls (the frame,
+# then the extra byte).
 if mavlink2.mcrf4xx is not None:
-    _mcrf4xx = mavlink2.mcrf4xx
-
-    def _crc16(data: bytes) -> int:
-        return _mcrf4xx(data, 0xFFFF)
-
-    def _crc16_extra(data, extra: bytes) -> int:
-        return _mcrf4xx(extra, _mcrf4xx(data, 0xFFFF))
+    _crc16 = mavlink2.mcrf4xx
 else:  # pragma: no cover - without fastcrc
 
     def _crc16(data: bytes) -> int:
         return mavlink2.x25crc(data).crc
 
-    def _crc16_extra(data, extra: bytes) -> int:
-        crc = mavlink2.x25crc(bytes(data))
-        crc.accumulate(extra)
-        return crc.crc
+_CRC_EXTRA_BYTES = [bytes((b,)) for b in range(256)]
+
 
 # MAVLink signing epoch: 2015-01-01T00:00:00Z, unit 10 microseconds.
 _SIGNING_EPOCH_S = 1420070400
@@ -154,26 +150,26 @@ def _layout(cls) -> _Layout:
     lengths = cls.lengths
     fields = tuple((sum(lengths[:o]), lengths[o], isinstance(sample[sum(lengths[:o])], bytes)) for o in cls.orders)
     plain = all(n == 1 and not text for _, n, text in fields) and [i for i, _, _ in fields] == list(range(len(sample)))
-    return _Layout(cls, bytes((cls.crc_extra,)), unpacker, unpacker.size, plain, fields)
+    return _Layout(cls, _CRC_EXTRA_BYTES[cls.crc_extra], unpacker, unpacker.size, plain, fields)
 
 
-_LAYOUTS: dict[int, _Layout] = {}
+_LAYOUTS: dict[int, _Layout] = {msgid: _layout(cls) for msgid, cls in _MAP.items()}
+"""Every message id of the dialect: its layout (an id missing here is ``unknown_id``)."""
 
 
-def _message_v2(frame: bytearray, msgid: int):
-    """The message pymavlink's ``MAVLink.decode`` makes of an unsigned-or-signed MAVLink 2 frame whose length
-    and message id are known good (the signature is not checked here); "bad_crc" if the checksum fails.
+def _message_v2(frame: bytearray, lay: _Layout):
+    """The message pymavlink's ``MAVLink.decode`` makes of an unsigned-or-signed MAVLink 2 frame of the type of
+    ``lay`` whose length is known good (the signature is not checked here); "bad_crc" if the checksum fails.
 
     The same object, attribute for attribute (tests/test_mavlink_codec.py compares them for every message of
     the dialect), in a third of the time: the per-type work pymavlink repeats on every frame (field order,
-    array slices, slicing the buffer three times) is done once per type."""
-    lay = _LAYOUTS.get(msgid)
-    if lay is None:
-        lay = _LAYOUTS[msgid] = _layout(_MAP[msgid])
-    plen = frame[1]
+    array slices, slicing the buffer three times) is done once per type, and the header is read in one
+    unpack (indexing a bytearray costs as much as unpacking six bytes)."""
+    ids = _IDS_STRUCT.unpack_from(frame, 1)
+    plen = ids[0]
     end = _HDR2 + plen
-    crc = frame[end] | (frame[end + 1] << 8)
-    if crc != _crc16_extra(memoryview(frame)[1:end], lay.crc_extra) and not mavlink2.MAVLINK_IGNORE_CRC:
+    (crc,) = _CRC_STRUCT.unpack_from(frame, end)
+    if crc != _crc16(frame[1:end] + lay.crc_extra) and not mavlink2.MAVLINK_IGNORE_CRC:
         return "bad_crc"
     if plen >= lay.size:
         t = lay.unpacker.unpack_from(frame, _HDR2)
@@ -191,13 +187,11 @@ def _message_v2(frame: bytearray, msgid: int):
                 f = list(t[i:i + n])
             args.append(f)
     m = lay.cls(*args)
-    m._signed = False
     m._msgbuf = frame
     m._payload = frame[6:end]
     m._crc = crc
     h = m._header
-    h.mlen, h.incompat_flags, h.compat_flags, h.seq, h.srcSystem, h.srcComponent = (
-        plen, frame[2], frame[3], frame[4], frame[5], frame[6])
+    h.mlen, h.incompat_flags, h.compat_flags, h.seq, h.srcSystem, h.srcComponent = ids
     return m
 
 
@@ -219,14 +213,7 @@ def _args_packer(cls) -> Optional[Callable[..., bytes]]:
 
 
 _PACKERS: dict[type, Optional[Callable[..., bytes]]] = {}
-
-
-def _packer(cls) -> Optional[Callable[..., bytes]]:
-    try:
-        return _PACKERS[cls]
-    except KeyError:
-        pack = _PACKERS[cls] = _args_packer(cls)
-        return pack
+"""The :func:`_args_packer` of each message type sent as an :class:`Outgoing` so far."""
 
 
 class Outgoing(NamedTuple):
@@ -360,7 +347,9 @@ class Codec:
         mav = self.mav
         if msg.__class__ is Outgoing:
             cls = msg.cls
-            pack = _packer(cls)
+            pack = _PACKERS.get(cls)
+            if pack is None and cls not in _PACKERS:
+                pack = _PACKERS[cls] = _args_packer(cls)
             if pack is None or mav.signing.sign_outgoing:
                 msg = msg.message()
             else:
@@ -402,8 +391,7 @@ class Codec:
         hdr = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
                                 msgid & 0xFFFF, msgid >> 16)
         body = hdr + p
-        crc = _crc16(body[1:] + bytes((crc_extra,)))
-        return body + _CRC_STRUCT.pack(crc)
+        return body + _CRC_STRUCT.pack(_crc16(body[1:] + _CRC_EXTRA_BYTES[crc_extra]))
 
     # ------------------------------------------------------------------ decode
     def decode(self, datagram: bytes) -> list:
@@ -488,14 +476,19 @@ class Codec:
                     kind = "truncated"
                     flen = n - i
                 else:
-                    flen = _HDR2 + data[i + 1] + 2
-                    signed = data[i + 2] & _IFLAG_SIGNED
+                    if n - i >= _HDR2:  # a whole header, read in one unpack (cheaper than indexing it)
+                        _, plen, flags, _, _, _, _, id_low, id_high = _HDR2_STRUCT.unpack_from(data, i)
+                    else:
+                        plen, flags, id_low = data[i + 1], data[i + 2], None
+                    flen = _HDR2 + plen + 2
+                    signed = flags & _IFLAG_SIGNED
                     if signed:
                         flen += _SIG_LEN
-                    if data[i + 2] & ~_IFLAG_SIGNED:
+                    if flags & ~_IFLAG_SIGNED:
                         kind = "bad_incompat_flags"
-                    elif n - i >= _HDR2:
-                        if (data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)) not in _MAP:
+                    elif id_low is not None:
+                        lay = _LAYOUTS.get(id_low | (id_high << 16))
+                        if lay is None:
                             kind = "unknown_id"
                     elif stream:
                         return i, skip_end
@@ -519,7 +512,8 @@ class Codec:
                         return i, skip_end
                     kind = "truncated"
                 else:
-                    m = self._decode_frame(bytearray(data[i : i + flen]), b, signed)
+                    frame = bytearray(data[i : i + flen])
+                    m = self._decode_v2(frame, lay, signed) if b == _STX2 else self._decode_v1(frame)
                     if m.__class__ is not str:
                         if m is not None:
                             out.append(m)
@@ -536,37 +530,37 @@ class Codec:
             i += 1
         return i, skip_end
 
-    def _decode_frame(self, frame: bytearray, magic: int, signed: int):
-        """The message; None if refused after its CRC passed (counted here); or the drop kind (a str,
-        not counted here) of a frame that is not one (the parser resynchronises)."""
-        c = self.counters
-        if magic == _STX2:
-            # flags and message id were checked by _parse on the header
-            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-            # what pymavlink's decode gives (signatures are ours, checked below)
-            try:
-                m = _message_v2(frame, msgid)
-            except Exception:
-                c["malformed"] += 1
-                return None
-            if m.__class__ is str:
-                return m
-            if self._key is not None:
-                if signed:
-                    verdict = self._check_signature(frame)
-                    if verdict is not None:
-                        c[verdict] += 1
-                        return None
-                    c["goodsig"] += 1
-                    m._signed = True
-                    m._link_id = frame[-13]
-                elif self._allow_unsigned is not None and self._safe_allow(msgid):
-                    c["unsigned_accepted"] += 1
-                else:
-                    c["sig_unsigned_rejected"] += 1
-                    return None
+    def _decode_v2(self, frame: bytearray, lay: _Layout, signed: int):
+        """The message of a MAVLink 2 frame of the type of ``lay`` (flags and id checked by :meth:`_parse`); None if
+        refused after its CRC passed (counted here); or the drop kind (a str, not counted here) of a frame that
+        is not one (the parser resynchronises)."""
+        # what pymavlink's decode gives (signatures are ours, checked below)
+        try:
+            m = _message_v2(frame, lay)
+        except Exception:
+            self.counters["malformed"] += 1
+            return None
+        if m.__class__ is str or self._key is None:
             return m
-        # MAVLink 1 (message id checked by _parse)
+        c = self.counters
+        if signed:
+            verdict = self._check_signature(frame)
+            if verdict is not None:
+                c[verdict] += 1
+                return None
+            c["goodsig"] += 1
+            m._signed = True
+            m._link_id = frame[-13]
+        elif self._allow_unsigned is not None and self._safe_allow(lay.cls.id):
+            c["unsigned_accepted"] += 1
+        else:
+            c["sig_unsigned_rejected"] += 1
+            return None
+        return m
+
+    def _decode_v1(self, frame: bytearray):
+        """:meth:`_decode_v2` for a MAVLink 1 frame (message id checked by :meth:`_parse`)."""
+        c = self.counters
         msgid = frame[5]
         if not self._crc_ok(frame, _HDR1, frame[1], msgid):
             return "bad_crc"
