@@ -199,10 +199,14 @@ def _args_packer(cls) -> Optional[Callable[..., bytes]]:
     """payload(*constructor arguments) of message type ``cls``: its generated ``pack`` without the object.
 
     Written from pymavlink's own layout (``ordered_fieldnames``, ``array_lengths``, ``unpacker``) the way its code
-    generator writes ``pack``, with the constructor's defaults; string fields are not handled (None)."""
+    generator writes ``pack``, with the constructor's defaults; string fields are not handled (None). A type whose
+    arguments are its wire values (constructor order is wire order, no arrays, no optional fields) is packed by
+    its ``unpacker`` directly, one Python call less."""
     lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
     if any(t == "char" for t in cls.fieldtypes):
         return None
+    if cls.fieldnames == cls.ordered_fieldnames and not any(cls.array_lengths) and not cls.__init__.__defaults__:
+        return cls.unpacker.pack
     wire = ", ".join(", ".join(f"{f}[{k}]" for k in range(lengths[f])) if lengths[f] else f
                      for f in cls.ordered_fieldnames)
     ns = {"_pack": cls.unpacker.pack}
@@ -345,30 +349,28 @@ class Codec:
         about twice as fast). Signed frames go through pymavlink unchanged.
         """
         mav = self.mav
-        if msg.__class__ is Outgoing:
-            cls = msg.cls
+        if type(msg) is Outgoing:  # type(): an Outgoing's own attribute lookups go through its __getattr__ hook
+            cls, args = msg
             pack = _PACKERS.get(cls)
             if pack is None and cls not in _PACKERS:
                 pack = _PACKERS[cls] = _args_packer(cls)
             if pack is None or mav.signing.sign_outgoing:
                 msg = msg.message()
             else:
-                return self._sent(self._frame(mav, cls.id, cls.crc_extra, pack(*msg.args)))
+                return self._frame(cls.id, cls.crc_extra, pack(*args))
         if mav.signing.sign_outgoing:
             if self._sign_wall:
                 # keep our timestamp ahead of the wall clock as the spec asks (never backwards)
                 now = signing_timestamp_now()
                 if now > mav.signing.timestamp:
                     mav.signing.timestamp = now
-            buf = msg.pack(mav)
-        else:
-            self._cur_id = msg._header.msgId
-            msg._pack = self._fast_pack  # instance attribute: only this call of this message
-            try:
-                buf = msg.pack(mav)
-            finally:
-                del msg._pack
-        return self._sent(buf)
+            return self._sent(msg.pack(mav))
+        self._cur_id = msg._header.msgId
+        msg._pack = self._fast_pack  # instance attribute: only this call of this message
+        try:
+            return msg.pack(mav)
+        finally:
+            del msg._pack
 
     def _sent(self, buf: bytes) -> bytes:
         """Count a frame handed out and advance the sequence number."""
@@ -382,16 +384,22 @@ class Codec:
     def _fast_pack(self, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
         if force_mavlink1:  # pragma: no cover - encode never asks for it
             raise ValueError("MAVLink 1 encoding is not supported")
-        return self._frame(mav, self._cur_id, crc_extra, payload)
+        return self._frame(self._cur_id, crc_extra, payload)
 
-    @staticmethod
-    def _frame(mav, msgid: int, crc_extra: int, payload: bytes) -> bytes:
-        """An unsigned MAVLink 2 frame of ``payload`` (trailing zeros trimmed) with ``mav``'s ids and sequence."""
+    def _frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
+        """An unsigned MAVLink 2 frame of ``payload`` (trailing zeros trimmed) with our ids and sequence number,
+        handed out: counted, and the sequence number advanced (what :meth:`_sent` does, without the call)."""
+        mav = self.mav
+        seq = mav.seq
         p = payload.rstrip(b"\0") or payload[:1]
-        hdr = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
-                                msgid & 0xFFFF, msgid >> 16)
-        body = hdr + p
-        return body + _CRC_STRUCT.pack(_crc16(body[1:] + _CRC_EXTRA_BYTES[crc_extra]))
+        body = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, seq, mav.srcSystem, mav.srcComponent,
+                                 msgid & 0xFFFF, msgid >> 16) + p
+        frame = body + _CRC_STRUCT.pack(_crc16(body[1:] + _CRC_EXTRA_BYTES[crc_extra]))
+        mav.seq = (seq + 1) & 0xFF
+        c = self.counters
+        c["tx_frames"] += 1
+        c["tx_bytes"] += len(frame)
+        return frame
 
     # ------------------------------------------------------------------ decode
     def decode(self, datagram: bytes) -> list:
