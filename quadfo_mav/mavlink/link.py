@@ -73,6 +73,9 @@ class Received(NamedTuple):
     peer: Any  # (host, port) for UDP/TCP, device path for serial
 
 
+_new_tuple = tuple.__new__
+
+
 @dataclass(frozen=True)
 class LinkSpec:
     kind: str  # 'udpin' | 'udpout' | 'tcp' | 'tcpin' | 'serial'
@@ -195,8 +198,8 @@ class Link:
         handler = self._handler
         for m in msgs:
             if tlog is not None:
-                tlog.write(m.get_msgbuf())
-            rx = Received(m, wall, mono, peer)
+                tlog.write(m._msgbuf)  # the frame as received (get_msgbuf() without the method call)
+            rx = _new_tuple(Received, (m, wall, mono, peer))  # Received(...) without its Python-level __new__
             if handler is not None:
                 try:
                     handler(rx)
@@ -274,9 +277,8 @@ class Link:
 class _UdpProto(asyncio.DatagramProtocol):
     def __init__(self, link: "UdpLink") -> None:
         self.link = link
-
-    def datagram_received(self, data: bytes, addr) -> None:
-        self.link._on_data(data, addr)
+        # asyncio calls protocol.datagram_received(data, addr): the link's own receive path, one call less
+        self.datagram_received = link._on_data
 
     def error_received(self, exc: Exception) -> None:
         self.link.counters["io_errors"] += 1
