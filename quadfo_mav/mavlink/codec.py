@@ -78,7 +78,6 @@ _SIG_LEN = 13
 _IFLAG_SIGNED = 0x01
 _MAP = mavlink2.mavlink_map
 _HDR2_STRUCT = struct.Struct("<BBBBBBBHB")
-_IDS_STRUCT = struct.Struct("<BBBBBB")  # a MAVLink 2 header after the magic: len, incompat, compat, seq, sysid, compid
 _CRC_STRUCT = struct.Struct("<H")
 
 # The X.25 checksum of a frame's bytes after the magic followed by its message type's CRC extra byte: fastcrc's
@@ -157,15 +156,16 @@ _LAYOUTS: dict[int, _Layout] = {msgid: _layout(cls) for msgid, cls in _MAP.items
 """Every message id of the dialect: its layout (an id missing here is ``unknown_id``)."""
 
 
-def _message_v2(frame: bytearray, lay: _Layout):
+def _message_v2(frame: bytearray, lay: _Layout, ids: tuple):
     """The message pymavlink's ``MAVLink.decode`` makes of an unsigned-or-signed MAVLink 2 frame of the type of
     ``lay`` whose length is known good (the signature is not checked here); "bad_crc" if the checksum fails.
+    ``ids`` is its header after the magic up to the message id: (len, incompat flags, compat flags, seq,
+    sysid, compid).
 
     The same object, attribute for attribute (tests/test_mavlink_codec.py compares them for every message of
     the dialect), in a third of the time: the per-type work pymavlink repeats on every frame (field order,
-    array slices, slicing the buffer three times) is done once per type, and the header is read in one
-    unpack (indexing a bytearray costs as much as unpacking six bytes)."""
-    ids = _IDS_STRUCT.unpack_from(frame, 1)
+    array slices, slicing the buffer three times) is done once per type, and the header is read once, by the
+    parser."""
     plen = ids[0]
     end = _HDR2 + plen
     (crc,) = _CRC_STRUCT.unpack_from(frame, end)
@@ -485,7 +485,8 @@ class Codec:
                     flen = n - i
                 else:
                     if n - i >= _HDR2:  # a whole header, read in one unpack (cheaper than indexing it)
-                        _, plen, flags, _, _, _, _, id_low, id_high = _HDR2_STRUCT.unpack_from(data, i)
+                        header = _HDR2_STRUCT.unpack_from(data, i)
+                        _, plen, flags, _, _, _, _, id_low, id_high = header
                     else:
                         plen, flags, id_low = data[i + 1], data[i + 2], None
                     flen = _HDR2 + plen + 2
@@ -521,7 +522,7 @@ class Codec:
                     kind = "truncated"
                 else:
                     frame = bytearray(data[i : i + flen])
-                    m = self._decode_v2(frame, lay, signed) if b == _STX2 else self._decode_v1(frame)
+                    m = self._decode_v2(frame, lay, header[1:7], signed) if b == _STX2 else self._decode_v1(frame)
                     if m.__class__ is not str:
                         if m is not None:
                             out.append(m)
@@ -538,13 +539,14 @@ class Codec:
             i += 1
         return i, skip_end
 
-    def _decode_v2(self, frame: bytearray, lay: _Layout, signed: int):
-        """The message of a MAVLink 2 frame of the type of ``lay`` (flags and id checked by :meth:`_parse`); None if
-        refused after its CRC passed (counted here); or the drop kind (a str, not counted here) of a frame that
-        is not one (the parser resynchronises)."""
+    def _decode_v2(self, frame: bytearray, lay: _Layout, ids: tuple, signed: int):
+        """The message of a MAVLink 2 frame of the type of ``lay`` with the header ``ids`` (as for
+        :func:`_message_v2`; flags and id checked by :meth:`_parse`); None if refused after its CRC passed
+        (counted here); or the drop kind (a str, not counted here) of a frame that is not one (the parser
+        resynchronises)."""
         # what pymavlink's decode gives (signatures are ours, checked below)
         try:
-            m = _message_v2(frame, lay)
+            m = _message_v2(frame, lay, ids)
         except Exception:
             self.counters["malformed"] += 1
             return None
