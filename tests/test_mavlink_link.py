@@ -218,3 +218,45 @@ def test_udpin_handler_can_answer_the_first_message_of_a_new_peer():
         cli.close()
 
     run(main())
+
+
+def test_udp_handler_gets_received_tuples_and_the_tlog_holds_both_directions_in_order(tmp_path):
+    """The receive path builds each Received without its NamedTuple constructor and logs m._msgbuf: still a
+    Received, field by field, and the tlog holds each accepted frame as received, before what its handler sent."""
+    from quadfo_mav.mavlink.link import Received
+    from quadfo_mav.mavlink.tlog import TlogWriter, read_tlog
+
+    async def main():
+        tlog = TlogWriter(tmp_path / "c.tlog")
+        srv = await open_link("udpin:127.0.0.1:0", source_system=1, source_component=1)
+        cli = await open_link(f"udpout:127.0.0.1:{srv.local_address[1]}", source_system=255, source_component=190,
+                              tlog=tlog)
+        seen = []
+
+        def on_rx(rx):
+            seen.append(rx)
+            cli.send(cli.codec.mav.heartbeat_encode(6, 8, 0, 0, 0))  # an answer per message
+
+        cli.set_handler(on_rx)
+        cli.send(att(cli, 1))  # so that the server has a peer
+        await srv.recv(timeout=2)
+        srv.batching = True
+        srv.send(att(srv, 5))
+        srv.send(att(srv, 6))
+        srv.flush()  # one datagram, two frames
+        for _ in range(200):
+            if len(seen) == 2:
+                break
+            await asyncio.sleep(0.005)
+        srv.close()
+        cli.close()
+        tlog.close()
+        assert [type(rx) for rx in seen] == [Received, Received]
+        a, b = seen
+        assert (a.msg.time_boot_ms, b.msg.time_boot_ms) == (5, 6) and a.wall_s == b.wall_s and a.mono_s == b.mono_s
+        assert a == Received(a.msg, a.wall_s, a.mono_s, a.peer) and a.peer == srv.local_address
+        types = [(r.msg.get_type(), r.msg.get_srcSystem()) for r in read_tlog(tmp_path / "c.tlog")]
+        assert types == [("ATTITUDE", 255), ("ATTITUDE", 1), ("HEARTBEAT", 255), ("ATTITUDE", 1), ("HEARTBEAT", 255)]
+        assert [r.frame for r in read_tlog(tmp_path / "c.tlog")][1] == bytes(a.msg.get_msgbuf())
+
+    run(main())
