@@ -123,9 +123,9 @@ class Counts(Counter):
     """A :class:`~collections.Counter` whose ``c[kind] += 1`` is a plain dict store.
 
     Counter overrides ``__delitem__`` (to not raise on a missing key), and a class that overrides either half of
-    item assignment has every ``c[k] = v`` dispatched through a Python-level method lookup: about 2000 machine
-    instructions per count, twice the cost of the increment itself, a dozen times per lockstep period. Deleting a
-    missing key raises ``KeyError`` here, as for a dict; everything else is Counter's."""
+    item assignment has every ``c[k] = v`` dispatched through a Python-level method lookup: a count costs about
+    1 700 machine instructions instead of 900 (callgrind, CPython 3.11), some fifteen times per lockstep period.
+    Deleting a missing key raises ``KeyError`` here, as for a dict; everything else is Counter's."""
 
     __delitem__ = dict.__delitem__
 
