@@ -8,7 +8,7 @@ API (shared by the SITL and the offboard client)::
     frame = c.encode(Outgoing(mavlink2.MAVLink_..._message, args))  # the same bytes, without the object
     msgs = c.decode(datagram)                          # one UDP datagram -> list of messages, never raises
     msgs = c.feed(chunk)                               # byte stream (TCP, serial): keeps a partial frame
-    c.counters                                         # Counter of what was received / dropped, by kind
+    c.counters                                         # Counts (a Counter) of what was received / dropped, by kind
     c.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
     c.signing_counters()                               # {'goodsig', 'badsig', 'unsigned', 'reject'}
 
@@ -66,7 +66,7 @@ from typing import Callable, NamedTuple, Optional
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["Codec", "Outgoing", "mavlink2", "MAVError", "signing_timestamp_now", "DROP_KINDS"]
+__all__ = ["Codec", "Counts", "Outgoing", "mavlink2", "MAVError", "signing_timestamp_now", "DROP_KINDS"]
 
 MAVError = mavlink2.MAVError
 
@@ -80,23 +80,18 @@ _MAP = mavlink2.mavlink_map
 _HDR2_STRUCT = struct.Struct("<BBBBBBBHB")
 _CRC_STRUCT = struct.Struct("<H")
 
+# The X.25 checksum of a frame's bytes after the magic followed by its message type's CRC extra byte: fastcrc's
+# MCRF4XX is that CRC (initial 0xFFFF), called directly. One call over a copy costs half of two calls (the frame,
+# then the extra byte).
 if mavlink2.mcrf4xx is not None:
-    _mcrf4xx = mavlink2.mcrf4xx
-
-    def _crc16(data: bytes) -> int:
-        return _mcrf4xx(data, 0xFFFF)
-
-    def _crc16_extra(data, extra: bytes) -> int:
-        return _mcrf4xx(extra, _mcrf4xx(data, 0xFFFF))
+    _crc16 = mavlink2.mcrf4xx
 else:  # pragma: no cover - without fastcrc
 
     def _crc16(data: bytes) -> int:
         return mavlink2.x25crc(data).crc
 
-    def _crc16_extra(data, extra: bytes) -> int:
-        crc = mavlink2.x25crc(bytes(data))
-        crc.accumulate(extra)
-        return crc.crc
+_CRC_EXTRA_BYTES = [bytes((b,)) for b in range(256)]
+
 
 # MAVLink signing epoch: 2015-01-01T00:00:00Z, unit 10 microseconds.
 _SIGNING_EPOCH_S = 1420070400
@@ -124,6 +119,17 @@ def signing_timestamp_now(wall_s: Optional[float] = None) -> int:
     return max(0, int((wall_s - _SIGNING_EPOCH_S) * 100_000))
 
 
+class Counts(Counter):
+    """A :class:`~collections.Counter` whose ``c[kind] += 1`` is a plain dict store.
+
+    Counter overrides ``__delitem__`` (to not raise on a missing key), and a class that overrides either half of
+    item assignment has every ``c[k] = v`` dispatched through a Python-level method lookup: a count costs about
+    1 700 machine instructions instead of 900 (callgrind, CPython 3.11), some fifteen times per lockstep period.
+    Deleting a missing key raises ``KeyError`` here, as for a dict; everything else is Counter's."""
+
+    __delitem__ = dict.__delitem__
+
+
 class _Layout(NamedTuple):
     """How pymavlink's ``MAVLink.decode`` turns one message type's payload into constructor arguments."""
 
@@ -143,26 +149,27 @@ def _layout(cls) -> _Layout:
     lengths = cls.lengths
     fields = tuple((sum(lengths[:o]), lengths[o], isinstance(sample[sum(lengths[:o])], bytes)) for o in cls.orders)
     plain = all(n == 1 and not text for _, n, text in fields) and [i for i, _, _ in fields] == list(range(len(sample)))
-    return _Layout(cls, bytes((cls.crc_extra,)), unpacker, unpacker.size, plain, fields)
+    return _Layout(cls, _CRC_EXTRA_BYTES[cls.crc_extra], unpacker, unpacker.size, plain, fields)
 
 
-_LAYOUTS: dict[int, _Layout] = {}
+_LAYOUTS: dict[int, _Layout] = {msgid: _layout(cls) for msgid, cls in _MAP.items()}
+"""Every message id of the dialect: its layout (an id missing here is ``unknown_id``)."""
 
 
-def _message_v2(frame: bytearray, msgid: int):
-    """The message pymavlink's ``MAVLink.decode`` makes of an unsigned-or-signed MAVLink 2 frame whose length
-    and message id are known good (the signature is not checked here); "bad_crc" if the checksum fails.
+def _message_v2(frame: bytearray, lay: _Layout, ids: tuple):
+    """The message pymavlink's ``MAVLink.decode`` makes of an unsigned-or-signed MAVLink 2 frame of the type of
+    ``lay`` whose length is known good (the signature is not checked here); "bad_crc" if the checksum fails.
+    ``ids`` is its header after the magic up to the message id: (len, incompat flags, compat flags, seq,
+    sysid, compid).
 
     The same object, attribute for attribute (tests/test_mavlink_codec.py compares them for every message of
     the dialect), in a third of the time: the per-type work pymavlink repeats on every frame (field order,
-    array slices, slicing the buffer three times) is done once per type."""
-    lay = _LAYOUTS.get(msgid)
-    if lay is None:
-        lay = _LAYOUTS[msgid] = _layout(_MAP[msgid])
-    plen = frame[1]
+    array slices, slicing the buffer three times) is done once per type, and the header is read once, by the
+    parser."""
+    plen = ids[0]
     end = _HDR2 + plen
-    crc = frame[end] | (frame[end + 1] << 8)
-    if crc != _crc16_extra(memoryview(frame)[1:end], lay.crc_extra) and not mavlink2.MAVLINK_IGNORE_CRC:
+    (crc,) = _CRC_STRUCT.unpack_from(frame, end)
+    if crc != _crc16(frame[1:end] + lay.crc_extra) and not mavlink2.MAVLINK_IGNORE_CRC:
         return "bad_crc"
     if plen >= lay.size:
         t = lay.unpacker.unpack_from(frame, _HDR2)
@@ -180,13 +187,11 @@ def _message_v2(frame: bytearray, msgid: int):
                 f = list(t[i:i + n])
             args.append(f)
     m = lay.cls(*args)
-    m._signed = False
     m._msgbuf = frame
     m._payload = frame[6:end]
     m._crc = crc
     h = m._header
-    h.mlen, h.incompat_flags, h.compat_flags, h.seq, h.srcSystem, h.srcComponent = (
-        plen, frame[2], frame[3], frame[4], frame[5], frame[6])
+    h.mlen, h.incompat_flags, h.compat_flags, h.seq, h.srcSystem, h.srcComponent = ids
     return m
 
 
@@ -194,10 +199,14 @@ def _args_packer(cls) -> Optional[Callable[..., bytes]]:
     """payload(*constructor arguments) of message type ``cls``: its generated ``pack`` without the object.
 
     Written from pymavlink's own layout (``ordered_fieldnames``, ``array_lengths``, ``unpacker``) the way its code
-    generator writes ``pack``, with the constructor's defaults; string fields are not handled (None)."""
+    generator writes ``pack``, with the constructor's defaults; string fields are not handled (None). A type whose
+    arguments are its wire values (constructor order is wire order, no arrays, no optional fields) is packed by
+    its ``unpacker`` directly, one Python call less."""
     lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths))
     if any(t == "char" for t in cls.fieldtypes):
         return None
+    if cls.fieldnames == cls.ordered_fieldnames and not any(cls.array_lengths) and not cls.__init__.__defaults__:
+        return cls.unpacker.pack
     wire = ", ".join(", ".join(f"{f}[{k}]" for k in range(lengths[f])) if lengths[f] else f
                      for f in cls.ordered_fieldnames)
     ns = {"_pack": cls.unpacker.pack}
@@ -208,14 +217,7 @@ def _args_packer(cls) -> Optional[Callable[..., bytes]]:
 
 
 _PACKERS: dict[type, Optional[Callable[..., bytes]]] = {}
-
-
-def _packer(cls) -> Optional[Callable[..., bytes]]:
-    try:
-        return _PACKERS[cls]
-    except KeyError:
-        pack = _PACKERS[cls] = _args_packer(cls)
-        return pack
+"""The :func:`_args_packer` of each message type sent as an :class:`Outgoing` so far."""
 
 
 class Outgoing(NamedTuple):
@@ -265,7 +267,7 @@ class Codec:
         # decoding object: never given the key, so pymavlink does not check signatures itself
         self._rx = mavlink2.MAVLink(_Sink(), srcSystem=source_system, srcComponent=source_component)
         self.accept_mavlink1 = accept_mavlink1
-        self.counters: Counter = Counter()
+        self.counters: Counter = Counts()
         self._stream_buf = bytearray()
         self._stream_skip = 0  # resync: end (in _stream_buf) of a bad frame being re-searched
         self._ext_skip: dict = {}  # the same for caller buffers (feed(buf=...)): id -> (buf, end), rare
@@ -347,28 +349,28 @@ class Codec:
         about twice as fast). Signed frames go through pymavlink unchanged.
         """
         mav = self.mav
-        if msg.__class__ is Outgoing:
-            cls = msg.cls
-            pack = _packer(cls)
+        if type(msg) is Outgoing:  # type(): an Outgoing's own attribute lookups go through its __getattr__ hook
+            cls, args = msg
+            pack = _PACKERS.get(cls)
+            if pack is None and cls not in _PACKERS:
+                pack = _PACKERS[cls] = _args_packer(cls)
             if pack is None or mav.signing.sign_outgoing:
                 msg = msg.message()
             else:
-                return self._sent(self._frame(mav, cls.id, cls.crc_extra, pack(*msg.args)))
+                return self._frame(cls.id, cls.crc_extra, pack(*args))
         if mav.signing.sign_outgoing:
             if self._sign_wall:
                 # keep our timestamp ahead of the wall clock as the spec asks (never backwards)
                 now = signing_timestamp_now()
                 if now > mav.signing.timestamp:
                     mav.signing.timestamp = now
-            buf = msg.pack(mav)
-        else:
-            self._cur_id = msg._header.msgId
-            msg._pack = self._fast_pack  # instance attribute: only this call of this message
-            try:
-                buf = msg.pack(mav)
-            finally:
-                del msg._pack
-        return self._sent(buf)
+            return self._sent(msg.pack(mav))
+        self._cur_id = msg._header.msgId
+        msg._pack = self._fast_pack  # instance attribute: only this call of this message
+        try:
+            return msg.pack(mav)
+        finally:
+            del msg._pack
 
     def _sent(self, buf: bytes) -> bytes:
         """Count a frame handed out and advance the sequence number."""
@@ -382,17 +384,22 @@ class Codec:
     def _fast_pack(self, mav, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
         if force_mavlink1:  # pragma: no cover - encode never asks for it
             raise ValueError("MAVLink 1 encoding is not supported")
-        return self._frame(mav, self._cur_id, crc_extra, payload)
+        return self._frame(self._cur_id, crc_extra, payload)
 
-    @staticmethod
-    def _frame(mav, msgid: int, crc_extra: int, payload: bytes) -> bytes:
-        """An unsigned MAVLink 2 frame of ``payload`` (trailing zeros trimmed) with ``mav``'s ids and sequence."""
+    def _frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
+        """An unsigned MAVLink 2 frame of ``payload`` (trailing zeros trimmed) with our ids and sequence number,
+        handed out: counted, and the sequence number advanced (what :meth:`_sent` does, without the call)."""
+        mav = self.mav
+        seq = mav.seq
         p = payload.rstrip(b"\0") or payload[:1]
-        hdr = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
-                                msgid & 0xFFFF, msgid >> 16)
-        body = hdr + p
-        crc = _crc16(body[1:] + bytes((crc_extra,)))
-        return body + _CRC_STRUCT.pack(crc)
+        body = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, seq, mav.srcSystem, mav.srcComponent,
+                                 msgid & 0xFFFF, msgid >> 16) + p
+        frame = body + _CRC_STRUCT.pack(_crc16(body[1:] + _CRC_EXTRA_BYTES[crc_extra]))
+        mav.seq = (seq + 1) & 0xFF
+        c = self.counters
+        c["tx_frames"] += 1
+        c["tx_bytes"] += len(frame)
+        return frame
 
     # ------------------------------------------------------------------ decode
     def decode(self, datagram: bytes) -> list:
@@ -477,14 +484,20 @@ class Codec:
                     kind = "truncated"
                     flen = n - i
                 else:
-                    flen = _HDR2 + data[i + 1] + 2
-                    signed = data[i + 2] & _IFLAG_SIGNED
+                    if n - i >= _HDR2:  # a whole header, read in one unpack (cheaper than indexing it)
+                        header = _HDR2_STRUCT.unpack_from(data, i)
+                        _, plen, flags, _, _, _, _, id_low, id_high = header
+                    else:
+                        plen, flags, id_low = data[i + 1], data[i + 2], None
+                    flen = _HDR2 + plen + 2
+                    signed = flags & _IFLAG_SIGNED
                     if signed:
                         flen += _SIG_LEN
-                    if data[i + 2] & ~_IFLAG_SIGNED:
+                    if flags & ~_IFLAG_SIGNED:
                         kind = "bad_incompat_flags"
-                    elif n - i >= _HDR2:
-                        if (data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)) not in _MAP:
+                    elif id_low is not None:
+                        lay = _LAYOUTS.get(id_low | (id_high << 16))
+                        if lay is None:
                             kind = "unknown_id"
                     elif stream:
                         return i, skip_end
@@ -508,7 +521,8 @@ class Codec:
                         return i, skip_end
                     kind = "truncated"
                 else:
-                    m = self._decode_frame(bytearray(data[i : i + flen]), b, signed)
+                    frame = bytearray(data[i : i + flen])
+                    m = self._decode_v2(frame, lay, header[1:7], signed) if b == _STX2 else self._decode_v1(frame)
                     if m.__class__ is not str:
                         if m is not None:
                             out.append(m)
@@ -525,37 +539,38 @@ class Codec:
             i += 1
         return i, skip_end
 
-    def _decode_frame(self, frame: bytearray, magic: int, signed: int):
-        """The message; None if refused after its CRC passed (counted here); or the drop kind (a str,
-        not counted here) of a frame that is not one (the parser resynchronises)."""
-        c = self.counters
-        if magic == _STX2:
-            # flags and message id were checked by _parse on the header
-            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-            # what pymavlink's decode gives (signatures are ours, checked below)
-            try:
-                m = _message_v2(frame, msgid)
-            except Exception:
-                c["malformed"] += 1
-                return None
-            if m.__class__ is str:
-                return m
-            if self._key is not None:
-                if signed:
-                    verdict = self._check_signature(frame)
-                    if verdict is not None:
-                        c[verdict] += 1
-                        return None
-                    c["goodsig"] += 1
-                    m._signed = True
-                    m._link_id = frame[-13]
-                elif self._allow_unsigned is not None and self._safe_allow(msgid):
-                    c["unsigned_accepted"] += 1
-                else:
-                    c["sig_unsigned_rejected"] += 1
-                    return None
+    def _decode_v2(self, frame: bytearray, lay: _Layout, ids: tuple, signed: int):
+        """The message of a MAVLink 2 frame of the type of ``lay`` with the header ``ids`` (as for
+        :func:`_message_v2`; flags and id checked by :meth:`_parse`); None if refused after its CRC passed
+        (counted here); or the drop kind (a str, not counted here) of a frame that is not one (the parser
+        resynchronises)."""
+        # what pymavlink's decode gives (signatures are ours, checked below)
+        try:
+            m = _message_v2(frame, lay, ids)
+        except Exception:
+            self.counters["malformed"] += 1
+            return None
+        if m.__class__ is str or self._key is None:
             return m
-        # MAVLink 1 (message id checked by _parse)
+        c = self.counters
+        if signed:
+            verdict = self._check_signature(frame)
+            if verdict is not None:
+                c[verdict] += 1
+                return None
+            c["goodsig"] += 1
+            m._signed = True
+            m._link_id = frame[-13]
+        elif self._allow_unsigned is not None and self._safe_allow(lay.cls.id):
+            c["unsigned_accepted"] += 1
+        else:
+            c["sig_unsigned_rejected"] += 1
+            return None
+        return m
+
+    def _decode_v1(self, frame: bytearray):
+        """:meth:`_decode_v2` for a MAVLink 1 frame (message id checked by :meth:`_parse`)."""
+        c = self.counters
         msgid = frame[5]
         if not self._crc_ok(frame, _HDR1, frame[1], msgid):
             return "bad_crc"
