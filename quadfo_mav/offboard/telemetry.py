@@ -79,9 +79,10 @@ def _finite(*vals: float) -> bool:
 
 
 def _fault(a: tuple, limit_a: float, b: tuple, limit_b: float) -> str | None:
-    """None if every value of two 3-vectors is finite and within its limit; else the drop kind, 'nonfinite' (checked
-    first) or 'implausible'; a non-number raises TypeError. One call per sample (hot path): the range comparisons,
-    false for a NaN or an infinity, pass a good sample at once; only a dropped one is classified."""
+    """None if every value of two 3-vectors is finite and within its (finite) limit; else the drop kind,
+    'nonfinite' (checked first) or 'implausible'; a non-number raises TypeError. One call per sample (hot path):
+    the range comparisons, false for a NaN or an infinity, pass a good sample at once; only a dropped one is
+    classified."""
     if (-limit_a <= a[0] <= limit_a and -limit_a <= a[1] <= limit_a and -limit_a <= a[2] <= limit_a
             and -limit_b <= b[0] <= limit_b and -limit_b <= b[1] <= limit_b and -limit_b <= b[2] <= limit_b):
         return None
