@@ -73,8 +73,7 @@ class Published:
     @property
     def q_ned(self):
         if self._q is None:
-            e = self.euler_ned
-            self._q = frames.quat_nwu_to_ned(frames.euler_to_quat((e[0], -e[1], -e[2])))
+            self._q = frames.quat_nwu_to_ned(frames.euler_to_quat(frames.euler_ned_to_nwu(self.euler_ned)))
         return self._q
 
     @property
@@ -89,12 +88,9 @@ class Published:
     @property
     def state(self) -> VehicleState:
         if self._state is None:
-            p, v, e, r = self.pos_ned, self.vel_ned, self.euler_ned, self.rates_frd
-            eul = (e[0], -e[1], -e[2])
-            deul = frames.body_rates_to_euler_rates(eul, (r[0], -r[1], -r[2]))
             x = self._x
-            self._state = VehicleState(self.t_us * 1e-6, (p[0], -p[1], -p[2]), (v[0], -v[1], -v[2]), eul, deul,
-                                       x[12] - x[13] + x[14] - x[15])
+            self._state = frames.state_from_ned(self.t_us * 1e-6, self.pos_ned, self.vel_ned, self.euler_ned,
+                                                self.rates_frd, x[12] - x[13] + x[14] - x[15])
         return self._state
 
 
@@ -243,9 +239,8 @@ class SimVehicle:
                 eul = (eul[0] + g(0, n.att_rad), eul[1] + g(0, n.att_rad), frames.wrap_pi(eul[2] + g(0, n.att_rad)))
             if n.gyro_rad_s:
                 w = (w[0] + g(0, n.gyro_rad_s), w[1] + g(0, n.gyro_rad_s), w[2] + g(0, n.gyro_rad_s))
-            p = Published(self.t_us, (pos[0], -pos[1], -pos[2]), (vel[0], -vel[1], -vel[2]),
-                          (eul[0], -eul[1], -eul[2]), (w[0], -w[1], -w[2]), x, self._x_prev,
-                          self.params.gravity_m_s2)
+            p = Published(self.t_us, frames.nwu_to_ned(pos), frames.nwu_to_ned(vel), frames.euler_nwu_to_ned(eul),
+                          frames.flu_to_frd(w), x, self._x_prev, self.params.gravity_m_s2)
         else:  # NWU/FLU → NED/FRD written out: the frame of every lockstep period is built from these
             p = Published(self.t_us, (x[6], -x[8], -x[10]), (x[7], -x[9], -x[11]), (x[0], -x[2], -frames.wrap_pi(x[4])),
                           (w[0], -w[1], -w[2]), x, self._x_prev, self.params.gravity_m_s2)
