@@ -42,7 +42,7 @@ from typing import Optional
 
 from quadfo_mav import frames
 from quadfo_mav.mavlink import px4
-from quadfo_mav.mavlink.actuator_scaling import actuator_to_wrench, thrust_from_normalized
+from quadfo_mav.mavlink.actuator_scaling import actuator_full_scale, actuator_to_wrench, thrust_from_normalized
 from quadfo_mav.model import VehicleParams
 from quadfo_mav.state import VehicleState
 
@@ -105,7 +105,7 @@ class Autopilot:
         self.params = params
         self.vehicle = vehicle
         self.fc = FlightControl(vehicle, pos_dt_s=POS_DIV * 1e-3, att_dt_s=ATT_DIV * 1e-3)
-        self._act_scale = (vehicle.thrust_max_n, *vehicle.torque_max_flu_nm)  # group-0 full scale (N, N m)
+        self._act_scale = actuator_full_scale(vehicle)  # group-0 full scale, bound once per vehicle
         self.counters: Counter = Counter()
         self.events: list[tuple[int, str]] = []
         self.mode: tuple[int, int] = HOLD
@@ -167,7 +167,7 @@ class Autopilot:
     def set_vehicle(self, vehicle: VehicleParams) -> None:
         """The true vehicle changed (QF_* params): the vehicle-side controller follows it."""
         self.vehicle = vehicle
-        self._act_scale = (vehicle.thrust_max_n, *vehicle.torque_max_flu_nm)
+        self._act_scale = actuator_full_scale(vehicle)
         self.fc.set_vehicle(vehicle)
         if self.sp is not None and self.sp.kind == "actuator":
             self.sp.omega = self._actuator_omega(self.sp.controls)
@@ -488,17 +488,10 @@ class Autopilot:
         return "ok"
 
     def _actuator_omega(self, controls: tuple) -> tuple:
-        """Rotor speeds of group-0 controls: ``actuator_to_wrench`` (same operations, same floats) with the
-        full scale bound once per vehicle, since its two properties cost more than the mapping itself."""
-        t_max, sx, sy, sz = self._act_scale
-        r, pi, y, u = controls
-        r = -1.0 if r < -1.0 else 1.0 if r > 1.0 else r
-        pi = -1.0 if pi < -1.0 else 1.0 if pi > 1.0 else pi
-        y = -1.0 if y < -1.0 else 1.0 if y > 1.0 else y
-        u = 0.0 if u < 0.0 else 1.0 if u > 1.0 else u
-        thrust_n = u * t_max
+        """Rotor speeds of group-0 controls (the full scale bound once per vehicle)."""
+        thrust_n, torque = actuator_to_wrench(self.vehicle, controls, self._act_scale)
         self._thrust_n = thrust_n
-        return self.fc.rotor_speeds(thrust_n, (r * sx, -pi * sy, -y * sz))
+        return self.fc.rotor_speeds(thrust_n, torque)
 
     def actuator_setpoint(self, t_us: int, group: int, controls: tuple) -> str:
         """SET_ACTUATOR_CONTROL_TARGET. Group 0 only: roll, pitch, yaw (FRD, −1..1), thrust (0..1)."""

@@ -43,9 +43,13 @@ def actuator_full_scale(p: VehicleParams) -> tuple[float, Vec3]:
     return p.thrust_max_n, p.torque_max_flu_nm
 
 
-def actuator_to_wrench(p: VehicleParams, controls: tuple[float, float, float, float]) -> tuple[float, Vec3]:
-    """(thrust N, torque FLU N m) of normalised group-0 controls (roll, pitch, yaw FRD; thrust)."""
-    t_max, (sx, sy, sz) = p.thrust_max_n, p.torque_max_flu_nm
+def actuator_to_wrench(p: VehicleParams, controls: tuple[float, float, float, float],
+                       full_scale: tuple[float, Vec3] | None = None) -> tuple[float, Vec3]:
+    """(thrust N, torque FLU N m) of normalised group-0 controls (roll, pitch, yaw FRD; thrust).
+
+    ``full_scale``: :func:`actuator_full_scale` of ``p``, precomputed by callers that run every setpoint (the
+    vehicle's two properties cost more than the mapping)."""
+    t_max, (sx, sy, sz) = actuator_full_scale(p) if full_scale is None else full_scale
     r = _clamp(controls[0], -1.0, 1.0)
     pi = _clamp(controls[1], -1.0, 1.0)
     y = _clamp(controls[2], -1.0, 1.0)
