@@ -388,18 +388,12 @@ class Codec:
 
     def _frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
         """An unsigned MAVLink 2 frame of ``payload`` (trailing zeros trimmed) with our ids and sequence number,
-        handed out: counted, and the sequence number advanced (what :meth:`_sent` does, without the call)."""
+        handed out (:meth:`_sent`)."""
         mav = self.mav
-        seq = mav.seq
         p = payload.rstrip(b"\0") or payload[:1]
-        body = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, seq, mav.srcSystem, mav.srcComponent,
+        body = _HDR2_STRUCT.pack(_STX2, len(p), 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
                                  msgid & 0xFFFF, msgid >> 16) + p
-        frame = body + _CRC_STRUCT.pack(_crc16(body[1:] + _CRC_EXTRA_BYTES[crc_extra]))
-        mav.seq = (seq + 1) & 0xFF
-        c = self.counters
-        c["tx_frames"] += 1
-        c["tx_bytes"] += len(frame)
-        return frame
+        return self._sent(body + _CRC_STRUCT.pack(_crc16(body[1:] + _CRC_EXTRA_BYTES[crc_extra])))
 
     # ------------------------------------------------------------------ decode
     def decode(self, datagram: bytes) -> list:
