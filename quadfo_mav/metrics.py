@@ -256,4 +256,31 @@ def definitions(options: MetricOptions = MetricOptions()) -> dict[str, Any]:
                   "frozen: no command, no saturation, angle setpoint = the vehicle's attitude); landed_at_s: first "
                   "such sample (null: never); absent when the source has no land detector",
         "airborne": "max_abs_err_airborne, iae_airborne (angles): over samples with z > ground_z_m only",
+        **_truth_definitions(),
     }
+
+
+def _truth_definitions() -> dict[str, str]:
+    from .truth import ESTIMATION_DEFINITIONS
+
+    return dict(ESTIMATION_DEFINITIONS)
+
+
+def compute_metrics_with_truth(series: TimeSeries, step_times_s: Sequence[float] | None = None,
+                               options: MetricOptions = MetricOptions()) -> dict[str, Any]:
+    """:func:`compute_metrics` of the series (the state the controller saw), plus, when the series carries the
+    true state (``TimeSeries.true_*``), ``on_truth`` (the same metrics on the true state), ``estimation``
+    (estimate − truth per axis, :func:`quadfo_mav.truth.estimation_error`) and ``offset_at_start_m``,
+    ``truth_reference`` from the series' meta (see :mod:`quadfo_mav.truth`)."""
+    out = compute_metrics(series, step_times_s, options)
+    if not series.has_truth or len(series) == 0:
+        return out
+    from .truth import estimation_error
+
+    out["on_truth"] = compute_metrics(series.on_truth(), step_times_s, options)
+    out["estimation"] = estimation_error(series.t_s, series.pos_nwu_m, series.true_pos_nwu_m, series.vel_nwu_m_s,
+                                         series.true_vel_nwu_m_s, series.euler_rad, series.true_euler_rad)
+    off = series.meta.get("truth_offset_at_start_m")
+    out["offset_at_start_m"] = None if off is None else [_num(v) for v in off]
+    out["truth_reference"] = series.meta.get("truth_reference")
+    return out

@@ -70,8 +70,9 @@ def _figure(rows: int, height: float = 2.3):
 
 
 def _timeplot(series: Mapping[str, TimeSeries], rows: Sequence[tuple[str, Any]], path: Path,
-              reference: Any = None, xlabel: str = "t (s)") -> bool:
-    """One subplot per (ylabel, getter(name, series) -> 1-D array or None); ``reference(series, row)`` in black."""
+              reference: Any = None, xlabel: str = "t (s)", truth: Any = None) -> bool:
+    """One subplot per (ylabel, getter(name, series) -> 1-D array or None); ``reference(series, row)`` in black;
+    ``truth(series, row)`` (1-D array or None) dotted in each controller's colour: the true state beside the estimate."""
     fig, axes = _figure(len(rows))
     drawn = False
     for r, (ylabel, get) in enumerate(rows):
@@ -87,8 +88,12 @@ def _timeplot(series: Mapping[str, TimeSeries], rows: Sequence[tuple[str, Any]],
             if y is None:
                 continue
             k = _stride(len(s))
-            ax.plot(s.t_s[::k], y[::k], color=_color(name, c), lw=1.0, label=label(name))
+            est = " (estimate)" if truth is not None and s.has_truth else ""
+            ax.plot(s.t_s[::k], y[::k], color=_color(name, c), lw=1.0, label=label(name) + est)
             drawn = True
+            yt = truth(s, r) if truth is not None and s.has_truth else None
+            if yt is not None:
+                ax.plot(s.t_s[::k], yt[::k], color=_color(name, c), lw=1.0, ls=":", label=label(name) + " (truth)")
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
     for ax in axes:  # the legend goes on the first subplot that has labelled curves
@@ -118,16 +123,18 @@ def plot_figures(out_dir: Path | str, series: Mapping[str, TimeSeries]) -> list[
             drawn.append(FIGURES[i])
 
     _timeplot(series, [(f"{a} (m)", (lambda n, s, j=j: s.pos_nwu_m[:, j])) for j, a in enumerate("xyz")],
-              out / FIGURES[0][0], reference=lambda s, j: s.ref_pos_nwu_m[:, j])
+              out / FIGURES[0][0], reference=lambda s, j: s.ref_pos_nwu_m[:, j],
+              truth=lambda s, j: s.true_pos_nwu_m[:, j])
     add(0)
     _timeplot(series, [(f"{_SYM[a]} (rad)", (lambda n, s, j=j: s.euler_rad[:, j])) for j, a in enumerate(_ANG)],
-              out / FIGURES[1][0], reference=lambda s, j: s.ref_yaw_rad if j == 2 else None)
+              out / FIGURES[1][0], reference=lambda s, j: s.ref_yaw_rad if j == 2 else None,
+              truth=lambda s, j: s.true_euler_rad[:, j])
     add(1)
     _timeplot(series, [(f"e_{_SYM[a]} (rad)", (lambda n, s, j=j: err[n][:, 3 + j])) for j, a in enumerate(_ANG)],
               out / FIGURES[2][0])
     add(2)
     _timeplot(series, [(f"e_{a} (m)", (lambda n, s, j=j: err[n][:, j])) for j, a in enumerate("xyz")],
-              out / FIGURES[3][0])
+              out / FIGURES[3][0], truth=lambda s, j: s.true_pos_nwu_m[:, j] - s.ref_pos_nwu_m[:, j])
     add(3)
     ok = _timeplot(series, [(f"σ_{_SYM[a]}", (lambda n, s, j=j: _sigma(s, 3 + j))) for j, a in enumerate(_ANG)],
                    out / FIGURES[4][0])
@@ -150,6 +157,8 @@ def plot_figures(out_dir: Path | str, series: Mapping[str, TimeSeries]) -> list[
     for c, (name, s) in enumerate(series.items()):
         k = _stride(len(s))
         ax.plot(*s.pos_nwu_m[::k].T, color=_color(name, c), lw=1.0, label=label(name))
+        if s.has_truth:
+            ax.plot(*s.true_pos_nwu_m[::k].T, color=_color(name, c), lw=1.0, ls=":", label=label(name) + " (truth)")
     ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.set_zlabel("z (m)")
     ax.legend(loc="best", fontsize="small")
     fig.savefig(out / FIGURES[7][0], dpi=110)
@@ -162,6 +171,9 @@ def plot_figures(out_dir: Path | str, series: Mapping[str, TimeSeries]) -> list[
     for c, (name, s) in enumerate(series.items()):
         k = _stride(len(s))
         ax.plot(s.pos_nwu_m[::k, 0], s.pos_nwu_m[::k, 1], color=_color(name, c), lw=1.0, label=label(name))
+        if s.has_truth:
+            ax.plot(s.true_pos_nwu_m[::k, 0], s.true_pos_nwu_m[::k, 1], color=_color(name, c), lw=1.0, ls=":",
+                    label=label(name) + " (truth)")
     ax.set_xlabel("x (m, north)"), ax.set_ylabel("y (m, west)"), ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
@@ -528,6 +540,63 @@ def summary_table(metrics: Mapping[str, Any], timing: Mapping[str, float] | None
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------------------------------------- truth
+def on_truth(metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """The metrics document with each controller's metrics taken on the true state where the run has it
+    (``on_truth``), so that verdicts judge what the vehicle did rather than what its estimator said."""
+    doc = dict(metrics)
+    doc["controllers"] = {n: (m["on_truth"] if isinstance(m.get("on_truth"), Mapping) else m)
+                          for n, m in metrics.get("controllers", {}).items()}
+    return doc
+
+
+def has_truth(metrics: Mapping[str, Any]) -> bool:
+    return any(isinstance(m.get("on_truth"), Mapping) for m in metrics.get("controllers", {}).values())
+
+
+def truth_tables(metrics: Mapping[str, Any]) -> str:
+    """Tracking on the truth beside tracking on the estimate, and the estimation error per axis ('' without
+    truth)."""
+    ctl = {n: m for n, m in metrics.get("controllers", {}).items() if isinstance(m.get("on_truth"), Mapping)}
+    if not ctl:
+        return ""
+    lines = ["| controller | RMSE x / y / z on the estimate (cm) | RMSE x / y / z on the truth (cm) | "
+             "offset at start x / y / z (cm) |", "|---|---|---|---|"]
+    cm = lambda v: "—" if v is None else f"{100 * v:.1f}"
+    for n, m in ctl.items():
+        off = m.get("offset_at_start_m") or [None] * 3
+        lines.append(f"| {label(n)} | {' / '.join(cm(m[ch]['rmse']) for ch in _POS)} | "
+                     f"{' / '.join(cm(m['on_truth'][ch]['rmse']) for ch in _POS)} | {' / '.join(cm(v) for v in off)} |")
+    lines += ["", "Estimation error (estimate − truth) per axis: RMS, mean and dominant time constant τ (first lag "
+              "where its autocorrelation falls below 1/e).", "",
+              "| controller | axis | RMS | mean | max abs | τ (s) |", "|---|---|---|---|---|---|"]
+    units = {"x": "m", "y": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "phi": "rad", "theta": "rad",
+             "psi": "rad"}
+    for n, m in ctl.items():
+        est = m.get("estimation") or {}
+        for ax, unit in units.items():
+            e = est.get(ax)
+            if not e:
+                continue
+            lines.append(f"| {label(n)} | {_SYM.get(ax, ax)} ({unit}) | {_cell(e['rms'], 3)} | {_cell(e['mean'], 3)} | "
+                         f"{_cell(e['max_abs'], 3)} | {_cell(e['tau_s'], 3)} |")
+    return "\n".join(lines)
+
+
+def _truth_sentence(metrics: Mapping[str, Any]) -> str:
+    parts = []
+    for n, m in metrics.get("controllers", {}).items():
+        t, e = m.get("on_truth"), m.get("estimation")
+        if not isinstance(t, Mapping) or not e:
+            continue
+        rt = math.sqrt(sum((t[ch]["rmse"] or 0.0) ** 2 for ch in _POS))
+        re_ = math.sqrt(sum((m[ch]["rmse"] or 0.0) ** 2 for ch in _POS))
+        ee = math.sqrt(sum((e[ax]["rms"] or 0.0) ** 2 for ax in ("x", "y", "z") if e.get(ax)))
+        parts.append(f"{label(n)}: 3-D RMS position error {100 * rt:.1f} cm on the truth, {100 * re_:.1f} cm on "
+                     f"the estimate; the estimate itself was {100 * ee:.1f} cm (3-D RMS) from the truth")
+    return "; ".join(parts)
+
+
 # ------------------------------------------------------------------------------------------- report
 def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None,
                     figures: Sequence[tuple[str, str]]) -> str:
@@ -559,7 +628,11 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                                                 f"idle)" for n, a, d in landed)
                   + ". Once landed the controller is reset and no longer stepped (config/land_detector.yaml), "
                   "so nothing winds up against the ground; position errors there are where the vehicle landed.", ""]
-    claims = evaluate_claims(metrics, config)
+    truth = has_truth(metrics)
+    claims = evaluate_claims(on_truth(metrics) if truth else metrics, config)
+    if truth:
+        lines += ["Ground truth: " + _truth_sentence(metrics) + ". The verdicts below and every tracking figure in "
+                  "them are on the true state (what the vehicle did); the controller flew on the estimate.", ""]
     lines += ["## Which of the paper's claims held in this run", ""]
     if not claims:
         lines.append("No claim could be tested (the run needs PTFSMC and a comparator).")
@@ -581,7 +654,11 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                   "ė + Φ(e) = 0 is first order. The table shows, for every step of a channel, when σ and e "
                   "actually settled ('ns': not within the step's window; angle steps that end with the vehicle on the ground "
                   "are left out).", "", cav, ""]
-    lines += ["## Metrics", "", metrics_tables(metrics), ""]
+    tt = truth_tables(metrics)
+    if tt:
+        lines += ["## Ground truth and the estimate", "", tt, ""]
+    lines += ["## Metrics" + (" (on the estimate, what the controller saw)" if truth else ""), "",
+              metrics_tables(metrics), ""]
     if figures:
         lines += ["## Figures (the paper's figures 3–11, all controllers overlaid)", ""]
         for fname, caption in figures:

@@ -30,6 +30,7 @@ _SHAPES: dict[str, tuple[int, ...]] = {
     "euler_sp_rad": (3,), "thrust_n": (), "torque_flu_nm": (3,), "saturation": (),
     "ctrl_error": (6,), "sigma": (6,), "rotor_speed_rad_s": (4,), "rotor_cmd_rad_s": (4,), "disturbance": (6,),
     "landed": (),
+    "true_pos_nwu_m": (3,), "true_vel_nwu_m_s": (3,), "true_euler_rad": (3,),
 }
 
 
@@ -57,6 +58,9 @@ class TimeSeries:
     - ``disturbance`` (N, 6): the additive accelerations applied (dx, dy, dz, dφ, dθ, dψ).
     - ``landed`` (N,) int: 1 where the land detector (:mod:`quadfo_mav.land_detector`) had declared the
       vehicle landed (rotors idle, controller frozen), else 0.
+    - ``true_pos_nwu_m``, ``true_vel_nwu_m_s``, ``true_euler_rad`` (N, 3): the true state at each sample when
+      the state fields are an estimate (a flight with ground truth, a simulation with a sensor profile); NaN
+      where the truth is unknown. An observer only: nothing the controller saw (:mod:`quadfo_mav.truth`).
 
     ``meta``: JSON-serialisable facts about the series (``controller``, ``scenario``, ``step_times_s``,
     ``dt_s``, ``diverged_at_s``...). Metrics use ``meta["step_times_s"]`` when it is given.
@@ -81,6 +85,9 @@ class TimeSeries:
     rotor_cmd_rad_s: np.ndarray | None = None
     disturbance: np.ndarray | None = None
     landed: np.ndarray | None = None
+    true_pos_nwu_m: np.ndarray | None = None
+    true_vel_nwu_m_s: np.ndarray | None = None
+    true_euler_rad: np.ndarray | None = None
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -115,6 +122,22 @@ class TimeSeries:
         d = self.euler_rad - self.euler_sp_rad
         e[:, 3:] = (d + np.pi) % (2 * np.pi) - np.pi
         return e
+
+    @property
+    def has_truth(self) -> bool:
+        return self.true_pos_nwu_m is not None
+
+    def on_truth(self) -> "TimeSeries":
+        """The series with the true state in place of the estimate (where the truth is known: samples without
+        it keep the estimate), for metrics of what the vehicle really did."""
+        kw = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "meta"}
+        for est, true in (("pos_nwu_m", "true_pos_nwu_m"), ("vel_nwu_m_s", "true_vel_nwu_m_s"),
+                          ("euler_rad", "true_euler_rad")):
+            t = kw[true]
+            if t is not None:
+                kw[est] = np.where(np.isfinite(t), t, kw[est])
+            kw[true] = None
+        return TimeSeries(**kw, meta={**self.meta, "state": "truth"})
 
     def head(self, n: int) -> "TimeSeries":
         """The first ``n`` samples."""

@@ -41,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--link", action="append", metavar="URL",
                    help="udpout:HOST:PORT, udpin:HOST:PORT, udp:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or "
                         "/dev/ttyX:BAUD; repeatable (default: " + " ".join(DEFAULT_LINKS) + ")")
+    p.add_argument("--truth", metavar="URL", default="udpout:127.0.0.1:19410",
+                   help="where to send the true state as HIL_STATE_QUATERNION at 100 Hz, like PX4 SIH "
+                        "(default udpout:127.0.0.1:19410; 'none': do not)")
     p.add_argument("--config", metavar="FILE", help="a quadfo-mav --config file; its 'vehicle' section is used")
     p.add_argument("--vehicle", metavar="FILE", help="vehicle file (default config/vehicle.yaml)")
     p.add_argument("--scenario", metavar="NAME", help="scenario whose disturbances act on the vehicle (e.g. paper)")
@@ -74,6 +77,9 @@ def options_from_args(a: argparse.Namespace) -> SitlOptions:
     links = tuple(a.link) if a.link else DEFAULT_LINKS
     for url in links:
         parse_url(url)
+    truth = () if a.truth in (None, "", "none") else (a.truth,)
+    for url in truth:
+        parse_url(url)
     if not a.speed > 0 or a.speed > 1000:
         raise ValueError(f"bad --speed {a.speed:g}: expected a factor in (0, 1000]")
     if not a.lockstep_timeout > 0:
@@ -97,7 +103,7 @@ def options_from_args(a: argparse.Namespace) -> SitlOptions:
     return SitlOptions(links=links, vehicle=vehicle, scenario=a.scenario, dist_start=a.dist_start,
                        lockstep=a.lockstep, speed=a.speed, tlog=a.tlog, seed=a.seed, params=params,
                        signing_key=key, lockstep_timeout_s=a.lockstep_timeout,
-                       accept_mavlink1=a.accept_mavlink1)
+                       accept_mavlink1=a.accept_mavlink1, truth_links=truth)
 
 
 async def _amain(opts, duration):

@@ -75,6 +75,10 @@ class SitlOptions:
     lockstep_timeout_s: float = 5.0
     status_interval_s: float = 10.0  # STATUSTEXT with drop counters, at most this often (simulated s)
     accept_mavlink1: bool = False
+    truth_links: tuple = ()
+    """Links that get only HIL_STATE_QUATERNION of the true state, at ``truth_rate_hz`` (``quadfo-sitl`` sends it to
+    127.0.0.1:19410, as PX4 SIH does); an observer's channel, left out of the tlog."""
+    truth_rate_hz: float = 100.0
 
 
 class LinkState:
@@ -125,6 +129,9 @@ class Sitl:
         self.dispatcher = Dispatcher(self)
         self.counters: Counter = Counter()  # SITL-level counters (setpoints, acks, targets...)
         self.links: list[LinkState] = []
+        self.truth_links: list[Link] = []
+        self._truth_iv_us = max(DT_US, int(round(1e6 / opts.truth_rate_hz))) if opts.truth_rate_hz > 0 else 0
+        self._truth_due_us = 0 if opts.truth_links and self._truth_iv_us else 1 << 62
         self.statustexts: deque = deque(maxlen=1000)  # (t_us, severity, text) of everything said
         self._text_id = 0  # STATUSTEXT.id of the last chunked (longer than 50 bytes) text
         self.tlog: Optional[TlogWriter] = None
@@ -200,6 +207,10 @@ class Sitl:
                 ls = LinkState(self, link, i)
                 link.set_handler(functools.partial(self._on_rx, ls))  # no Python frame of its own per message
                 self.links.append(ls)
+            for url in self.opts.truth_links:
+                tl = await open_link(url, codec=Codec(self.sysid, self.compid))
+                tl.batching = True
+                self.truth_links.append(tl)
         except BaseException:
             await self.aclose()
             raise
@@ -218,6 +229,12 @@ class Sitl:
             except Exception:
                 pass
             ls.link.close()
+        for tl in self.truth_links:
+            try:
+                tl.flush()
+            except Exception:
+                pass
+            tl.close()
         if self.tlog is not None:
             self.tlog.close()
 
@@ -388,11 +405,22 @@ class Sitl:
                 if t >= ls.sched.next_any:  # something is due on a link (checked here: most steps send nothing)
                     self._emit_due()
                     break
+            if t >= self._truth_due_us:
+                self._send_truth()
             if ap.events:
                 self.flush_events()
             if t >= status_at:
                 self._status_report()
                 status_at = self._last_status_t_us + self._status_interval_us
+
+    def _send_truth(self) -> None:
+        msg = self.builders.hil_state_quaternion()
+        for tl in self.truth_links:
+            tl.send(msg)
+            tl.flush()
+        self._truth_due_us += self._truth_iv_us
+        if self._truth_due_us <= self.vehicle.t_us:
+            self._truth_due_us = self.vehicle.t_us + self._truth_iv_us
 
     def _emit_due(self) -> None:
         t = self.vehicle.t_us

@@ -255,6 +255,26 @@ class Builders:
         return m.MAVLink_gps_raw_int_message(p.t_us, m.GPS_FIX_TYPE_3D_FIX, _i32(lat * 1e7), _i32(lon * 1e7),
                                              _i32(alt * 1000), 70, 100, int(vel * 100), cog, 16)
 
+    def hil_state_quaternion(self):
+        """The true state (not the estimate), as PX4 SIH sends it to 127.0.0.1:19410 for ground truth; but
+        ``time_usec`` is the vehicle time (PX4 sends 0), so the client needs no clock alignment."""
+        v = self.ctx.vehicle
+        x = v.x
+        q = frames.quat_nwu_to_ned(frames.euler_to_quat((x[0], x[2], x[4])))
+        w = frames.flu_to_frd(frames.euler_rates_to_body_rates((x[0], x[2], x[4]), (x[1], x[3], x[5])))
+        n, e, d = x[6], -x[8], -x[10]
+        lat, lon = self._latlon(n, e)
+        alt = self._home()[2] - d
+        x0 = v._x_prev
+        dt = 1e-3
+        f_nwu = ((x[7] - x0[7]) / dt, (x[9] - x0[9]) / dt, (x[11] - x0[11]) / dt + v.params.gravity_m_s2)
+        acc = frames.flu_to_frd(frames.rotate_world_to_body(frames.euler_to_quat((x[0], x[2], x[4])), f_nwu))
+        mg = 1000.0 / 9.80665
+        return m.MAVLink_hil_state_quaternion_message(
+            v.t_us, list(q), w[0], w[1], w[2], _i32(lat * 1e7), _i32(lon * 1e7), _i32(alt * 1000),
+            _i16(x[7] * 100), _i16(-x[9] * 100), _i16(-x[11] * 100), 0, 0,
+            _i16(acc[0] * mg), _i16(acc[1] * mg), _i16(acc[2] * mg))
+
     def system_time(self):
         return m.MAVLink_system_time_message(self.ctx.epoch_us + self._t_us(), self._t_us() // 1000)
 

@@ -3,7 +3,7 @@
     quadfo-mav [fly] [--connect URL] [--scenario NAME|FILE] [--controller ptfsmc|pttsmm|pid]
                      [--output attitude|torque] [--rate HZ] [--config FILE] [--out DIR]
                      [--signing-key FILE] [--require-signed] [--dry-run] [--takeover] [--duration S]
-                     [--fractional-method M] [--lockstep] [--quiet]
+                     [--fractional-method M] [--lockstep] [--truth URL|none] [--quiet]
 
 Without ``--connect`` the bundled SITL is started on a free loopback port, in lockstep, and the paper's
 scenario is flown with the full torque cascade (``--output torque``); with ``--connect`` the output defaults to
@@ -28,6 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", metavar="URL",
                         help="vehicle link: udpin:HOST:PORT, udpout:HOST:PORT, udp:, tcp:HOST:PORT, /dev/ttyX:BAUD "
                              "(default: start the bundled SITL on loopback, in lockstep)")
+    parser.add_argument("--truth", metavar="URL",
+                        help="ground truth (HIL_STATE_QUATERNION) to record beside the estimate, e.g. "
+                             "udpin:127.0.0.1:19410 for PX4 SIH (default: the bundled SITL's, without --connect; "
+                             "'none': no truth)")
     parser.add_argument("--scenario", default="paper", metavar="NAME|FILE", help="scenario (default: paper)")
     parser.add_argument("--controller", default="ptfsmc", metavar="NAME", help="ptfsmc (default), pttsmm or pid")
     parser.add_argument("--output", metavar="MODE",
@@ -74,6 +78,12 @@ def run(args: argparse.Namespace) -> int:
             parse_url(args.connect)
         except ValueError as e:
             raise ConfigError(f"--connect: {e}") from None
+    truth_url = None if args.truth in (None, "none") else args.truth
+    if truth_url is not None:
+        try:
+            parse_url(truth_url)
+        except ValueError as e:
+            raise ConfigError(f"--truth: {e}") from None
     if args.require_signed and not args.signing_key:
         raise ConfigError("--require-signed needs --signing-key FILE")
     plan = plan_from_options(connect=args.connect, scenario=args.scenario, controller=args.controller,
@@ -95,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--out {str(out)!r}: cannot create the run directory: {e.strerror}") from None
         try:
             result = asyncio.run(run_flight(plan, out, url=args.connect, signing_key=key, require_signed=require,
-                                            log=_Printer(args.quiet)))
+                                            log=_Printer(args.quiet), truth_url=truth_url,
+                                            truth=args.truth != "none"))
         except LinkError as e:
             print(f"quadfo-mav: {e}", file=sys.stderr)
             return 2

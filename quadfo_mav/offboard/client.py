@@ -53,7 +53,7 @@ class Client:
     def __init__(self, pilot: Pilot, url: str, *, tlog_path: str | None = None, signing_key: bytes | None = None,
                  require_signed: bool = False, measure_latency: bool = True,
                  on_link: Callable[[Link], None] | None = None, link: Link | None = None,
-                 tlog: TlogWriter | None = None):
+                 tlog: TlogWriter | None = None, observer: Callable[[Any], None] | None = None):
         self.pilot = pilot
         self.url = url
         self.tlog_path = tlog_path
@@ -64,6 +64,8 @@ class Client:
         self.link: Link | None = link
         """An already open link (see :func:`open_client_link`), else opened from ``url`` by :meth:`run`."""
         self._tlog = tlog
+        self.observer = observer
+        """Called with every received message before the pilot (the truth recorder); never changes what is sent."""
         self.latency_s: list[float] = []
         self._done: asyncio.Event | None = None
         self._signals = 0
@@ -89,6 +91,8 @@ class Client:
         pilot = self.pilot
         if pilot.finished is not None:
             return
+        if self.observer is not None:
+            self.observer(rx)
         sent = pilot.sent_setpoints
         try:
             out = pilot.handle(rx.msg, rx.mono_s)

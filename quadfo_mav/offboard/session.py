@@ -17,6 +17,8 @@ import numpy as np
 
 from .client import Client, FlightResult
 from .flight import FlightPlan
+from ..truth import TRUTH_COLUMNS
+from .state_machine import Stream
 from .rundir import (flight_series, latency_stats, tick_arrays, write_config, write_log, write_summary)
 
 
@@ -75,9 +77,15 @@ def _phase_times(pilot) -> dict[str, float]:
 async def run_flight(plan: FlightPlan, out: Path, *, url: str | None = None, signing_key: bytes | None = None,
                      require_signed: bool = False, log: Callable[[str, str], None] | None = None,
                      write: bool = True, plots: bool = True, sitl_options: dict[str, Any] | None = None,
-                     on_client: Callable[[Client, Any], None] | None = None) -> SessionResult:
+                     on_client: Callable[[Client, Any], None] | None = None,
+                     truth_url: str | None = None, truth: bool = True) -> SessionResult:
     """Fly ``plan`` and write the run directory. ``on_client(client, sitl)`` is called before the flight starts
-    (``sitl`` is the embedded :class:`sitl.server.Sitl`, or None with a URL): tests hook their knobs there."""
+    (``sitl`` is the embedded :class:`sitl.server.Sitl`, or None with a URL): tests hook their knobs there.
+
+    Ground truth (:mod:`.truth_link`): with a URL, recorded from ``truth_url`` when given; with the embedded SITL,
+    unless ``truth`` is False, from a listener on a free loopback port that the SITL sends its true state to."""
+    from .truth_link import TruthRecorder
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     controller = plan.build_controller()
@@ -86,28 +94,44 @@ async def run_flight(plan: FlightPlan, out: Path, *, url: str | None = None, sig
                      require_signed=require_signed)
     t_wall = time.time()
     sitl_info: dict[str, Any] = {}
-    if url is None:
-        # the SITL signs with the client's key unless a test gives it its own (or none)
-        async with embedded_sitl(plan, **{"signing_key": signing_key, **(sitl_options or {})}) as sitl:
-            sitl_url = f"udpout:127.0.0.1:{sitl.links[0].link.local_address[1]}"
-            client = Client(pilot, sitl_url, **client_kw)
+    recorder = None
+    if (url is None and truth) or truth_url is not None:
+        recorder = await TruthRecorder().open(truth_url or "udpin:127.0.0.1:0")
+        client_kw["observer"] = recorder.on_vehicle
+    try:
+        if url is None:
+            # the SITL signs with the client's key unless a test gives it its own (or none)
+            opts = {"signing_key": signing_key, **(sitl_options or {})}
+            if recorder is not None and truth_url is None:
+                opts["truth_links"] = (f"udpout:127.0.0.1:{recorder.local_port}",)
+            async with embedded_sitl(plan, **opts) as sitl:
+                sitl_url = f"udpout:127.0.0.1:{sitl.links[0].link.local_address[1]}"
+                client = Client(pilot, sitl_url, **client_kw)
+                if on_client is not None:
+                    on_client(client, sitl)
+                result = await client.run()
+                sitl_info = {"url": sitl_url, "summary": sitl.summary(), "mode": sitl.autopilot.mode_name,
+                             "armed": sitl.autopilot.armed, "counters": dict(sitl.counters)}
+                await asyncio.sleep(0)  # the last truth datagrams
+        else:
+            client = Client(pilot, url, **client_kw)
             if on_client is not None:
-                on_client(client, sitl)
+                on_client(client, None)
             result = await client.run()
-            sitl_info = {"url": sitl_url, "summary": sitl.summary(), "mode": sitl.autopilot.mode_name,
-                         "armed": sitl.autopilot.armed, "counters": dict(sitl.counters)}
-    else:
-        client = Client(pilot, url, **client_kw)
-        if on_client is not None:
-            on_client(client, None)
-        result = await client.run()
+    finally:
+        if recorder is not None:
+            recorder.close()
     return finish_session(plan, pilot, controller, result, out, write=write, plots=plots, t_wall=t_wall,
-                          sitl_info=sitl_info)
+                          sitl_info=sitl_info, truth=recorder)
 
 
 def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, out: Path, *, write: bool = True,
-                   plots: bool = True, t_wall: float | None = None, sitl_info: dict | None = None) -> SessionResult:
-    from ..metrics import compute_metrics, definitions
+                   plots: bool = True, t_wall: float | None = None, sitl_info: dict | None = None,
+                   truth=None) -> SessionResult:
+    """The run directory and summary of a finished flight; ``truth`` (a :class:`.truth_link.TruthRecorder`)
+    adds the true state to the series, ``truth.npz`` and the truth metrics."""
+    from ..metrics import compute_metrics_with_truth, definitions
+    from .truth_link import attach_truth
     from ..report import dump_metrics, metrics_document, summary_table, write_report
 
     a = tick_arrays(pilot)
@@ -117,6 +141,11 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
                                  "dt_s": 1.0 / plan.setup.rate_hz,
                                  "origin_nwu_m": list(pilot.origin_nwu_m or (0.0, 0.0, 0.0))})
     config = plan.resolved_config(controller)
+    track = truth.track() if truth is not None else None
+    if series is not None and len(series) and track is not None:
+        ctl = a["stream"] == Stream.CONTROL.value
+        t0 = float(a["t_vehicle_s"][ctl][0] - a["t_scenario_s"][ctl][0])
+        series = attach_truth(series, a, track, t0)
     metrics = None
     if series is not None and len(series) > 1:
         run_facts = {"scenario": plan.scenario.name, "scenario_source": plan.facts.get("scenario_source"),
@@ -124,7 +153,7 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
                      "dt_s": None, "control_dt_s": 1.0 / plan.setup.rate_hz, "seed": None,
                      "fractional_method": plan.fractional_method, "config_file": plan.facts.get("config_file"),
                      "source": f"MAVLink offboard flight, output {plan.setup.output}, {plan.facts.get('connect')}"}
-        metrics = metrics_document(run_facts, {plan.controller: compute_metrics(series)}, definitions())
+        metrics = metrics_document(run_facts, {plan.controller: compute_metrics_with_truth(series)}, definitions())
     lat = latency_stats(result.latency_s)
     flown = float(series.t_s[-1]) if series is not None and len(series) else 0.0
     summary = {
@@ -136,6 +165,7 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
         "telemetry_counters": dict(pilot.counters), "link_counters": result.link_counters,
         "events_wall_s": result.reaction, "origin_nwu_m": list(pilot.origin_nwu_m or ()),
         "hover_thrust_final": pilot.thrust.hover, "sitl": sitl_info or {},
+        "truth": truth.summary() if truth is not None else None,
         "started_unix_s": t_wall,
     }
     if write:
@@ -145,6 +175,11 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
         write_summary(out, summary)
         if series is not None:
             series.save_npz(out / f"timeseries-{plan.controller}.npz")
+        if truth is not None:
+            raw = truth.samples()
+            tk = {} if track is None else {"t_vehicle_s": track.t_s, "pos_nwu_m": track.pos_nwu_m,
+                                           "vel_nwu_m_s": track.vel_nwu_m_s, "euler_rad": track.euler_rad}
+            np.savez_compressed(out / "truth.npz", raw=raw, raw_columns=np.array(TRUTH_COLUMNS), **tk)
         if metrics is not None:
             (out / "metrics.json").write_text(dump_metrics(metrics), encoding="utf-8")
             write_report(out, {plan.controller: series}, metrics, config, figures=plots)
