@@ -1,6 +1,7 @@
-"""Batch mode of ``quadfo-mav sim``: many sampled flights, in parallel, one metrics table.
+"""Campaigns (batch mode of ``quadfo-mav sim``): many sampled flights, sharded over workers, one metrics table.
 
     quadfo-mav sim --runs 200 --vary mass=0.8:1.2 --vary disturbance=0:2 --vary initial_error=0:0.5 --jobs 2
+    quadfo-mav sim --runs 10000 --vary mass=0.8:1.2 --scheduler tcp://HOST:8786 --out runs/mc  # a Dask cluster
 
 Parameters (``--vary PARAM=LO:HI``, uniform on [LO, HI]; ``PARAM=V`` fixes it):
 
@@ -11,34 +12,46 @@ Parameters (``--vary PARAM=LO:HI``, uniform on [LO, HI]; ``PARAM=V`` fixes it):
   horizontal direction (it still starts on the ground).
 
 The controllers are designed for the *nominal* vehicle and scenario (gains, switching gains, mixer): the
-batch measures robustness to what their designer did not know. All samples are drawn up front from
-``numpy.random.default_rng(seed)`` (in the order runs × sorted parameters), so results do not depend on
-the number of workers or their scheduling. Each run × controller is one task for a
-:class:`concurrent.futures.ProcessPoolExecutor`; each worker builds its controllers once and deep-copies
-them per task.
+campaign measures robustness to what their designer did not know.
 
-Writes ``batch.csv`` (one row per run and controller: samples and headline metrics), ``batch.json`` (the
-samples and full metrics of every run) and ``summary.json`` (per controller and headline metric: mean,
-p50, p95, worst and which run was worst; diverged runs), and prints the summary.
+How it runs (docs/campaigns.md):
+
+1. All samples are drawn up front from ``numpy.random.default_rng(seed)`` (in the order runs × sorted
+   parameters): results do not depend on workers, shards or scheduling.
+2. The flights (run × controller) are cut into **shards**, a few flights of one controller each. A shard is
+   the unit of work: ``run_shard(experiment, flights) -> rows`` of the chosen engine (:data:`ENGINES`; the
+   scalar engine here flies each with :func:`quadfo_mav.simulate.simulate`), executed in this process
+   (``--jobs 1``), a local process pool (``--jobs J``) or a Dask cluster (``--scheduler``).
+3. Each finished shard is appended to ``results.jsonl`` at once (:mod:`quadfo_mav.campaign_store`): a
+   killed campaign restarted with the same arguments skips what is done.
+4. When every flight is done, the tables are built from ``results.jsonl`` alone, in run order: ``batch.csv``
+   (one row per run and controller: samples and headline metrics), ``batch.json`` (the samples and full
+   metrics of every run) and ``summary.json`` (per controller and headline metric: mean, p50, p95, worst
+   and which run was worst; diverged runs); the summary is printed. ``timing.json`` says how long it took.
 """
 from __future__ import annotations
 
 import copy
 import csv
+import importlib
 import json
 import math
 import os
+import shlex
+import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
+from .campaign_store import CampaignStore
 from .config import ConfigError
-from .experiment import Experiment, prepare
+from .experiment import Experiment
 from .metrics import compute_metrics, definitions
+from .progress import progress
 from .timeseries import CHANNELS
 
 VARY = {
@@ -115,38 +128,159 @@ def headline(m: Mapping[str, Any]) -> dict[str, float]:
     return row
 
 
-# ------------------------------------------------------------------------------------------ workers
-_EXP: Experiment | None = None
-_PROTOS: dict[str, Any] = {}
+# --------------------------------------------------------------------------------- the unit of work
+Flight = dict
+"""One flight to fly: ``{"run": k, "controller": name, "sample": sample(...)[k]}`` (plain data: it travels to
+worker processes and Dask workers)."""
+Row = dict
+"""One flown flight: ``{"run", "controller", "sample", "metrics"}``, ``metrics`` being
+:func:`quadfo_mav.metrics.compute_metrics` of its series plus ``diverged_reason`` (plain JSON data)."""
+
+ENGINES: dict[str, str] = {"scalar": "quadfo_mav.batch:run_shard"}
+"""Engine name → ``module:function`` with the signature of :func:`run_shard`. Every engine must give the
+same rows for the same flights, whatever the shards (a campaign may be resumed with other shards)."""
+
+DEFAULT_SHARD_FLIGHTS = {"scalar": 8}
+"""Most flights in one shard when ``--shard-size`` is not given (fewer when there are few flights per
+worker): a scalar flight of the paper scenario takes seconds, and a killed shard is flown again."""
 
 
-def _init(spec: dict[str, Any]) -> None:
-    global _EXP
-    _EXP = prepare(**spec)
-    _PROTOS.clear()
+def flights(controllers: Sequence[str], samples: Sequence[Mapping[str, float]]) -> list[Flight]:
+    """Every flight of the campaign, controller by controller (so that a shard has one controller)."""
+    return [{"run": k, "controller": c, "sample": dict(s)} for c in controllers for k, s in enumerate(samples)]
 
 
-def _task(run: int, controller: str, s: dict[str, float]) -> tuple[int, str, dict[str, Any]]:
-    exp = _EXP
-    assert exp is not None
-    if controller not in _PROTOS:
-        _PROTOS[controller] = exp.build(controller)
-    ctrl = copy.deepcopy(_PROTOS[controller])
+def shards(todo: Sequence[Flight], size: int) -> list[list[Flight]]:
+    """``todo`` cut into consecutive shards of at most ``size`` flights, none across two controllers."""
+    out: list[list[Flight]] = []
+    for f in todo:
+        if not out or len(out[-1]) >= size or out[-1][-1]["controller"] != f["controller"]:
+            out.append([])
+        out[-1].append(f)
+    return out
+
+
+def shard_size(engine: str, n_flights: int, workers: int) -> int:
+    """Shards small enough for every worker to get about four, at most the engine's default."""
+    return max(1, min(DEFAULT_SHARD_FLIGHTS.get(engine, 8), math.ceil(n_flights / (4 * max(1, workers)))))
+
+
+def perturbed(exp: Experiment, s: Mapping[str, float]):
+    """(plant vehicle, scenario) of one sample: the true vehicle and flight, not what the controller knows."""
     v = exp.vehicle
-    plant_v = v.replace(mass_kg=v.mass_kg * s["mass"],
-                        inertia_kg_m2=tuple(i * s["inertia"] for i in v.inertia_kg_m2))
+    plant_v = v.replace(mass_kg=v.mass_kg * s["mass"], inertia_kg_m2=tuple(i * s["inertia"] for i in v.inertia_kg_m2))
     sc = exp.scenario
     sx, sy, sz = sc.start_pos_nwu_m
     r, a = s["initial_error"], s["initial_error_dir_rad"]
     sc = sc.replace(disturbance_scale=sc.disturbance_scale * s["disturbance"],
                     start_pos_nwu_m=(sx + r * math.cos(a), sy + r * math.sin(a), sz))
-    res = exp.run(controller, plant_vehicle=plant_v, scenario=sc, controller=ctrl)
-    m = compute_metrics(res.series)
-    m["diverged_reason"] = res.reason
-    return run, controller, m
+    return plant_v, sc
 
 
-# ------------------------------------------------------------------------------------------- driver
+_PROTOS: tuple[Any, dict[str, Any]] | None = None
+"""(experiment, controllers built for it) of this worker: building is slow, a deep copy is not."""
+
+
+def _controller(exp: Experiment, name: str):
+    global _PROTOS
+    if _PROTOS is None or _PROTOS[0] is not exp:  # holding exp keeps its id from being reused
+        _PROTOS = (exp, {})
+    protos = _PROTOS[1]
+    if name not in protos:
+        protos[name] = exp.build(name)
+    return copy.deepcopy(protos[name])
+
+
+def run_shard(exp: Experiment, shard: Sequence[Flight]) -> list[Row]:
+    """The scalar engine: each flight of ``shard`` with :func:`quadfo_mav.simulate.simulate`, in order."""
+    rows = []
+    for f in shard:
+        plant_v, sc = perturbed(exp, f["sample"])
+        res = exp.run(f["controller"], plant_vehicle=plant_v, scenario=sc, controller=_controller(exp, f["controller"]))
+        m = compute_metrics(res.series)
+        m["diverged_reason"] = res.reason
+        rows.append({"run": f["run"], "controller": f["controller"], "sample": f["sample"], "metrics": m})
+    return rows
+
+
+def engine(name: str) -> Callable[[Experiment, Sequence[Flight]], list[Row]]:
+    if name not in ENGINES:
+        raise ConfigError(f"--engine {name!r} is not allowed: choose one of {', '.join(ENGINES)}")
+    modname, _, fn = ENGINES[name].partition(":")
+    return getattr(importlib.import_module(modname), fn)
+
+
+def fly_shard(engine_name: str, exp: Experiment, shard: Sequence[Flight]) -> list[Row]:
+    """What a worker runs for one shard (a module-level function: Dask and process pools send it by name)."""
+    return engine(engine_name)(exp, shard)
+
+
+# ---------------------------------------------------------------------------------------- executors
+# Each yields the rows of one shard at a time, as shards finish, and stops its workers when closed.
+
+def _in_process(engine_name: str, exp: Experiment, work: list[list[Flight]]) -> Iterator[list[Row]]:
+    for shard in work:
+        yield fly_shard(engine_name, exp, shard)
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's: it saves and stops the workers
+
+
+def _process_pool(engine_name: str, exp: Experiment, work: list[list[Flight]], jobs: int) -> Iterator[list[Row]]:
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
+    try:
+        pending = {pool.submit(fly_shard, engine_name, exp, shard) for shard in work}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                yield f.result()
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+        stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+        if stop is not None:
+            stop()
+        else:  # the running shards would otherwise finish first (their flights are lost anyway)
+            for p in list((getattr(pool, "_processes", None) or {}).values()):
+                p.terminate()
+
+
+def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: str) -> Iterator[list[Row]]:
+    client = _dask_client(address)
+    futures = []
+    try:
+        [exp_f] = client.scatter([exp], broadcast=True)  # sent once to every worker, not with every shard
+        futures = [client.submit(fly_shard, engine_name, exp_f, shard, pure=False) for shard in work]
+        from distributed import as_completed
+
+        for f in as_completed(futures):
+            yield f.result()
+    finally:
+        if futures:
+            client.cancel(futures)
+        client.close()
+
+
+def _dask_client(address: str):
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ConfigError("--scheduler needs Dask distributed: pip install 'quadfo-mav[cluster]'") from None
+    try:
+        return Client(address, timeout=20)
+    except OSError as e:
+        raise ConfigError(f"--scheduler {address!r}: cannot reach the Dask scheduler ({e})") from None
+
+
+def _dask_workers(address: str) -> int:
+    client = _dask_client(address)
+    try:
+        return max(1, sum(client.nthreads().values()))
+    finally:
+        client.close()
+
+
+# ------------------------------------------------------------------------------------------- tables
 def _pct(values: list[float], q: float) -> float | None:
     v = [x for x in values if not math.isnan(x)]  # +inf (never settled) is a value; an observed one is reported
     return float(np.percentile(v, q, method="inverted_cdf")) if v else None
@@ -194,32 +328,113 @@ def summary_text(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------------------------------------- driver
+def _number(x: float) -> str:
+    """Exactly the value (repr), without a trailing '.0'."""
+    if isinstance(x, int):
+        return str(x)
+    s = repr(float(x))
+    return s[:-2] if s.endswith(".0") else s
+
+
+def resume_command(exp: Experiment, runs: int, vary: Mapping[str, tuple[float, float]], out: Path,
+                   engine_name: str) -> list[str]:
+    """The command line that runs this campaign again (and so resumes it), from its resolved arguments."""
+    spec = exp.spec()
+    cmd = ["quadfo-mav", "sim", "--runs", str(runs)]
+    for name, (lo, hi) in sorted(vary.items()):
+        cmd += ["--vary", f"{name}={_number(lo)}:{_number(hi)}"]
+    cmd += ["--scenario", spec["scenario"]]
+    for c in spec["controllers"]:
+        cmd += ["--controller", c]
+    for opt, key in (("--config", "config_file"), ("--fractional-method", "fractional_method"),
+                     ("--duration", "duration_s"), ("--dt", "dt_s"), ("--control-dt", "control_dt_s"),
+                     ("--seed", "seed")):
+        v = spec[key]
+        if v is not None:
+            cmd += [opt, _number(v) if isinstance(v, (int, float)) else str(v)]
+    if engine_name != "scalar":
+        cmd += ["--engine", engine_name]
+    return cmd + ["--out", str(out)]
+
+
 def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int | None, out: Path,
-              stderr=None, stdout=None) -> int:
+              stderr=None, stdout=None, scheduler: str | None = None, engine_name: str = "scalar",
+              shard_flights: int | None = None) -> int:
+    """Run (or resume) the campaign in ``out``; 0 when every flight is done, 130 when interrupted."""
     err = sys.stderr if stderr is None else stderr
     so = sys.stdout if stdout is None else stdout
+    engine(engine_name)  # a bad name fails before anything is written
     vary = parse_vary(vary_items)
     samples = sample(vary, runs, exp.seed)
-    out.mkdir(parents=True, exist_ok=True)
-    workers = jobs or os.cpu_count() or 1
-    tasks = [(k, c, samples[k]) for k in range(runs) for c in exp.controllers]
-    results: dict[tuple[int, str], dict[str, Any]] = {}
-    tty = bool(getattr(err, "isatty", lambda: False)())
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(exp.spec(),)) as pool:
-        futures = [pool.submit(_task, *t) for t in tasks]
-        for i, f in enumerate(futures):
-            run, c, m = f.result()
-            results[(run, c)] = m
-            if tty:
-                err.write(f"\rbatch: {i + 1}/{len(tasks)} flights ({workers} workers, "
-                          f"{time.perf_counter() - t0:.0f} s)" + ("\n" if i + 1 == len(tasks) else ""))
-                err.flush()
+    every = flights(exp.controllers, samples)
+    campaign = {"runs": runs, "vary": {k: list(v) for k, v in sorted(vary.items())}, "engine": engine_name,
+                "experiment": exp.resolved_config()}
+    command = resume_command(exp, runs, vary, out, engine_name)
+    with CampaignStore(out, campaign, command) as store:
+        expected = {(f["run"], f["controller"]): f for f in every}
+        for key, row in store.rows.items():
+            if key not in expected or json.dumps(row["sample"]) != json.dumps(expected[key]["sample"]):
+                raise ConfigError(f"{store.results_path}: the record of run {key[0]} {key[1]} does not belong to "
+                                  "this campaign (its sample differs); use another --out")
+        todo = [f for f in every if (f["run"], f["controller"]) not in store.rows]
+        workers = (_dask_workers(scheduler) if scheduler else (jobs or os.cpu_count() or 1)) if todo else 0
+        size = shard_flights or shard_size(engine_name, len(todo), workers)
+        work = shards(todo, size)
+        where = (f"Dask scheduler {scheduler} ({workers} worker threads)" if scheduler
+                 else f"{workers} worker process{'es' if workers > 1 else ''}" if workers > 1 else "this process")
+        if store.dropped_partial_line:
+            print(f"campaign: dropped the cut-short last line of {store.results_path}", file=err)
+        if store.rows:
+            print(f"campaign: resuming {out}: {len(store.rows)} of {len(every)} flights were done", file=err)
+        t0 = time.perf_counter()
+        flown = 0
+        if scheduler:
+            execute = _dask(engine_name, exp, work, scheduler)
+        elif workers > 1 and len(work) > 1:
+            execute = _process_pool(engine_name, exp, work, min(workers, len(work)))
+        else:
+            execute = _in_process(engine_name, exp, work)
+        try:
+            if work:
+                with progress(total=len(every), unit="flight", desc="campaign", stream=err,
+                              initial=len(store.rows)) as bar:
+                    bar.note(where)
+                    for rows in execute:
+                        n = store.append(rows)
+                        flown += n
+                        bar.update(n)
+        except KeyboardInterrupt:
+            execute.close()
+            print(f"quadfo-mav: interrupted: {len(store.rows)} of {len(every)} flights are saved in "
+                  f"{store.results_path}; resume with: {shlex.join(command)}", file=err)
+            return 130
+        finally:
+            execute.close()
+        wall = time.perf_counter() - t0
+        rows = store.rows
 
+    summary = write_tables(exp, runs, vary, samples, rows, out)
+    sim_s = flown * exp.duration_s
+    timing = {"flights": len(every), "flown_now": flown, "done_before": len(every) - flown, "wall_s": wall,
+              "where": where, "engine": engine_name, "shard_flights": size if todo else None,
+              "aggregate_real_time_factor": sim_s / wall if flown and wall > 0 else None}
+    (out / "timing.json").write_text(json.dumps(timing, indent=1) + "\n", encoding="utf-8")
+    print(summary_text(summary), file=so)
+    speed = (f"; {flown} flown in {wall:.1f} s on {where}, {timing['aggregate_real_time_factor']:.0f}x real time "
+             "aggregate" if flown else "; all were done before")
+    print(f"campaign directory: {out}  (batch.csv, batch.json, summary.json, results.jsonl); {len(every)} flights"
+          + speed, file=so)
+    return 0
+
+
+def write_tables(exp: Experiment, runs: int, vary: Mapping[str, tuple[float, float]],
+                 samples: Sequence[Mapping[str, float]], results: Mapping[tuple[int, str], Row], out: Path) -> dict:
+    """batch.csv, batch.json and summary.json from the finished flights, in run order; returns the summary."""
     rows = []
     for k in range(runs):
         for c in exp.controllers:
-            m = results[(k, c)]
+            m = results[(k, c)]["metrics"]
             rows.append({"run": k, "controller": c, **samples[k], "diverged_at_s": m.get("diverged_at_s"),
                          **headline(m)})
     fields = list(rows[0]) if rows else []
@@ -231,13 +446,10 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
     doc = {"run": {**exp.run_facts(), "runs": runs, "vary": {k: list(v) for k, v in sorted(vary.items())}},
            "definitions": {"vary": {k: v[2] for k, v in VARY.items()}, "headline": "see quadfo_mav/batch.py",
                            "metrics": definitions()},
-           "runs": [{"run": k, "sample": samples[k], "controllers": {c: results[(k, c)] for c in exp.controllers}}
-                    for k in range(runs)]}
+           "runs": [{"run": k, "sample": samples[k],
+                     "controllers": {c: results[(k, c)]["metrics"] for c in exp.controllers}} for k in range(runs)]}
     (out / "batch.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     summary = summarize(rows, exp.controllers)
     (out / "summary.json").write_text(json.dumps({"run": doc["run"], "summary": summary}, indent=1,
                                                  allow_nan=False) + "\n", encoding="utf-8")
-    print(summary_text(summary), file=so)
-    print(f"batch directory: {out}  (batch.csv, batch.json, summary.json); {len(tasks)} flights in "
-          f"{time.perf_counter() - t0:.1f} s on {workers} workers", file=so)
-    return 0
+    return summary

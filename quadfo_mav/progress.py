@@ -48,8 +48,10 @@ class Progress:
         if self.tty:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.total, unit=self.unit, desc=self.desc or None, file=self.stream,
-                             initial=self.initial, dynamic_ncols=True, smoothing=0.1, leave=True)
+            counts = "{n:.4g}/{total:.4g}" if self.total is not None else "{n:.4g}"
+            self._bar = tqdm(total=self.total, unit=" " + self.unit, desc=self.desc or None, file=self.stream,
+                             initial=self.initial, dynamic_ncols=True, smoothing=0.1, leave=True,
+                             bar_format="{l_bar}{bar}| " + counts + "{unit} [{elapsed}<{remaining}, {rate_fmt}{postfix}]")
         return self
 
     def update(self, n: float = 1) -> None:

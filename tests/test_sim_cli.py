@@ -12,7 +12,8 @@ import yaml
 pytest.importorskip("quadfo_mav.controllers")  # (being written alongside; the CLI needs it)
 
 from quadfo_mav.cli import main
-from quadfo_mav.commands.sim import Progress
+from quadfo_mav.commands.sim import SimProgress
+from quadfo_mav.progress import progress
 from quadfo_mav.report import FIGURES
 from quadfo_mav.timeseries import TimeSeries
 
@@ -69,7 +70,9 @@ def test_summary_table_printed(run_dir, tmp_path, capsys):
     rc, _ = sim(tmp_path, "--controller", "pid", "--duration", "1", "--no-plots")
     out = capsys.readouterr()
     assert rc == 0 and "RMSE x" in out.out and "pid" in out.out and "run directory" in out.out
-    assert out.err == ""  # no progress lines when stderr is not a terminal
+    # stderr is not a terminal: no bar, one line at the end (simulated s, wall s, rate = real-time factor)
+    [line] = out.err.splitlines()
+    assert line.startswith("pid: 1/1 sim s in ") and "sim s/s" in line
 
 
 def test_same_seed_same_metrics_bytes(tmp_path):
@@ -139,21 +142,21 @@ def test_config_override_reaches_the_run(tmp_path):
     assert np.all(TimeSeries.load_npz(out / "timeseries-pid.npz").disturbance == 0.0)
 
 
-def test_progress_line_on_a_terminal():
+def test_progress_bar_on_a_terminal():
     class Tty(io.StringIO):
         def isatty(self):
             return True
 
     s = Tty()
-    p = Progress(s, "ptfsmc", 80.0)
-    p(0, 80001)
-    p(40000, 80001)
-    p(80001, 80001)
+    with progress(total=80.0, unit="sim s", desc="ptfsmc", stream=s) as bar:
+        cb = SimProgress(bar, 80.0)
+        cb(0, 80001)
+        cb(40000, 80001)
+        assert bar.n == 40.0
+        cb(80001, 80001)
+        assert bar.n == 80.0
     text = s.getvalue()
-    assert text.count("\r") == 3 and text.endswith("\n") and " 50.0%" in text and "ptfsmc" in text
-    quiet = io.StringIO()
-    Progress(quiet, "pid", 80.0)(5, 10)
-    assert quiet.getvalue() == ""
+    assert "\r" in text and "ptfsmc" in text and "80/80" in text and "sim s/s" in text
 
 
 def test_batch_mode(tmp_path, capsys):

@@ -3,12 +3,13 @@
     quadfo-mav sim [--scenario paper] [--controller ptfsmc --controller pttsmm --controller pid]
                    [--out DIR] [--config FILE] [--fractional-method M] [--duration S] [--dt S]
                    [--control-dt S] [--seed N] [--no-plots] [--save-every K]
-    quadfo-mav sim --runs N --vary PARAM=LO:HI [--vary ...] [--jobs J] ...   (batch, see quadfo_mav/batch.py)
+    quadfo-mav sim --runs N --vary PARAM=LO:HI [--vary ...] [--jobs J | --scheduler tcp://HOST:8786]
+                   [--shard-size K] ...   (a campaign: quadfo_mav/batch.py, docs/campaigns.md)
 
 Writes a run directory (docs/run-directory.md): metrics.json (deterministic), timeseries-<controller>.npz,
 config.yaml (every value used), the PNGs of the paper's figures 3-11, report.md, timing.json (wall-clock
-speed, the only non-deterministic file). Progress goes to stderr when it is a terminal; the summary table
-to stdout.
+speed, the only non-deterministic file). Progress goes to stderr (a bar on a terminal, else one line per
+controller at its end); the summary table to stdout.
 """
 from __future__ import annotations
 
@@ -23,6 +24,7 @@ import yaml
 
 from ..config import ConfigError
 from ..experiment import Experiment, prepare
+from ..progress import progress
 from ..report import dump_metrics, summary_table, write_report
 
 
@@ -47,7 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     batch.add_argument("--runs", metavar="N", help="number of sampled runs per controller")
     batch.add_argument("--vary", action="append", metavar="PARAM=LO:HI",
                        help="mass, inertia, disturbance (factors) or initial_error (m); repeatable")
-    batch.add_argument("--jobs", metavar="J", help="worker processes (default: all cores)")
+    batch.add_argument("--jobs", metavar="J", help="local worker processes (default: all cores)")
+    batch.add_argument("--scheduler", metavar="tcp://HOST:8786",
+                       help="run the shards on this Dask distributed cluster instead (docs/campaigns.md)")
+    batch.add_argument("--shard-size", metavar="K", help="flights per task (default: the engine's choice)")
 
 
 def _int(name: str, value: str | None, lo: int, default: int | None = None) -> int | None:
@@ -62,25 +67,17 @@ def _int(name: str, value: str | None, lo: int, default: int | None = None) -> i
     return v
 
 
-class Progress:
-    """One updating line per controller on a terminal: bar, simulated time, speed. Silent otherwise."""
+class SimProgress:
+    """``simulate()``'s ``progress(k, n)`` callback driving a :mod:`quadfo_mav.progress` bar in simulated
+    seconds (so its rate is the real-time factor)."""
 
-    def __init__(self, stream: TextIO, name: str, duration_s: float):
-        self.stream, self.name, self.duration = stream, name, duration_s
-        self.tty = bool(getattr(stream, "isatty", lambda: False)())
-        self.t0 = time.perf_counter()
+    def __init__(self, bar, duration_s: float):
+        self.bar, self.duration, self.t = bar, duration_s, 0.0
 
     def __call__(self, k: int, n: int) -> None:
-        if not self.tty:
-            return
-        frac = k / max(n - 1, 1)
-        wall = time.perf_counter() - self.t0
-        rtf = frac * self.duration / wall if wall > 0 else 0.0
-        bar = "#" * int(24 * frac)
-        end = "\n" if k >= n else ""
-        self.stream.write(f"\r{self.name:<8} [{bar:<24}] {100 * frac:5.1f}%  t = {frac * self.duration:6.1f} / "
-                          f"{self.duration:g} s  {rtf:6.1f}x real time{end}")
-        self.stream.flush()
+        t = self.duration * min(k, n - 1) / max(n - 1, 1)
+        self.bar.update(t - self.t)
+        self.t = t
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,6 +85,12 @@ def run(args: argparse.Namespace) -> int:
     seed = _int("--seed", args.seed, 0, 0)
     save_every = _int("--save-every", args.save_every, 1, 1)
     batch = args.runs is not None or bool(args.vary)
+    for opt, value in (("--jobs", args.jobs), ("--scheduler", args.scheduler), ("--shard-size", args.shard_size)):
+        if value is not None and not batch:
+            raise ConfigError(f"{opt} needs --runs N (it is an option of campaigns)")
+    if args.jobs is not None and args.scheduler is not None:
+        raise ConfigError("--jobs and --scheduler exclude each other: --jobs is for this machine, the cluster's "
+                          "workers are started with 'dask worker'")
     if batch:
         from ..batch import parse_vary, run_batch
 
@@ -95,13 +98,14 @@ def run(args: argparse.Namespace) -> int:
         if runs is None:
             raise ConfigError("--vary needs --runs N (the number of sampled runs)")
         jobs = _int("--jobs", args.jobs, 1, None)
+        shard = _int("--shard-size", args.shard_size, 1, None)
         parse_vary(args.vary or [])
     exp = prepare(scenario=args.scenario, controllers=args.controller, config_file=args.config,
                   fractional_method=args.fractional_method, duration_s=args.duration, dt_s=args.dt,
                   control_dt_s=args.control_dt, seed=seed)
     out = Path(args.out) if args.out else Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
     if batch:
-        return run_batch(exp, runs, args.vary or [], jobs, out)
+        return run_batch(exp, runs, args.vary or [], jobs, out, scheduler=args.scheduler, shard_flights=shard)
     return run_single(exp, out, plots=not args.no_plots, save_every=save_every)
 
 
@@ -121,7 +125,8 @@ def run_single(exp: Experiment, out: Path, plots: bool = True, save_every: int =
         h = getattr(ctrl, "switching_gain", None)
         if h is not None:
             gains_used[name] = tuple(float(v) for v in h)
-        res = exp.run(name, controller=ctrl, progress=Progress(err, name, exp.duration_s))
+        with progress(total=exp.duration_s, unit="sim s", desc=name, stream=err) as bar:
+            res = exp.run(name, controller=ctrl, progress=SimProgress(bar, exp.duration_s))
         results[name] = res
         timing[name] = {"build_s": build_s, "sim_wall_s": res.wall_s, "real_time_factor": res.real_time_factor,
                         "plant_steps": res.steps}
