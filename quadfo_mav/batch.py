@@ -261,13 +261,17 @@ def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: 
         client.close()
 
 
+DASK_CONNECT_TIMEOUT_S = 20.0
+"""How long to wait for the scheduler to answer before giving up (Dask retries within it)."""
+
+
 def _dask_client(address: str):
     try:
         from distributed import Client
     except ImportError:
         raise ConfigError("--scheduler needs Dask distributed: pip install 'quadfo-mav[cluster]'") from None
     try:
-        return Client(address, timeout=20)
+        return Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
     except OSError as e:
         raise ConfigError(f"--scheduler {address!r}: cannot reach the Dask scheduler ({e})") from None
 
