@@ -41,6 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--link", action="append", metavar="URL",
                    help="udpout:HOST:PORT, udpin:HOST:PORT, udp:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or "
                         "/dev/ttyX:BAUD; repeatable (default: " + " ".join(DEFAULT_LINKS) + ")")
+    p.add_argument("--sensors", choices=("perfect", "mocap", "gps"),
+                   help="sensor profile (config/sensors.yaml; default: the config's 'sensors.profile', perfect): "
+                        "perfect = the true state, mocap = millimetre white noise, gps = IMU + GPS + baro through "
+                        "an EKF2-like estimator (docs/sensing.md)")
     p.add_argument("--truth", metavar="URL", default="udpout:127.0.0.1:19410",
                    help="where to send the true state as HIL_STATE_QUATERNION at 100 Hz, like PX4 SIH "
                         "(default udpout:127.0.0.1:19410; 'none': do not)")
@@ -86,8 +90,11 @@ def options_from_args(a: argparse.Namespace) -> SitlOptions:
         raise ValueError(f"bad --lockstep-timeout {a.lockstep_timeout:g}: expected seconds > 0")
     if a.duration is not None and not a.duration > 0:
         raise ValueError(f"bad --duration {a.duration:g}: expected seconds > 0")
-    overrides = load_overrides(a.config).get("vehicle") if a.config else None
-    vehicle = load_vehicle(a.vehicle, overrides)
+    sections = load_overrides(a.config) if a.config else {}
+    vehicle = load_vehicle(a.vehicle, sections.get("vehicle"))
+    from quadfo_mav.sensing import load_sensors
+
+    sensors = load_sensors(sections.get("sensors"), a.sensors)
     params = {}
     if a.noise:
         params.update(SIM_POS_NOISE=0.01, SIM_VEL_NOISE=0.02, SIM_ATT_NOISE=0.002, SIM_GYRO_NOISE=0.005)
@@ -103,7 +110,8 @@ def options_from_args(a: argparse.Namespace) -> SitlOptions:
     return SitlOptions(links=links, vehicle=vehicle, scenario=a.scenario, dist_start=a.dist_start,
                        lockstep=a.lockstep, speed=a.speed, tlog=a.tlog, seed=a.seed, params=params,
                        signing_key=key, lockstep_timeout_s=a.lockstep_timeout,
-                       accept_mavlink1=a.accept_mavlink1, truth_links=truth)
+                       accept_mavlink1=a.accept_mavlink1, truth_links=truth,
+                       sensors=sensors)
 
 
 async def _amain(opts, duration):

@@ -79,6 +79,9 @@ class SitlOptions:
     """Links that get only HIL_STATE_QUATERNION of the true state, at ``truth_rate_hz`` (``quadfo-sitl`` sends it to
     127.0.0.1:19410, as PX4 SIH does); an observer's channel, left out of the tlog."""
     truth_rate_hz: float = 100.0
+    sensors: Optional[object] = None
+    """A :class:`quadfo_mav.sensing.SensorConfig`; its profile decides what is published (None or ``perfect``: the
+    true state, with the SIM_*_NOISE white noise if set). Seeded by ``seed``."""
 
 
 class LinkState:
@@ -117,8 +120,13 @@ class Sitl:
 
             dist = load_scenario(opts.scenario).disturbance_array
         g = self.params
+        sensing = None
+        if opts.sensors is not None and opts.sensors.profile != "perfect":
+            from .sensing import SensedState
+
+            sensing = SensedState(opts.sensors, opts.seed, vparams.gravity_m_s2)
         self.vehicle = SimVehicle(vparams, seed=opts.seed, noise=self._noise(), disturbance=dist,
-                                  dist_scale=g["SIM_DIST_SCALE"])
+                                  dist_scale=g["SIM_DIST_SCALE"], sensing=sensing)
         self.vehicle.battery_drain_s = g["SIM_BAT_DRAIN"]
         self.vehicle.battery_min = g["SIM_BAT_MIN_PCT"] / 100.0
         if opts.dist_start == "boot":

@@ -102,7 +102,8 @@ _STATE_LIMIT = 1e6
 
 class SimVehicle:
     def __init__(self, params: VehicleParams, *, seed: int = 0, noise: Noise = Noise(),
-                 disturbance: Optional[DisturbanceBlockFn] = None, dist_scale: float = 1.0) -> None:
+                 disturbance: Optional[DisturbanceBlockFn] = None, dist_scale: float = 1.0,
+                 sensing=None) -> None:
         self.params = params
         self.plant = Plant(params)
         self.x = self.plant.initial_state()
@@ -123,6 +124,10 @@ class SimVehicle:
         self.battery_drain_s = 60.0
         self.battery_min = 0.5
         self.armed = False
+        self.sensing = sensing
+        """A :class:`sitl.sensing.SensedState` (``mocap`` or ``gps`` profile), or None: the true state is published."""
+        if sensing is not None:
+            sensing.update(self.t_us, self.x)
 
     # ------------------------------------------------------------------ configuration
     def set_params(self, params: VehicleParams) -> None:
@@ -206,6 +211,9 @@ class SimVehicle:
         self.x = x1
         self.t_us += DT_US
         self._pub = None
+        sensing = self.sensing
+        if sensing is not None and self.t_us >= sensing.next_us:
+            sensing.update(self.t_us, x1)
         if self.armed and self.battery_remaining > self.battery_min:
             b = self.battery_remaining - DT_S / self.battery_drain_s
             self.battery_remaining = b if b > self.battery_min else self.battery_min  # max(), without the call
@@ -227,7 +235,15 @@ class SimVehicle:
             return p
         x = self.x
         w = frames.euler_rates_to_body_rates((x[0], x[2], x[4]), (x[1], x[3], x[5]))  # FLU
-        if self._noisy:
+        if self.sensing is not None:  # the regime's estimate: the true state plus its error (sitl.sensing)
+            ep, ev, ee, ew = self.sensing.err
+            pos = (x[6] + ep[0], x[8] + ep[1], x[10] + ep[2])
+            vel = (x[7] + ev[0], x[9] + ev[1], x[11] + ev[2])
+            eul = (x[0] + ee[0], x[2] + ee[1], frames.wrap_pi(x[4] + ee[2]))
+            w = (w[0] + ew[0], w[1] + ew[1], w[2] + ew[2])
+            p = Published(self.t_us, frames.nwu_to_ned(pos), frames.nwu_to_ned(vel), frames.euler_nwu_to_ned(eul),
+                          frames.flu_to_frd(w), x, self._x_prev, self.params.gravity_m_s2)
+        elif self._noisy:
             n = self._noise
             pos, vel, eul = (x[6], x[8], x[10]), (x[7], x[9], x[11]), (x[0], x[2], x[4])
             g = self.rng.gauss

@@ -3,7 +3,7 @@
     quadfo-mav [fly] [--connect URL] [--scenario NAME|FILE] [--controller ptfsmc|pttsmm|pid]
                      [--output attitude|torque] [--rate HZ] [--config FILE] [--out DIR]
                      [--signing-key FILE] [--require-signed] [--dry-run] [--takeover] [--duration S]
-                     [--fractional-method M] [--lockstep] [--truth URL|none] [--quiet]
+                     [--fractional-method M] [--lockstep] [--truth URL|none] [--sensors P] [--quiet]
 
 Without ``--connect`` the bundled SITL is started on a free loopback port, in lockstep, and the paper's
 scenario is flown with the full torque cascade (``--output torque``); with ``--connect`` the output defaults to
@@ -32,6 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="ground truth (HIL_STATE_QUATERNION) to record beside the estimate, e.g. "
                              "udpin:127.0.0.1:19410 for PX4 SIH (default: the bundled SITL's, without --connect; "
                              "'none': no truth)")
+    parser.add_argument("--sensors", choices=("perfect", "mocap", "gps"),
+                        help="without --connect: the bundled SITL's sensor profile (config/sensors.yaml; default "
+                             "the config's sensors.profile, perfect)")
     parser.add_argument("--scenario", default="paper", metavar="NAME|FILE", help="scenario (default: paper)")
     parser.add_argument("--controller", default="ptfsmc", metavar="NAME", help="ptfsmc (default), pttsmm or pid")
     parser.add_argument("--output", metavar="MODE",
@@ -84,6 +87,15 @@ def run(args: argparse.Namespace) -> int:
             parse_url(truth_url)
         except ValueError as e:
             raise ConfigError(f"--truth: {e}") from None
+    sitl_options = None
+    if args.connect is None:
+        from ..config import load_overrides
+        from ..sensing import load_sensors
+
+        sections = load_overrides(args.config) if args.config else {}
+        sitl_options = {"sensors": load_sensors(sections.get("sensors"), args.sensors)}
+    elif args.sensors is not None:
+        raise ConfigError("--sensors chooses the bundled SITL's sensors: it needs no --connect (a real vehicle has its own)")
     if args.require_signed and not args.signing_key:
         raise ConfigError("--require-signed needs --signing-key FILE")
     plan = plan_from_options(connect=args.connect, scenario=args.scenario, controller=args.controller,
@@ -105,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--out {str(out)!r}: cannot create the run directory: {e.strerror}") from None
         try:
             result = asyncio.run(run_flight(plan, out, url=args.connect, signing_key=key, require_signed=require,
-                                            log=_Printer(args.quiet), truth_url=truth_url,
+                                            log=_Printer(args.quiet), truth_url=truth_url, sitl_options=sitl_options,
                                             truth=args.truth != "none"))
         except LinkError as e:
             print(f"quadfo-mav: {e}", file=sys.stderr)

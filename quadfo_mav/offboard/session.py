@@ -110,8 +110,10 @@ async def run_flight(plan: FlightPlan, out: Path, *, url: str | None = None, sig
                 if on_client is not None:
                     on_client(client, sitl)
                 result = await client.run()
+                sens = sitl.opts.sensors
                 sitl_info = {"url": sitl_url, "summary": sitl.summary(), "mode": sitl.autopilot.mode_name,
-                             "armed": sitl.autopilot.armed, "counters": dict(sitl.counters)}
+                             "armed": sitl.autopilot.armed, "counters": dict(sitl.counters),
+                             "sensors": sens.profile if sens is not None else "perfect", "seed": sitl.opts.seed}
                 await asyncio.sleep(0)  # the last truth datagrams
         else:
             client = Client(pilot, url, **client_kw)

@@ -1,0 +1,136 @@
+"""One step of a sensing regime: true state in, estimate out. Pure functions on arrays with a leading batch axis
+(N flights), the same for the bundled SITL (N = 1), the in-process simulation and the batch engine.
+
+Every step draws one (N, :data:`NOISE_COLUMNS`) block of standard normals from the caller's
+``numpy.random.Generator`` (whatever is due), so a seed fixes the whole sensor history.
+
+``gps`` step, at the profile's ``estimator_rate_hz`` (dt):
+
+1. IMU: accelerometer (bias + white noise) from the true acceleration over the last step; gyro rates (bias +
+   white noise) for the published rates.
+2. Attitude: the complementary filter's error (:func:`~.estimator.attitude_error_step`); estimate = truth + δθ.
+3. Prediction: the measured specific force rotated by the *estimated* attitude, gravity removed.
+4. GPS (every 1/rate_hz): position and velocity fused; the first fix initialises the filter.
+5. Barometer (every 1/rate_hz): height + Gauss–Markov drift + noise, fused on z.
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .estimator import POS, VEL, KalmanState, attitude_error_step, kf_init, kf_predict, kf_update
+from .profiles import GpsProfile, MocapProfile
+from .sensors import accelerometer, baro, gps, gyro, mocap, rotation_body_to_world
+
+NOISE_COLUMNS = 20
+"""Standard normals drawn per flight per step: accel 3, gyro 3, attitude reference 3, attitude gyro 3, GPS 6,
+baro 1, baro drift 1."""
+
+
+@dataclass
+class Estimate:
+    """What the vehicle publishes (N, 3) each, NWU/FLU."""
+
+    pos_nwu_m: np.ndarray
+    vel_nwu_m_s: np.ndarray
+    euler_rad: np.ndarray
+    rates_flu_rad_s: np.ndarray
+
+
+@dataclass
+class GpsState:
+    """The sensors' hidden state and the estimator's, per flight (leading axis N)."""
+
+    k: int
+    """Steps taken (GPS and baro are due on multiples of their periods in steps)."""
+    accel_bias_m_s2: np.ndarray
+    gyro_bias_rad_s: np.ndarray
+    att_bias_rad_s: np.ndarray
+    baro_drift_m: np.ndarray
+    att_err_rad: np.ndarray
+    kf: KalmanState | None
+
+
+def gps_init(rng: np.random.Generator, n: int, profile: GpsProfile) -> GpsState:
+    """Turn-on biases drawn from ``rng``; the filter starts at the first GPS fix (the first step)."""
+    p = profile
+    b = rng.standard_normal((n, 9))
+    return GpsState(0, p.imu.accel_bias_sigma_m_s2 * b[:, :3], p.imu.gyro_bias_sigma_rad_s * b[:, 3:6],
+                    p.attitude.residual_gyro_bias_rad_s * b[:, 6:9], np.zeros(n), np.zeros((n, 3)), None)
+
+
+def _every(rate_hz: float, est_hz: float) -> int:
+    return max(1, int(round(est_hz / rate_hz)))
+
+
+@functools.lru_cache(maxsize=32)
+def _constants(p: GpsProfile) -> dict:
+    """What a step of profile ``p`` needs besides the state, computed once per profile (small-array numpy calls
+    cost more than their arithmetic at N = 1)."""
+    a, f, gm, bm = p.attitude, p.filter, p.gps, p.baro
+    ad = np.exp(-p.dt_s / bm.drift_time_constant_s)
+    return {
+        "acc_sigma": p.imu.accel_noise_m_s2_rt_hz * np.sqrt(p.estimator_rate_hz),
+        "gyro_sigma": p.imu.gyro_noise_rad_s_rt_hz * np.sqrt(p.estimator_rate_hz),
+        "tau": np.array([a.tilt_time_constant_s, a.tilt_time_constant_s, a.heading_time_constant_s]),
+        "ref": np.array([a.tilt_reference_noise_rad, a.tilt_reference_noise_rad, a.heading_reference_noise_rad]),
+        "gps_every": _every(gm.rate_hz, p.estimator_rate_hz), "baro_every": _every(bm.rate_hz, p.estimator_rate_hz),
+        "gps_pos_sigma": np.array([gm.pos_noise_h_m, gm.pos_noise_h_m, gm.pos_noise_v_m]),
+        "gps_vel_sigma": np.array([gm.vel_noise_h_m_s, gm.vel_noise_h_m_s, gm.vel_noise_v_m_s]),
+        "r_pos": np.array([f.gps_pos_h_m, f.gps_pos_h_m, f.gps_pos_v_m]) ** 2,
+        "r_vel": np.full(3, f.gps_vel_m_s ** 2),
+        "r_baro": np.array([np.inf, np.inf, f.baro_m ** 2]),
+        "drift_a": ad, "drift_b": bm.drift_sigma_m * np.sqrt(1.0 - ad * ad),
+    }
+
+
+def gps_step(state: GpsState, rng: np.random.Generator, profile: GpsProfile, pos_nwu_m: np.ndarray,
+             vel_nwu_m_s: np.ndarray, acc_nwu_m_s2: np.ndarray, euler_rad: np.ndarray, rates_flu_rad_s: np.ndarray,
+             gravity_m_s2: float) -> tuple[GpsState, Estimate]:
+    """One estimator step (dt = 1 / ``profile.estimator_rate_hz``) on the true state (N, 3 each;
+    ``acc_nwu_m_s2``: the true world acceleration over the step, e.g. Δv / dt). Returns the new state and the
+    estimate.
+
+    The measured specific force is rotated into the world by the estimated attitude R̂ = R (I + [δθ]×) (δθ small,
+    taken in body axes), which costs one rotation matrix per step instead of two."""
+    p, c = profile, _constants(profile)
+    dt = p.dt_s
+    n = pos_nwu_m.shape[0]
+    w = rng.standard_normal((n, NOISE_COLUMNS))
+    rot = rotation_body_to_world(euler_rad)
+    f_meas = accelerometer(acc_nwu_m_s2, rot, state.accel_bias_m_s2, c["acc_sigma"], w[:, 0:3], gravity_m_s2)
+    rates = gyro(rates_flu_rad_s, state.gyro_bias_rad_s, c["gyro_sigma"], w[:, 3:6])
+    att_err = attitude_error_step(state.att_err_rad, state.att_bias_rad_s, c["tau"], c["ref"], c["gyro_sigma"], dt,
+                                  w[:, 6:9], w[:, 9:12])
+    euler_est = euler_rad + att_err
+    euler_est[:, 2] = (euler_est[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    f_est = f_meas + np.cross(att_err, f_meas)
+    acc_meas = (rot @ f_est[:, :, None])[:, :, 0]
+    acc_meas[:, 2] -= gravity_m_s2
+
+    f = p.filter
+    kf = state.kf
+    if kf is not None:
+        kf = kf_predict(kf, acc_meas, dt, f.accel_process_noise_m_s2_rt_hz, f.accel_bias_process_noise_m_s3_rt_hz)
+    if state.k % c["gps_every"] == 0:
+        zp, zv = gps(pos_nwu_m, vel_nwu_m_s, c["gps_pos_sigma"], c["gps_vel_sigma"], w[:, 12:18])
+        if kf is None:
+            kf = kf_init(zp, zv, c["r_pos"], c["r_vel"], f.accel_bias_init_m_s2 ** 2)
+        else:
+            kf = kf_update(kf_update(kf, POS, zp, c["r_pos"]), VEL, zv, c["r_vel"])
+    drift = c["drift_a"] * state.baro_drift_m + c["drift_b"] * w[:, 19]  # sensors.gauss_markov, constants cached
+    if state.k % c["baro_every"] == 0:
+        z = np.zeros((n, 3))
+        z[:, 2] = baro(pos_nwu_m[:, 2], drift, p.baro.noise_m, w[:, 18])
+        kf = kf_update(kf, POS, z, c["r_baro"])
+    new = GpsState(state.k + 1, state.accel_bias_m_s2, state.gyro_bias_rad_s, state.att_bias_rad_s, drift, att_err, kf)
+    return new, Estimate(kf.x[:, :, POS].copy(), kf.x[:, :, VEL].copy(), euler_est, rates)
+
+
+def mocap_step(rng: np.random.Generator, profile: MocapProfile, pos_nwu_m: np.ndarray, vel_nwu_m_s: np.ndarray,
+               euler_rad: np.ndarray, rates_flu_rad_s: np.ndarray) -> Estimate:
+    """The ``mocap`` profile's estimate of the true state (N, 3 each): white noise, one (N, 12) draw."""
+    w = rng.standard_normal((pos_nwu_m.shape[0], 12))
+    return Estimate(*mocap(pos_nwu_m, vel_nwu_m_s, euler_rad, rates_flu_rad_s, profile, w))

@@ -1,0 +1,108 @@
+"""Sensing regimes (quadfo_mav.sensing): config validation, the gps estimator's error statistics on a seeded
+batch, determinism, and a bundled-SITL flight with --sensors gps recording ground truth."""
+from __future__ import annotations
+
+import asyncio
+import json
+
+import numpy as np
+import pytest
+
+from quadfo_mav.config import ConfigError
+from quadfo_mav.sensing import gps_init, gps_step, load_sensors, mocap_step
+from quadfo_mav.sensing.estimator import POS, kf_init, kf_predict, kf_update
+from quadfo_mav.truth import estimation_error
+
+
+def test_bundled_profiles_load_and_the_command_line_wins():
+    s = load_sensors()
+    assert s.profile == "perfect"
+    assert load_sensors(profile="gps").profile == "gps"
+    assert load_sensors({"profile": "mocap"}).profile == "mocap"
+    assert s.gps.gps.pos_noise_h_m == 0.2 and s.gps.gps.pos_noise_v_m == 0.5  # issue 11's figures
+
+
+@pytest.mark.parametrize("override, match", [
+    ({"gps": {"gps": {"pos_noise_h_m": -1}}}, r"key 'gps.gps.pos_noise_h_m' = -1 is not allowed: expected a number in \[0, 100\] m"),
+    ({"profile": "lidar"}, r"key 'profile' = 'lidar' is not allowed: expected one of 'perfect', 'mocap', 'gps'"),
+    ({"mocap": {"pos_noise": 0.1}}, r"unknown key 'mocap.pos_noise'"),
+    ({"gps": {"estimator_rate_hz": 5}}, r"must not exceed gps.estimator_rate_hz"),
+])
+def test_bad_values_name_the_file_key_value_and_range(override, match):
+    with pytest.raises(ConfigError, match=match) as e:
+        load_sensors(override)
+    assert "sensors.yaml (with overrides)" in str(e.value)
+
+
+def test_kalman_update_pulls_toward_the_measurement_and_shrinks_the_variance():
+    s = kf_init(np.zeros((2, 3)), np.zeros((2, 3)), np.full(3, 1.0), np.full(3, 1.0), 0.01)
+    s = kf_predict(s, np.zeros((2, 3)), 0.01, 0.1, 0.0)
+    z = np.ones((2, 3))
+    u = kf_update(s, POS, z, np.array([1.0, np.inf, 1.0]), valid=np.array([True, False]))
+    assert u.x[0, 0, POS] == pytest.approx(0.5, rel=1e-3) and u.x[0, 1, POS] == 0.0  # inf variance: not measured
+    assert (u.x[1] == s.x[1]).all() and (u.P[1] == s.P[1]).all()  # invalid flight untouched
+    assert u.P[0, 0, POS, POS] == pytest.approx(0.5, rel=1e-3)
+
+
+def _hover_batch(n, seconds, seed=3):
+    cfg = load_sensors(profile="gps").gps
+    rng = np.random.default_rng(seed)
+    st = gps_init(rng, n, cfg)
+    k = int(seconds * cfg.estimator_rate_hz)
+    pos = np.zeros((n, 3))
+    pos[:, 2] = 1.0
+    z3 = np.zeros((n, 3))
+    est = np.empty((k, n, 3))
+    for i in range(k):
+        st, e = gps_step(st, rng, cfg, pos, z3, z3, z3, z3, 9.81)
+        est[i] = e.pos_nwu_m
+    return np.arange(k) * cfg.dt_s, est, pos
+
+
+def test_gps_estimate_error_is_tens_of_centimetres_and_low_frequency():
+    """Seeded batch of 16 hovers, 60 s: the error is PX4-SIH-like (docs/sensing.md: EKF2 9-13 cm horizontal,
+    29 cm vertical, τ 3-7 s), far below the raw GPS noise and far slower than its 10 Hz samples."""
+    t, est, pos = _hover_batch(16, 60.0)
+    keep = t > 5.0
+    rms, tau = [], []
+    for j in range(est.shape[1]):
+        e = estimation_error(t[keep], est[keep, j], np.broadcast_to(pos[j], (keep.sum(), 3)))
+        rms.append([e[a]["rms"] for a in "xyz"])
+        tau.append([e[a]["tau_s"] or np.inf for a in "xyz"])
+    rms, tau = np.median(rms, axis=0), np.median(tau, axis=0)
+    assert 0.03 < rms[0] < 0.2 and 0.03 < rms[1] < 0.2, rms
+    assert 0.1 < rms[2] < 0.6, rms
+    assert (tau > 1.0).all(), tau
+
+
+def test_gps_pipeline_is_deterministic_and_batch_rows_are_independent_flights():
+    _, a, _ = _hover_batch(3, 2.0, seed=5)
+    _, b, _ = _hover_batch(3, 2.0, seed=5)
+    assert (a == b).all()
+    assert not np.allclose(a[:, 0], a[:, 1])
+
+
+def test_mocap_is_millimetre_grade():
+    cfg = load_sensors(profile="mocap").mocap
+    z = np.zeros((20000, 3))
+    e = mocap_step(np.random.default_rng(0), cfg, z, z, z, z)
+    assert np.std(e.pos_nwu_m) == pytest.approx(0.001, rel=0.05)
+    assert np.std(e.euler_rad) == pytest.approx(0.001, rel=0.05)
+
+
+def test_sitl_flight_with_gps_sensing_records_the_estimate_error(tmp_path):
+    """--sensors gps in the bundled SITL: the published estimate differs from the truth by a wandering error
+    of centimetres to decimetres, and the run directory says so."""
+    from quadfo_mav.offboard.flight import plan_from_options
+    from quadfo_mav.offboard.session import run_flight
+
+    plan = plan_from_options(connect=None, scenario="paper", controller="pid", duration_s="8")
+    opts = {"sensors": load_sensors(profile="gps"), "seed": 1}
+    r = asyncio.run(asyncio.wait_for(run_flight(plan, tmp_path / "run", plots=False, sitl_options=opts), 300))
+    assert r.code == 0, r.reason
+    assert r.summary["sitl"]["sensors"] == "gps"
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())["controllers"]["pid"]
+    est = m["estimation"]
+    for ax in "xyz":
+        assert 0.01 < est[ax]["rms"] < 1.0, (ax, est[ax])
+    assert est["z"]["tau_s"] is None or est["z"]["tau_s"] > 0.5
