@@ -619,7 +619,7 @@ def measure_lockstep_cost(periods: int = 2500, period_us: int = 4000, mode: str 
     """
     import multiprocessing as mp
 
-    from . import bench_client
+    from quadfo_mav.bench import sitl_client as bench_client
 
     async def main() -> dict:
         opts = SitlOptions(links=("udpin:127.0.0.1:0",), lockstep=True, lockstep_timeout_s=10.0,

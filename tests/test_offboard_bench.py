@@ -1,8 +1,9 @@
-"""quadfo_mav.offboard.bench: a flight that fails is reported with its reason, not as a number."""
+"""quadfo_mav.bench.offboard: a flight that fails is reported with its reason, not as a number."""
 from types import SimpleNamespace
 
 from quadfo_mav.bench import format_table, loops
-from quadfo_mav.offboard import bench, session
+from quadfo_mav.bench import offboard as bench
+from quadfo_mav.offboard import session
 from quadfo_mav.offboard.client import FlightResult
 
 REASON = "failsafe: telemetry lost: no new state for 0.50 s"

@@ -11,5 +11,6 @@ One concept per module:
 - :mod:`.pilot`          the deterministic core: messages in, messages out (shared by the client and replay)
 - :mod:`.client`         the asyncio shell (receive, heartbeat, watchdog tasks; signals; files)
 - :mod:`.replay`         re-feed a recorded flight, compare setpoints bit for bit
-- :mod:`.bench`          speed: lockstep real-time factor, telemetry-to-setpoint latency
+
+Its speed (lockstep real-time factor, telemetry-to-setpoint latency) is measured in :mod:`quadfo_mav.bench.offboard`.
 """

@@ -1,4 +1,5 @@
-"""A minimal blocking lockstep client: the other side of the protocol of docs/sitl.md, for benchmarks.
+"""A minimal blocking lockstep client: the other side of the protocol of docs/sitl.md, for benchmarks
+(:func:`sitl.server.measure_lockstep_cost` runs it in a process of its own or in a thread).
 
 Imports only the MAVLink shell, so that a spawned process starts fast. ``run(port, periods, period_us,
 mode, telemetry)`` talks to a SITL listening on ``udpin:127.0.0.1:port``: engages lockstep with
@@ -13,7 +14,7 @@ from quadfo_mav.mavlink import px4
 from quadfo_mav.mavlink.codec import Codec
 from quadfo_mav.mavlink.codec import mavlink2 as m
 
-from .params import STREAM_RATE_PARAMS
+from sitl.params import STREAM_RATE_PARAMS
 
 LOCKSTEP_MSGS = ("ATTITUDE", "LOCAL_POSITION_NED")
 STREAMS = list(STREAM_RATE_PARAMS) + ["GPS_RAW_INT", "SYSTEM_TIME"]

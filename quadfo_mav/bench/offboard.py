@@ -1,10 +1,10 @@
 """Speed of the offboard client over MAVLink (issue 4, "Performance"), for ``quadfo-mav bench`` and the note.
 
-    from quadfo_mav.offboard import bench
-    bench.measure()                      # everything below, as one JSON-ready dict
-    bench.measure_lockstep(duration_s=80.0)
-    bench.measure_latency(duration_s=20.0)
-    bench.measure_failsafes()
+    from quadfo_mav.bench import offboard
+    offboard.measure()                      # everything below, as one JSON-ready dict
+    offboard.measure_lockstep(duration_s=80.0)
+    offboard.measure_latency(duration_s=20.0)
+    offboard.measure_failsafes()
 
 - :func:`measure_lockstep`: the paper's scenario against the bundled SITL in lockstep (250 Hz setpoints, 1 kHz
   physics), client and SITL in one process and event loop, over real loopback UDP, tlog written, as
@@ -35,9 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from .flight import plan_from_options
-from .priority import realtime
-from .rundir import latency_stats
+from ..offboard.flight import plan_from_options
+from ..offboard.priority import realtime
+from ..offboard.rundir import latency_stats
 
 
 def _load() -> list[float]:
@@ -55,7 +55,7 @@ def _fly_window(summary: dict) -> float | None:
 
 
 def _lockstep_once(duration_s: float, rate_hz: float, controller: str, output: str, out: Path) -> dict[str, Any]:
-    from .session import run_flight
+    from ..offboard.session import run_flight
 
     plan = plan_from_options(connect=None, controller=controller, output=output, rate_hz=rate_hz,
                              duration_s=duration_s)
@@ -106,8 +106,8 @@ def measure_lockstep(duration_s: float = 80.0, rate_hz: float = 250.0, controlle
 async def _free_running_flight(plan, out: Path, sitl_args: list[str]):
     import yaml
 
-    from .client import Client, open_client_link
-    from .session import finish_session
+    from ..offboard.client import Client, open_client_link
+    from ..offboard.session import finish_session
 
     controller = plan.build_controller()
     pilot = plan.build_pilot(controller=controller)
@@ -159,7 +159,7 @@ def measure_failsafes(at_s: float = 1.0) -> dict[str, Any]:
     from ..mavlink.codec import Codec, mavlink2
     from ..mavlink.link import open_link
     from ..mavlink.tlog import read_tlog
-    from .session import run_flight
+    from ..offboard.session import run_flight
 
     async def flight(knob, extra_links=()):
         plan = plan_from_options(connect=None, duration_s=4.0)
@@ -221,7 +221,7 @@ def measure(duration_s: float = 80.0, latency_s: float = 20.0, repeats: int = 1)
             "failsafes": measure_failsafes()}
 
 
-if __name__ == "__main__":  # python -m quadfo_mav.offboard.bench [80 20 repeats]
+if __name__ == "__main__":  # python -m quadfo_mav.bench.offboard [80 20 repeats]
     import json
 
     args = [float(a) for a in sys.argv[1:]]
