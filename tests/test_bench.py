@@ -50,6 +50,35 @@ def test_every_figure_is_measured_or_says_why(quick):
             assert quick["details"]["controller"]["controller_step_us"][name]["samples"] > 0
 
 
+def test_every_speed_figure_is_also_in_floor_steps(quick):
+    fl = quick["floor"]["us_per_step_by_section"]
+    assert set(fl) == set(SECTIONS) and all(_finite_positive(v) for v in fl.values())
+    assert min(fl.values()) <= quick["floor_us"] <= max(fl.values())
+    steps = quick["floor_steps"]
+    assert steps["plant_step_us"] == pytest.approx(quick["plant_step_us"] / fl["plant"], rel=1e-3)
+    for m, v in quick["fractional_us_per_sample"].items():
+        assert steps[f"fractional_us_per_sample.{m}"] == pytest.approx(v / fl["fractional"], rel=1e-3)
+    for c, v in quick["controller_step_us"].items():
+        if v is not None:
+            assert steps[f"controller_step_us.{c}"] == pytest.approx(v / fl["controller"], rel=1e-3)
+    for key, sec in (("rtf_inprocess", "inprocess"), ("rtf_campaign", "campaign"), ("rtf_mavlink_lockstep", "lockstep")):
+        if quick[key] is not None:  # x real time -> wall us per simulated 1 ms step, in floor steps
+            assert steps[key] == pytest.approx(1000.0 / quick[key] / fl[sec], rel=1e-3)
+    for key in ("latency_us_p50", "latency_us_p99"):
+        if quick[key] is not None:
+            assert steps[key] == pytest.approx(quick[key] / fl["latency"], rel=1e-3)
+    assert "floor steps" in format_table(quick)
+
+
+def test_campaign_figure(quick):
+    rec = quick["details"]["campaign"]["scalar"]
+    assert _finite_positive(quick["rtf_campaign"]) and quick["rtf_campaign"] == rec["rtf"]
+    assert rec["flights"] >= 1 and rec["rtf"] == pytest.approx(
+        rec["flights"] * rec["simulated_s_per_flight"] / rec["wall_s"], rel=1e-3)
+    if quick["rtf_campaign_batched"] is None:  # the batched engine's benchmark says why it is missing
+        assert quick["not_measured"]["rtf_campaign_batched"]
+
+
 def test_loop_figures_are_consistent(quick):
     if quick["latency_us_p50"] is not None:
         assert quick["latency_us_p50"] <= quick["latency_us_p99"]

@@ -1,12 +1,16 @@
 """``quadfo-mav bench``: speed as a measured, visible property (issue 5).
 
-One module per measured concern: :mod:`.timing` (repeats, medians, spread, RSS), :mod:`.fractional`,
-:mod:`.baselines` (differint, fotf), :mod:`.control` (controller and plant steps), :mod:`.loops` (whole
-loops in-process and over MAVLink), :mod:`.memory`. :func:`run_bench` runs the selected sections in one
+All benchmark code lives in this package, one module per measured concern: :mod:`.timing` (repeats,
+medians, spread, RSS), :mod:`.fractional`, :mod:`.baselines` (differint, fotf), :mod:`.control` (controller
+and plant steps), :mod:`.loops` (whole loops in-process and over MAVLink), :mod:`.offboard` (the MAVLink
+flights those loops time), :mod:`.sitl_client` (the minimal lockstep client the SITL's own cost is measured
+against), :mod:`.memory`, :mod:`.profile` (profiles, not figures). :func:`run_bench` runs the selected sections in one
 process and one run and returns one JSON-ready dict; :func:`format_table` renders it for people.
 
 Every figure is a median over repeats and carries its spread and sample count under ``details``. A figure
 that could not be measured is ``None`` and ``not_measured`` says why; nothing is estimated or hard-coded.
+Every speed figure is also given in floor steps (:mod:`.floor`: a plain-Python RK4 step measured just
+before the figure's section), under ``floor_steps``, so that runs on different machines or loads compare.
 """
 from __future__ import annotations
 
@@ -14,9 +18,10 @@ import datetime as _dt
 import math
 import time
 
-from . import timing
+from . import floor, timing
 
-SECTIONS = ("fractional", "baselines", "controller", "plant", "inprocess", "lockstep", "latency", "memory")
+SECTIONS = ("fractional", "baselines", "controller", "plant", "inprocess", "campaign", "lockstep", "latency",
+            "memory")
 """What ``--only`` accepts, in the order they run."""
 
 SECTION_KEYS = {
@@ -25,14 +30,17 @@ SECTION_KEYS = {
     "controller": ("controller_step_us",),
     "plant": ("plant_step_us",),
     "inprocess": ("rtf_inprocess",),
+    "campaign": ("rtf_campaign", "rtf_campaign_batched"),
     "lockstep": ("rtf_mavlink_lockstep",),
     "latency": ("latency_us_p50", "latency_us_p99"),
     "memory": ("peak_rss_mb",),
 }
 REQUIRED_KEYS = tuple(k for ks in SECTION_KEYS.values() for k in ks)
 
-DEFAULT_REPEATS = {False: 15, True: 5}
-"""Repeats of each micro-benchmark (full, quick); whole-loop runs use at most 5 (see :mod:`.loops`)."""
+DEFAULT_REPEATS = {False: 9, True: 5}
+"""Repeats of each micro-benchmark (full, quick); whole-loop runs use at most 3 (see :mod:`.loops`)."""
+LOOP_REPEATS_MAX = {False: 3, True: 3}
+"""Most repeats of a whole-loop measurement (each one is a whole flight)."""
 
 
 def histories(quick: bool) -> tuple[float, ...]:
@@ -45,7 +53,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
     """Run the sections ``only`` (default all) and return the result object (see module doc)."""
     selected = tuple(s for s in SECTIONS if only is None or s in only)
     reps = DEFAULT_REPEATS[quick] if repeats is None else int(repeats)
-    loop_reps = max(1, min(reps, 3 if quick else 5))
+    loop_reps = max(1, min(reps, LOOP_REPEATS_MAX[quick]))
     out: dict = {
         "bench": "quadfo-mav bench",
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -62,6 +70,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
     not_measured: dict = {}
     details: dict = {}
     elapsed: dict = {}
+    floors: dict = {}
     ctx: dict = {}
     hs = histories(quick)
     for s in SECTIONS:
@@ -71,6 +80,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
             continue
         if progress:
             progress(s)
+        floors[s] = floor.measure()
         t0 = time.perf_counter()
         try:
             res = _run_section(s, ctx, hs, reps, loop_reps, quick)
@@ -89,7 +99,34 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
     out["load_average_end"] = timing.load_average()
     out["elapsed_s"] = elapsed
     out["details"] = details
+    by_section = {s: f["us_per_step"] for s, f in floors.items()}
+    out["floor_us"] = timing.spread(list(by_section.values()))["median"] if by_section else None
+    out["floor"] = {"what": "plain-Python RK4 step of a 12-state quadrotor rigid body (quadfo_mav.bench.floor), measured "
+                    "before each section; each section's figures are divided by its own floor",
+                    "us_per_step_by_section": by_section,
+                    "spread_by_section": {s: f["wall"] for s, f in floors.items()}}
+    out["floor_steps"] = floor_steps(out)
     return out
+
+
+def floor_steps(r: dict) -> dict:
+    """Every speed figure of ``r`` in floor steps (wall µs per item / the floor of its section)."""
+    fl = (r.get("floor") or {}).get("us_per_step_by_section", {})
+    out: dict = {}
+    for m, v in (r.get("fractional_us_per_sample") or {}).items():
+        out[f"fractional_us_per_sample.{m}"] = floor.ratio(v, fl.get("fractional"))
+    for name, b in (r.get("baselines") or {}).items():
+        if "us_per_sample" in b:
+            out[f"baselines.{name}"] = floor.ratio(b["us_per_sample"], fl.get("baselines"))
+    for c, v in (r.get("controller_step_us") or {}).items():
+        out[f"controller_step_us.{c}"] = floor.ratio(v, fl.get("controller"))
+    out["plant_step_us"] = floor.ratio(r.get("plant_step_us"), fl.get("plant"))
+    for key, sec in (("rtf_inprocess", "inprocess"), ("rtf_campaign", "campaign"),
+                     ("rtf_campaign_batched", "campaign"), ("rtf_mavlink_lockstep", "lockstep")):
+        out[key] = floor.rtf_ratio(r.get(key), fl.get(sec))
+    for key in ("latency_us_p50", "latency_us_p99"):
+        out[key] = floor.ratio(r.get(key), fl.get("latency"))
+    return {k: v for k, v in out.items() if v is not None}
 
 
 def _run_section(s: str, ctx: dict, hs, reps: int, loop_reps: int, quick: bool) -> dict:
@@ -116,6 +153,10 @@ def _run_section(s: str, ctx: dict, hs, reps: int, loop_reps: int, quick: bool) 
         from . import loops
 
         return loops.inprocess(ctx, loop_reps, quick)
+    if s == "campaign":
+        from . import campaign
+
+        return campaign.run(ctx, quick)
     if s == "lockstep":
         from . import loops
 
@@ -177,15 +218,20 @@ TARGETS = {
 
 
 def format_table(r: dict) -> str:
-    rows: list[tuple[str, str, str, str, str, str]] = []  # figure, median, cpu median, spread, n, notes
+    rows: list[tuple[str, ...]] = []  # figure, median, floor steps, cpu median, spread, n, notes
     nm = r.get("not_measured", {})
     det = r.get("details", {})
+    fls = (r.get("floor") or {}).get("us_per_step_by_section", {})
+    fsteps = r.get("floor_steps", {})
+
+    def put(row: tuple, fl: float | None = None) -> None:
+        rows.append((row[0], row[1], "" if fl is None else _fmt(fl), *row[2:]))
 
     def missing(key: str, label: str):
         reason = nm.get(key)
         if reason is None or reason.startswith("not requested"):
             return
-        rows.append((label, "-", "", "", "", f"not measured: {reason}"))
+        put((label, "-", "", "", "", f"not measured: {reason}"))
 
     fd = det.get("fractional", {}).get("methods", {})
     if fd:
@@ -196,20 +242,21 @@ def format_table(r: dict) -> str:
                 if m == "sumexp":
                     note += "; " + TARGETS["fractional sumexp"]
                 sp, n = _spread(rec)
-                rows.append((f"fractional {m} @{h} history [us/sample/channel]", _fmt(rec["wall"]["median"]),
-                             _cpu(rec), sp, n, note))
+                put((f"fractional {m} @{h} history [us/sample/channel]", _fmt(rec["wall"]["median"]),
+                     _cpu(rec), sp, n, note), floor.ratio(rec["wall"]["median"], fls.get("fractional")))
     else:
         missing("fractional_us_per_sample", "fractional operators [us/sample/channel]")
     bd = det.get("baselines", {}).get("packages", {})
     for name, b in (r.get("baselines") or {}).items():
         if "not_measured" in b:
-            rows.append((f"baseline {name}", "-", "", "", "", f"not measured: {b['not_measured']}"))
+            put((f"baseline {name}", "-", "", "", "", f"not measured: {b['not_measured']}"))
             continue
         for h, rec in bd.get(name, {}).get("by_history", {}).items():
             sp, n = _spread(rec)
-            rows.append((f"baseline {name} @{h} history [us/sample]", _fmt(rec["wall"]["median"]), _cpu(rec), sp, n,
+            put((f"baseline {name} @{h} history [us/sample]", _fmt(rec["wall"]["median"]), _cpu(rec), sp, n,
                          f"{_fmt(rec['ratio_vs_24ch'])}x ours (sumexp 24-ch), {_fmt(rec['ratio_vs_1ch'])}x ours 1-ch; "
-                         f"rel. err {_fmt(rec['rel_err_at_t'])}" + (f"; {TARGETS['differint']}" if name == "differint" else "")))
+                         f"rel. err {_fmt(rec['rel_err_at_t'])}" + (f"; {TARGETS['differint']}" if name == "differint" else "")),
+                floor.ratio(rec["wall"]["median"], fls.get("baselines")))
     if "baselines" in nm:
         missing("baselines", "baselines")
     cd = det.get("controller", {}).get("controller_step_us", {})
@@ -218,14 +265,15 @@ def format_table(r: dict) -> str:
             missing(f"controller_step_us.{name}", f"controller {name} step [us]")
         else:
             sp, n = _spread(cd.get(name))
-            rows.append((f"controller {name} step [us]", _fmt(v), _cpu(cd.get(name)), sp, n,
-                         "update(state, ref), replayed flight" + ("; " + TARGETS["controller ptfsmc"] if name == "ptfsmc" else "")))
+            put((f"controller {name} step [us]", _fmt(v), _cpu(cd.get(name)), sp, n,
+                         "update(state, ref), replayed flight" + ("; " + TARGETS["controller ptfsmc"] if name == "ptfsmc" else "")),
+                fsteps.get(f"controller_step_us.{name}"))
     if not r.get("controller_step_us"):
         missing("controller_step_us", "controller steps [us]")
     pd = det.get("plant", {}).get("plant_step_us")
     if r.get("plant_step_us") is not None:
         sp, n = _spread(pd)
-        rows.append(("plant step [us]", _fmt(r["plant_step_us"]), _cpu(pd), sp, n, "RK4, 1 ms; " + TARGETS["plant"]))
+        put(("plant step [us]", _fmt(r["plant_step_us"]), _cpu(pd), sp, n, "RK4, 1 ms; " + TARGETS["plant"]), fsteps.get("plant_step_us"))
     else:
         missing("plant_step_us", "plant step [us]")
     ip = det.get("inprocess", {})
@@ -233,18 +281,33 @@ def format_table(r: dict) -> str:
         if rec.get("rtf") is None:
             continue
         w = rec["rtf"]
-        rows.append((f"in-process {rec['simulated_s_per_repeat']:g} s scenario, {name} [x real time]",
+        put((f"in-process {rec['simulated_s_per_repeat']:g} s scenario, {name} [x real time]",
                      _fmt(w["median"]), _fmt((rec.get("rtf_cpu") or {}).get("median")), _range(w), str(w["n"]),
-                     "headline; cpu column: simulated s / CPU s; " + TARGETS["in-process ptfsmc"] if name == "ptfsmc" else ""))
+                     "headline; cpu column: simulated s / CPU s; " + TARGETS["in-process ptfsmc"] if name == "ptfsmc" else ""),
+            floor.rtf_ratio(w["median"], fls.get("inprocess")))
     lo = det.get("inprocess", {}).get("loop_overhead")
     if lo:
         label = "in-process loop overhead per step [us]"
         if "not_measured" in lo:
-            rows.append((label, "-", "", "", "", f"not measured: {lo['not_measured']}"))
+            put((label, "-", "", "", "", f"not measured: {lo['not_measured']}"))
         else:
             w = lo["loop_us_per_step"]
-            rows.append((label, "", _fmt(w["median"]), _range(w), f"{lo['repeats']}x{lo['steps']}",
-                         "simulate() with a constant hover command minus its plant calls replayed (CPU)"))
+            put((label, "", _fmt(w["median"]), _range(w), f"{lo['repeats']}x{lo['steps']}",
+                         "simulate() with a constant hover command minus its plant calls replayed (CPU)"),
+                floor.ratio(w["median"], fls.get("inprocess")))
+    cp = det.get("campaign", {})
+    for key, kind, label in (("rtf_campaign", "scalar", "campaign, scalar engine, local pool"),
+                             ("rtf_campaign_batched", "batched", "campaign, batched engine")):
+        rec = cp.get(kind)
+        if rec is None:
+            missing(key, f"{label} [x real time aggregate]")
+            continue
+        put((f"{label}: {rec['flights']} x {rec['simulated_s_per_flight']:g} s [x real time aggregate]", _fmt(rec["rtf"]),
+             "", "", "1", f"{_fmt(rec['vehicle_steps_per_s'])} vehicle-steps/s, {_fmt(rec['wall_s'])} s wall; "
+             + rec.get("what", "")), fsteps.get(key))
+        for n_vehicles, v in (rec.get("vehicle_steps_per_s_by_n") or {}).items():
+            put((f"{label}, N = {n_vehicles} [vehicle-steps/s]", _fmt(v), "", "", "", "1e6 / this = us per vehicle-step"),
+                floor.ratio(1e6 / v, fls.get("campaign")) if v else None)
     for k, label in (("rtf_inprocess", "in-process scenario [x real time]"),):
         if r.get(k) is None:
             missing(k, label)
@@ -255,42 +318,43 @@ def format_table(r: dict) -> str:
         else:
             rec = det.get("lockstep" if k.startswith("rtf") else "latency", {})
             target = TARGETS["lockstep"] if k.startswith("rtf") else TARGETS["latency p99"] if k.endswith("p99") else ""
-            rows.append((label, _fmt(r[k]), "", rec.get("spread_text", ""), str(rec.get("samples", "")),
-                         rec.get("note", "") + (f"; {target}" if target else "")))
+            put((label, _fmt(r[k]), "", rec.get("spread_text", ""), str(rec.get("samples", "")),
+                 rec.get("note", "") + (f"; {target}" if target else "")), fsteps.get(k))
     rt = det.get("latency", {}).get("realtime")
     if rt and r.get("latency_us_p99") is not None:
         label = f"loop latency p99, client SCHED_FIFO {rt['priority']} [us]"
         if "not_measured" in rt:
-            rows.append((label, "-", "", "", "", f"not measured: {rt['not_measured']}"))
+            put((label, "-", "", "", "", f"not measured: {rt['not_measured']}"))
         else:
-            rows.append((label, _fmt(rt["p99_us"]), "", f"p50 {_fmt(rt['p50_us'])}, {rt['spread_text']}",
+            put((label, _fmt(rt["p99_us"]), "", f"p50 {_fmt(rt['p50_us'])}, {rt['spread_text']}",
                          str(rt["samples"]), "the same flight with the client's loop real-time "
-                         "(control.realtime_priority, docs/offboard.md)"))
+                         "(control.realtime_priority, docs/offboard.md)"), floor.ratio(rt["p99_us"], fls.get("latency")))
     ss = det.get("lockstep", {}).get("sitl_side")
     if ss:
         if "not_measured" in ss:
-            rows.append(("SITL cost per lockstep period [us]", "-", "", "", "", f"not measured: {ss['not_measured']}"))
+            put(("SITL cost per lockstep period [us]", "-", "", "", "", f"not measured: {ss['not_measured']}"))
         else:
             w = ss["sitl_cpu_us_per_period"]
-            rows.append(("SITL cost per lockstep period [us]", "", _fmt(w["median"]), _range(w),
+            put(("SITL cost per lockstep period [us]", "", _fmt(w["median"]), _range(w),
                          f"{ss['repeats']}x{min(ss['periods_measured'])}+",
                          f"CPU of the SITL process; minimal client at 250 Hz, its loop ran "
-                         f"{_fmt(ss['realtime_factor_minimal_client']['median'])}x real time"))
+                         f"{_fmt(ss['realtime_factor_minimal_client']['median'])}x real time"),
+                floor.ratio(w["median"], fls.get("lockstep")))
     md = det.get("memory", {})
     if r.get("peak_rss_mb") is not None:
         lp = md["loop"]
-        rows.append(("peak RSS, long run [MiB]", _fmt(r["peak_rss_mb"]), "", "", f"{len(lp['rss_samples_mb'])} samples",
+        put(("peak RSS, long run [MiB]", _fmt(r["peak_rss_mb"]), "", "", f"{len(lp['rss_samples_mb'])} samples",
                      f"{lp['simulated_s']:g} s simulated; growth after the first tenth {_fmt(lp['growth_after_warmup_mb'])} MiB, "
                      f"over the second half {_fmt(lp['growth_second_half_mb'])} MiB (the 1 h soak: robustness issue)"))
         if "simulate" in md:
             sm = md["simulate"]
-            rows.append(("simulate() holds [MiB per simulated s]", _fmt(sm["held_mb_per_sim_s"]), "", "", "1",
+            put(("simulate() holds [MiB per simulated s]", _fmt(sm["held_mb_per_sim_s"]), "", "", "1",
                          f"records the whole series by design; allocation peak {_fmt(sm['traced_peak_mb_per_sim_s'])} "
                          f"MiB per simulated s ({sm['simulated_s']:g} s run)"))
     else:
         missing("peak_rss_mb", "peak RSS [MiB]")
 
-    head = ("figure", "median", "cpu", "q1-q3 [min-max]", "n", "notes")
+    head = ("figure", "median", "floor steps", "cpu", "q1-q3 [min-max]", "n", "notes")
     k = len(head) - 1
     widths = [max(len(x[i]) for x in rows + [head]) for i in range(k)]
     lines = [
@@ -299,10 +363,22 @@ def format_table(r: dict) -> str:
         f"numpy {r['machine'].get('numpy')}; load average {r.get('load_average_start')} -> {r.get('load_average_end')}",
         "median: wall-clock median over repeats (spread and n = repeats x items per repeat beside it); cpu: the "
         "median of this thread's CPU time over the same blocks (a large gap = the run waited for a core)",
+        _floor_line(r),
         "",
         "  ".join(h.ljust(widths[i]) if i < k else h for i, h in enumerate(head)),
         "  ".join("-" * widths[i] for i in range(k)) + "  -----",
     ]
     for row in rows:
         lines.append("  ".join(c.ljust(widths[i]) if i < k else c for i, c in enumerate(row)))
+    wall = sum((r.get("elapsed_s") or {}).values())
+    lines += ["", f"sections took {wall:.0f} s: " + ", ".join(f"{s} {v:.0f} s" for s, v in (r.get("elapsed_s") or {}).items())]
     return "\n".join(lines)
+
+
+def _floor_line(r: dict) -> str:
+    fl = (r.get("floor") or {}).get("us_per_step_by_section") or {}
+    if not fl:
+        return "floor: not measured"
+    return (f"floor steps: wall us per item / the floor, a plain-Python RK4 step (quadfo_mav.bench.floor) measured "
+            f"before each section: median {_fmt(r.get('floor_us'))} us [{_fmt(min(fl.values()))}-{_fmt(max(fl.values()))}]; "
+            "x real time figures count per simulated 1 ms step (1000/rtf us)")

@@ -45,6 +45,10 @@ VARIANTS: dict[str, tuple[str, dict]] = {
 }
 """Bench name → (method, options) of :func:`make_operator`. ``sumexp`` is the accurate default."""
 
+MAX_HISTORY_S = {"gl_full": 10.0}
+"""Longest history a variant is measured at: full-memory GL costs O(N) per step, so streaming 80 s of it
+takes O(N^2) (two minutes here); at 10 s it is measured, not extrapolated, and its table row says 10 s."""
+
 REWARM_LIMIT_SAMPLES = 5000
 """Histories up to this many samples are re-streamed before every repeat; longer ones are streamed once."""
 
@@ -184,7 +188,8 @@ def run(ctx: dict, histories: tuple[float, ...], repeats: int, variants=tuple(VA
     for v in variants:
         method, options = VARIANTS[v]
         per_h: dict = {}
-        for h in histories:
+        hs = sorted({min(h, MAX_HISTORY_S.get(v, h)) for h in histories})
+        for h in hs:
             m = measure(v, h, repeats)
             store[(v, h)] = m
             rec = m.timing.summary()
@@ -193,7 +198,7 @@ def run(ctx: dict, histories: tuple[float, ...], repeats: int, variants=tuple(VA
             rec["build_s"] = round(m.build_s, 4)
             rec["stream_history_s"] = round(m.stream_s, 3)
             per_h[history_label(h)] = rec
-        longest = max(histories)
+        longest = max(hs)
         figures[v] = _sig4(store[(v, longest)].timing.median_us)
         acc = store[(v, longest)].accuracy or {}
         errors[v] = {kind: a["rel_err_at_t"] for kind, a in acc.items()}

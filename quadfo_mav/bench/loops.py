@@ -4,12 +4,12 @@
   paper scenario (1 ms plant step, controller every step) with PTFSMC; the other controllers in the details.
   Each repeat builds a fresh controller and plant (untimed) and times the whole ``simulate`` call, which
   includes its own set-up (reference and disturbance grids) and the recorded time series.
-- ``rtf_mavlink_lockstep``: :func:`quadfo_mav.offboard.bench.measure_lockstep` flies the paper scenario with
+- ``rtf_mavlink_lockstep``: :func:`quadfo_mav.bench.offboard.measure_lockstep` flies the paper scenario with
   PTFSMC (torque output) against the bundled SITL in lockstep (250 Hz setpoints, 1 kHz physics) over loopback
   UDP, client and SITL in this process; one flight per repeat, the figure is the median real-time factor of
   the scenario part, with the breakdown of a period (client, SITL, the rest) in the details. Beside it, the
   SITL's own cost per lockstep period against a minimal client (:func:`sitl.server.measure_lockstep_cost`).
-- ``latency_us_p50/p99``: :func:`quadfo_mav.offboard.bench.measure_latency` flies the scenario with the SITL
+- ``latency_us_p50/p99``: :func:`quadfo_mav.bench.offboard.measure_latency` flies the scenario with the SITL
   in its own process, free-running at real time; telemetry datagram received → setpoint datagram sent, over
   every tick of the flight.
 
@@ -45,7 +45,7 @@ def inprocess(ctx: dict, repeats: int, quick: bool) -> dict:
     not_measured: dict = {}
     headline = None
     for name in CONTROLLERS:
-        reps = repeats if name == "ptfsmc" else (1 if quick else max(1, min(repeats, 3)))
+        reps = repeats if name == "ptfsmc" else 1  # the others are details: one flight each
         walls, cpus, rtfs = [], [], []
         res = None
         try:
@@ -145,8 +145,8 @@ def _loop_overhead(vehicle, scenario, duration: float, repeats: int) -> dict:
 # --- MAVLink ----------------------------------------------------------------------------------------------
 
 HOOKS = {
-    "lockstep": ("quadfo_mav.offboard.bench", "measure_lockstep"),
-    "latency": ("quadfo_mav.offboard.bench", "measure_latency"),
+    "lockstep": ("quadfo_mav.bench.offboard", "measure_lockstep"),
+    "latency": ("quadfo_mav.bench.offboard", "measure_latency"),
 }
 
 
@@ -172,7 +172,7 @@ def _sitl_side(repeats: int, quick: bool) -> dict:
     runs = []
     # Each call also starts and stops a SITL and a client process (~1 s): few repeats.
     try:
-        for _ in range(1 if quick else min(repeats, 3)):
+        for _ in range(1 if quick else min(repeats, 2)):
             runs.append(measure_lockstep_cost(periods=periods, period_us=4000, mode="actuator"))
     except Exception as e:
         return {"not_measured": f"the SITL lockstep measurement failed to run: {type(e).__name__}: {e}"}
@@ -195,8 +195,9 @@ def _sitl_side(repeats: int, quick: bool) -> dict:
 
 LOCKSTEP_S = {False: 80.0, True: 2.0}
 """Scenario seconds flown over MAVLink in lockstep (full, quick)."""
-LATENCY_S = {False: 80.0, True: 1.0}
-"""Scenario seconds flown at real time for the latency figures (full, quick)."""
+LATENCY_S = {False: 15.0, True: 1.0}
+"""Scenario seconds flown at real time for the latency figures (full, quick): each flight takes that long
+in wall time, twice (normal scheduler, then SCHED_FIFO); 15 s is 4,000+ control ticks, enough for a p99."""
 
 
 def _spread_or_none(values):
@@ -227,7 +228,7 @@ def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
         details["error"] = errors[0]
         details["runs"] = runs
         return {"rtf_mavlink_lockstep": None, "details": details,
-                "not_measured": {"rtf_mavlink_lockstep": f"quadfo_mav.offboard.bench.measure_lockstep failed: {errors[0]}"}}
+                "not_measured": {"rtf_mavlink_lockstep": f"quadfo_mav.bench.offboard.measure_lockstep failed: {errors[0]}"}}
 
     def sp(key):
         return _spread_or_none([r[key] for r in runs if isinstance(r.get(key), (int, float))])
@@ -236,7 +237,7 @@ def mavlink_lockstep(ctx: dict, repeats: int, quick: bool) -> dict:
     details.update({
         "what": f"{runs[0]['what']}: the real-time factor of the scenario part (vehicle time flown / wall time "
                 "from the first to the last controller step), client and SITL in one process, tlog written; "
-                "one flight per repeat (quadfo_mav.offboard.bench.measure_lockstep)",
+                "one flight per repeat (quadfo_mav.bench.offboard.measure_lockstep)",
         "unit": "x real time",
         "repeats": len(runs),
         "scenario_s_requested": duration,
@@ -273,7 +274,7 @@ def _latency_flight(f, duration: float, priority: int) -> tuple[dict | None, str
     try:
         r = f(duration_s=duration, rate_hz=250.0, controller="ptfsmc", realtime_priority=priority)
     except Exception as e:
-        return None, f"quadfo_mav.offboard.bench.measure_latency failed: {type(e).__name__}: {e}"
+        return None, f"quadfo_mav.bench.offboard.measure_latency failed: {type(e).__name__}: {e}"
     lat = r.get("latency") or {}
     if r.get("exit_code") != 0 or not lat.get("count"):
         return None, (f"the free-running flight ended with exit code {r.get('exit_code')!r} after "
@@ -286,7 +287,7 @@ def _latency_details(r: dict, duration: float) -> dict:
     lat = r["latency"]
     return {
         "what": f"{r.get('what')}: telemetry datagram received -> setpoint datagram sent, wall clock, percentiles "
-                "over every control tick of one flight (quadfo_mav.offboard.bench.measure_latency)",
+                "over every control tick of one flight (quadfo_mav.bench.offboard.measure_latency)",
         "unit": "us",
         "samples": lat["count"],
         "p50_us": _sig(lat["p50_us"]), "p90_us": _sig(lat["p90_us"]), "p99_us": _sig(lat["p99_us"]),

@@ -3,14 +3,15 @@
 Measured in a fresh child process (``python -m quadfo_mav.bench.memory``), so that what the rest of the
 bench allocated (full-memory GL buffers, recordings) does not count. The child runs the product's in-process
 loop, :func:`quadfo_mav.simulate.simulate`, with PTFSMC through the paper scenario and then its last waypoint
-held, for ``duration`` simulated seconds (10 min by default; the 1 h soak belongs to the robustness issue),
+held, for ``duration`` simulated seconds (:data:`LONG_RUN_S` in a full bench; the 1 h soak belongs to the
+robustness issue),
 recording one sample per simulated second (``record_every``), and samples VmRSS from its progress callback
 every ``every`` simulated seconds.
 
 Reported: the peak RSS of the child (VmHWM) at the end of the flight, RSS at each sample, and the growth
 from the end of the first tenth of the flight (after start-up allocations) to the end, and over the second
 half of the flight. Then, in the same
-child and separately, the memory that :func:`quadfo_mav.simulate.simulate` adds for 20 s of the scenario, since it
+child and separately, the memory that :func:`quadfo_mav.simulate.simulate` adds for :data:`SIMULATE_S` of the scenario, since it
 keeps the whole time series in memory by design: the bytes it holds and its allocation peak, per simulated
 second (tracemalloc), so a reader can size long runs.
 """
@@ -109,15 +110,21 @@ def child(duration_s: float, every_s: float, simulate_s: float, record_every: in
     return out
 
 
+LONG_RUN_S = 300.0
+"""Simulated seconds of the long run (full mode): 5 minutes, flat memory shows well before."""
+SIMULATE_S = 5.0
+"""Simulated seconds of the tracemalloc'ed simulate() run (full mode; what it holds grows linearly)."""
+
+
 def run(ctx: dict, quick: bool, duration_s: float | None = None) -> dict:
     from .control import _missing
 
     missing = _missing(("quadfo_mav.controllers", "quadfo_mav.scenario"))
     if missing:
         return {"peak_rss_mb": None, "details": {}, "not_measured": {"peak_rss_mb": missing}}
-    duration = duration_s if duration_s is not None else (3.0 if quick else 600.0)
+    duration = duration_s if duration_s is not None else (3.0 if quick else LONG_RUN_S)
     every = max(duration / 60.0, 0.2)
-    simulate_s = 0.5 if quick else 20.0
+    simulate_s = 0.5 if quick else SIMULATE_S
     cmd = [sys.executable, "-m", "quadfo_mav.bench.memory", "--duration", str(duration), "--every", str(every),
            "--simulate", str(simulate_s)]
     env = dict(os.environ)

@@ -9,6 +9,7 @@ import json
 import sys
 
 from quadfo_mav.bench import SECTIONS, format_table, run_bench
+from quadfo_mav.progress import progress
 
 
 def _sections(value: str) -> list[str]:
@@ -37,16 +38,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", action="append", type=_sections, metavar="SECTION",
                         help=f"run only these sections (repeatable or comma-separated): {', '.join(SECTIONS)}")
     parser.add_argument("--repeats", type=_positive, metavar="N",
-                        help="repeats of each micro-benchmark (default 15, quick 5); whole loops use at most 5 (quick 3)")
+                        help="repeats of each micro-benchmark (default 9, quick 5); whole loops use at most 3")
 
 
 def run(args: argparse.Namespace) -> int:
     only = None if not args.only else tuple(s for group in args.only for s in group)
+    sections = [s for s in SECTIONS if only is None or s in only]
+    started: list[str] = []
+    with progress(total=len(sections), unit="section", desc="bench", stream=sys.stderr) as bar:
+        def on_section(section: str) -> None:
+            if started:
+                bar.update(1)
+            started.append(section)
+            bar.note(section)
 
-    def progress(section: str) -> None:
-        print(f"bench: {section} ...", file=sys.stderr, flush=True)
-
-    result = run_bench(only=only, quick=args.quick, repeats=args.repeats, progress=progress)
+        result = run_bench(only=only, quick=args.quick, repeats=args.repeats, progress=on_section)
+        bar.update(len(sections) - bar.n)
+        bar.note(f"sections {', '.join(f'{k} {v:.0f} s' for k, v in result['elapsed_s'].items())}")
     if args.json:
         print(json.dumps(result, indent=1, default=_jsonable))
     else:

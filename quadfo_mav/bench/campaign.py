@@ -1,0 +1,105 @@
+"""Campaign throughput: how many simulated seconds per wall second ``quadfo-mav sim --runs`` flies.
+
+- ``rtf_campaign``: the campaign path as a user runs it, :func:`quadfo_mav.batch.run_batch` with the scalar
+  engine on a local process pool over every core, into a temporary directory: ``flights`` flights of the
+  paper scenario with PTFSMC at 1 kHz (plant and control), mass 0.8-1.2 and disturbance 0-1.5 sampled.
+  The figure is the aggregate real-time factor, flights × simulated s / wall s, including the pool's
+  start-up, the metrics and the tables (what a campaign waits for). Two flights per core: each core flies
+  two whole flights, so the figure is not one flight's start-up.
+- ``rtf_campaign_batched``: the batched engine's own benchmark (issue 12, part 2: 1,000 flights of 80 s),
+  when it has landed: :data:`BATCHED` names it, ``measure(quick: bool) -> dict`` returning at least
+  ``flights``, ``simulated_s_per_flight``, ``dt_s`` and ``wall_s`` (optionally ``vehicle_steps_per_s_by_n``
+  ``{N: steps/s}``, ``peak_rss_mb`` and ``what``). Until then it is "not measured" with the reason.
+"""
+from __future__ import annotations
+
+import importlib
+import io
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+BATCHED = ("quadfo_mav.bench.batched", "measure")
+"""Where the batched engine's campaign benchmark lives (module, function)."""
+
+SCALAR = {False: (2, 80.0), True: (1, 1.0)}
+"""(flights per core, simulated s per flight) of the scalar campaign: (full, quick)."""
+
+
+def _sig(x: float) -> float:
+    return float(f"{x:.4g}")
+
+
+def scalar(quick: bool) -> dict:
+    from quadfo_mav.batch import run_batch
+    from quadfo_mav.experiment import prepare
+
+    per_core, duration = SCALAR[quick]
+    workers = os.cpu_count() or 1
+    flights = per_core * workers
+    exp = prepare(controllers=["ptfsmc"], duration_s=duration)
+    with tempfile.TemporaryDirectory(prefix="quadfo-bench-campaign-") as tmp:
+        out = Path(tmp) / "c"
+        t0, c0 = time.perf_counter(), time.process_time()
+        rc = run_batch(exp, flights, ["mass=0.8:1.2", "disturbance=0:1.5"], workers, out, stderr=io.StringIO(),
+                       stdout=io.StringIO())
+        wall, cpu_parent = time.perf_counter() - t0, time.process_time() - c0
+        if rc != 0:
+            raise RuntimeError(f"run_batch exited {rc}")
+        timing = json.loads((out / "timing.json").read_text())
+        summary = json.loads((out / "summary.json").read_text())["summary"]["ptfsmc"]
+    sim_s = flights * duration
+    return {
+        "what": f"quadfo_mav.batch.run_batch, scalar engine, {workers} local worker processes: {flights} flights of "
+                f"the paper scenario ({duration:g} s), PTFSMC at 1 kHz, mass 0.8-1.2 and disturbance 0-1.5 sampled; "
+                "wall from the call to the tables written (pool start-up, metrics, tables included)",
+        "unit": "x real time (aggregate)",
+        "flights": flights, "workers": workers, "simulated_s_per_flight": duration,
+        "wall_s": _sig(wall), "campaign_loop_wall_s": _sig(timing["wall_s"]),
+        "parent_cpu_s": _sig(cpu_parent),
+        "rtf": _sig(sim_s / wall),
+        "flights_per_s": _sig(flights / wall),
+        "vehicle_steps_per_s": _sig(sim_s / exp.dt_s / wall),
+        "diverged": summary["diverged"],
+    }
+
+
+def batched(quick: bool) -> tuple[dict | None, str]:
+    modname, fn = BATCHED
+    try:
+        mod = importlib.import_module(modname)
+    except ModuleNotFoundError as e:
+        if e.name == modname:
+            return None, f"the batched engine's benchmark ({modname}.{fn}) has not landed"
+        return None, f"{modname} does not import ({type(e).__name__}: {e})"
+    except Exception as e:
+        return None, f"{modname} does not import ({type(e).__name__}: {e})"
+    r = getattr(mod, fn)(quick=quick)
+    sim_s = r["flights"] * r["simulated_s_per_flight"]
+    out = dict(r)
+    out["rtf"] = _sig(sim_s / r["wall_s"])
+    out["vehicle_steps_per_s"] = _sig(sim_s / r["dt_s"] / r["wall_s"])
+    return out, ""
+
+
+def run(ctx: dict, quick: bool) -> dict:
+    details: dict = {}
+    figures: dict = {"rtf_campaign": None, "rtf_campaign_batched": None}
+    not_measured: dict = {}
+    try:
+        details["scalar"] = scalar(quick)
+        figures["rtf_campaign"] = details["scalar"]["rtf"]
+    except Exception as e:
+        not_measured["rtf_campaign"] = f"the scalar campaign failed: {type(e).__name__}: {e}"
+    try:
+        rec, why = batched(quick)
+    except Exception as e:
+        rec, why = None, f"{BATCHED[0]}.{BATCHED[1]} failed: {type(e).__name__}: {e}"
+    if rec is None:
+        not_measured["rtf_campaign_batched"] = why
+    else:
+        details["batched"] = rec
+        figures["rtf_campaign_batched"] = rec["rtf"]
+    return {**figures, "details": details, "not_measured": not_measured}
