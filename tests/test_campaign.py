@@ -183,3 +183,16 @@ def test_unreachable_scheduler_is_one_clear_line(tmp_path, capsys, monkeypatch):
                "--out", str(tmp_path / "x")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "cannot reach the Dask scheduler" in err
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--jobs", "2"], ["--jobs needs --runs"]),
+    (["--scheduler", "tcp://127.0.0.1:8786"], ["--scheduler needs --runs"]),
+    (["--runs", "2", "--jobs", "2", "--scheduler", "tcp://127.0.0.1:8786"], ["exclude each other"]),
+    (["--runs", "2", "--shard-size", "0"], ["--shard-size", "'0'"]),
+])
+def test_executor_options_are_checked(tmp_path, capsys, args, words):
+    assert main(["sim", "--out", str(tmp_path / "x"), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+    assert not (tmp_path / "x").exists()
