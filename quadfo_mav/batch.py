@@ -261,6 +261,18 @@ def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: 
         client.close()
 
 
+def fly(engine_name: str, exp: Experiment, work: list[list[Flight]], workers: int,
+        scheduler: str | None = None) -> Iterator[list[Row]]:
+    """The rows of every shard of ``work``, shard by shard as they finish (in no fixed order): on the Dask
+    cluster at ``scheduler``, else on a local pool of ``workers`` processes, else (one worker) here.
+    Closing the iterator (or Ctrl-C while it waits) stops the workers."""
+    if scheduler:
+        return _dask(engine_name, exp, work, scheduler)
+    if workers > 1 and len(work) > 1:
+        return _process_pool(engine_name, exp, work, min(workers, len(work)))
+    return _in_process(engine_name, exp, work)
+
+
 DASK_CONNECT_TIMEOUT_S = 20.0
 """How long to wait for the scheduler to answer before giving up (Dask retries within it)."""
 
@@ -393,12 +405,7 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
             print(f"campaign: resuming {out}: {len(store.rows)} of {len(every)} flights were done", file=err)
         t0 = time.perf_counter()
         flown = 0
-        if scheduler:
-            execute = _dask(engine_name, exp, work, scheduler)
-        elif workers > 1 and len(work) > 1:
-            execute = _process_pool(engine_name, exp, work, min(workers, len(work)))
-        else:
-            execute = _in_process(engine_name, exp, work)
+        execute = fly(engine_name, exp, work, workers, scheduler)
         try:
             if work:
                 with progress(total=len(every), unit="flight", desc="campaign", stream=err,
