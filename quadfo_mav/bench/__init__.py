@@ -10,7 +10,7 @@ process and one run and returns one JSON-ready dict; :func:`format_table` render
 Every figure is a median over repeats and carries its spread and sample count under ``details``. A figure
 that could not be measured is ``None`` and ``not_measured`` says why; nothing is estimated or hard-coded.
 Every speed figure is also given in floor steps (:mod:`.floor`: a plain-Python RK4 step measured just
-before the figure's section), under ``floor_steps``, so that runs on different machines or loads compare.
+before and after the figure's section), under ``floor_steps``, so that runs on different machines or loads compare.
 """
 from __future__ import annotations
 
@@ -80,7 +80,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
             continue
         if progress:
             progress(s)
-        floors[s] = floor.measure()
+        before = floor.measure()
         t0 = time.perf_counter()
         try:
             res = _run_section(s, ctx, hs, reps, loop_reps, quick)
@@ -88,6 +88,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
             res = {k: None for k in SECTION_KEYS[s]}
             res["not_measured"] = {k: f"section '{s}' failed: {type(e).__name__}: {e}" for k in SECTION_KEYS[s]}
         elapsed[s] = round(time.perf_counter() - t0, 2)
+        floors[s] = (before, floor.measure())
         for k, v in res.items():
             if k == "details":
                 details[s] = v
@@ -99,12 +100,15 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
     out["load_average_end"] = timing.load_average()
     out["elapsed_s"] = elapsed
     out["details"] = details
-    by_section = {s: f["us_per_step"] for s, f in floors.items()}
+    by_section = {s: timing._round(0.5 * (a["us_per_step"] + b["us_per_step"]), 4) for s, (a, b) in floors.items()}
     out["floor_us"] = timing.spread(list(by_section.values()))["median"] if by_section else None
     out["floor"] = {"what": "plain-Python RK4 step of a 12-state quadrotor rigid body (quadfo_mav.bench.floor), measured "
-                    "before each section; each section's figures are divided by its own floor",
+                    "just before and just after each section; each section's figures are divided by the mean of "
+                    "its two",
                     "us_per_step_by_section": by_section,
-                    "spread_by_section": {s: f["wall"] for s, f in floors.items()}}
+                    "before_after_us_by_section": {s: [a["us_per_step"], b["us_per_step"]] for s, (a, b) in floors.items()},
+                    "cpu_us_per_step_by_section": {s: [a["cpu"]["median"], b["cpu"]["median"]]
+                                                   for s, (a, b) in floors.items()}}
     out["floor_steps"] = floor_steps(out)
     return out
 
@@ -380,5 +384,5 @@ def _floor_line(r: dict) -> str:
     if not fl:
         return "floor: not measured"
     return (f"floor steps: wall us per item / the floor, a plain-Python RK4 step (quadfo_mav.bench.floor) measured "
-            f"before each section: median {_fmt(r.get('floor_us'))} us [{_fmt(min(fl.values()))}-{_fmt(max(fl.values()))}]; "
+            f"before and after each section: median {_fmt(r.get('floor_us'))} us [{_fmt(min(fl.values()))}-{_fmt(max(fl.values()))}]; "
             "x real time figures count per simulated 1 ms step (1000/rtf us)")

@@ -1,7 +1,7 @@
 """The floor: one plain-Python RK4 step of a quadrotor's rigid body, the yardstick of every speed figure.
 
 Machines differ about 2.5× between sessions, and the load of a shared machine changes within one run. A
-figure divided by the floor measured in the same run, just before the figure's own section, compares
+figure divided by the floor measured in the same run, just before and after the figure's own section, compares
 across machines and loads far better than the figure alone. ``quadfo-mav bench`` gives every speed figure
 both ways: absolute, and in **floor steps** (the figure's wall time per item / the floor's µs per step).
 A whole-loop figure in × real time is first turned into the wall time of one simulated 1 ms step
