@@ -1,0 +1,89 @@
+"""The batched simulator (quadfo_mav.vector) against the scalar reference simulate(), flight by flight.
+
+Each flight gets its own sampled plant (mass, inertia, motor lag), start offset, disturbance scale, sensor
+noise and seed, and its own controller gains; the short scenario has two reference steps, every disturbance
+channel switching on and off, and a landing that the land detector declares. Every recorded signal of every
+flight must equal simulate()'s within 1e-9 of that signal's peak (it is bit for bit on the reference
+machine; the bound leaves room for another BLAS).
+"""
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from quadfo_mav.controllers import build_controller
+from quadfo_mav.experiment import prepare
+from quadfo_mav.plant import Plant
+from quadfo_mav.scenario import load_scenario, scenario_from_dict
+from quadfo_mav.simulate import simulate
+from quadfo_mav.vector import simulate_flights
+
+REL = 1e-9
+FIELDS = ("pos_nwu_m", "vel_nwu_m_s", "euler_rad", "euler_rate_rad_s", "euler_sp_rad", "thrust_n", "torque_flu_nm",
+          "saturation", "ctrl_error", "sigma", "rotor_speed_rad_s", "rotor_cmd_rad_s", "landed")
+
+
+def short_scenario():
+    """The paper scenario squeezed into 8 s: steps at 0 and 2 s, landing reference from 4 s, eq. 50's
+    disturbance segments at a tenth of their times."""
+    d = load_scenario("paper").to_dict()
+    d["duration_s"] = 8.0
+    d["reference"]["waypoints"] = [{"t_s": 0.0, "pos_nwu_m": [0.6, 0.6, 0.6]},
+                                   {"t_s": 2.0, "pos_nwu_m": [0.3, 0.5, 0.7]},
+                                   {"t_s": 4.0, "pos_nwu_m": [0.3, 0.5, 0.0]}]
+    for segs in d["disturbance"].values():
+        for s in segs:
+            s["from_s"], s["to_s"] = s["from_s"] / 10.0, s["to_s"] / 10.0
+    return scenario_from_dict(d, "short test scenario")
+
+
+def _gains(name, g, rng):
+    if name == "ptfsmc":
+        return {**g, "position": {**g["position"], "gamma": rng.uniform(3.0, 6.0), "Td": rng.uniform(3.0, 5.0)},
+                "attitude": {**g["attitude"], "Tc": rng.uniform(0.7, 1.0)}}
+    if name == "pttsmm":
+        return {**g, "position": {**g["position"], "Td": rng.uniform(3.0, 5.0)},
+                "attitude": {**g["attitude"], "Tc": rng.uniform(0.7, 1.0)}}
+    return {**g, "velocity": {**g["velocity"], "p": [rng.uniform(1.5, 2.0)] * 3},
+            "rate": {**g["rate"], "p": [rng.uniform(0.12, 0.18)] * 2 + [0.5]}}
+
+
+@pytest.mark.parametrize("name", ["ptfsmc", "pttsmm", "pid"])
+def test_each_flight_equals_simulate(name):
+    sc = short_scenario()
+    exp = prepare(controllers=[name])
+    v = exp.vehicle
+    rng = np.random.default_rng({"ptfsmc": 1, "pttsmm": 2, "pid": 3}[name])
+    n = 3
+    plants, ctrls, starts, scale, seeds, noise = [], [], [], [], [], []
+    for i in range(n):
+        plants.append(v.replace(mass_kg=v.mass_kg * rng.uniform(0.8, 1.2),
+                                inertia_kg_m2=tuple(x * rng.uniform(0.8, 1.2) for x in v.inertia_kg_m2),
+                                motor_time_constant_s=rng.uniform(0.015, 0.03)))
+        ctrls.append(build_controller(name, v, exp.dt_s, gains=_gains(name, exp.gains[name], rng),
+                                      disturbance=sc.disturbance, duration_s=sc.duration_s))
+        r, a = rng.uniform(0.0, 0.3), rng.uniform(0.0, 2.0 * math.pi)
+        starts.append((r * math.cos(a), r * math.sin(a), 0.0))
+        scale.append(rng.uniform(0.0, 1.5))
+        seeds.append(int(rng.integers(0, 1000)))
+        noise.append([0.001, 0.002, 0.001, 0.003] if i == 1 else [0.0] * 4)
+    res = simulate_flights([copy.deepcopy(c) for c in ctrls], plants, sc, models=[v] * n,
+                           starts_nwu_m=np.array(starts), disturbance_scale=np.array(scale), noise_seed=seeds,
+                           sensor_noise=np.array(noise), land_detector=exp.land_detector, record_every=1)
+    landings = 0
+    for i in range(n):
+        sci = sc.replace(start_pos_nwu_m=starts[i], disturbance_scale=sc.disturbance_scale * scale[i],
+                         sensor_noise=dict(zip(("pos_m", "vel_m_s", "euler_rad", "euler_rate_rad_s"), noise[i])))
+        ref = simulate(ctrls[i], Plant(plants[i]), sci, seed=seeds[i], alloc_params=v,
+                       land_detector=exp.land_detector)
+        got = res.series(i, sci)
+        assert ref.diverged_at_s is None and math.isnan(res.diverged_at_s[i])
+        assert len(got) == len(ref.series)
+        assert got.meta["landed_at_s"] == ref.series.meta["landed_at_s"]
+        landings += ref.series.meta["landed_at_s"] is not None
+        for f in FIELDS:
+            a, b = getattr(got, f).astype(float), getattr(ref.series, f).astype(float)
+            peak = max(float(np.max(np.abs(b))), 1e-300)
+            assert float(np.max(np.abs(a - b))) <= REL * peak, (name, i, f)
+    assert landings >= 2  # the comparison covers the land detector and the frozen controller
