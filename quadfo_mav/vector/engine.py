@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..controllers.pid import CascadePID
 from ..controllers.ptfsmc import ERROR_LIMIT, PTFSMC
@@ -297,128 +298,163 @@ def filter_advance(F: FilterArrays, u: np.ndarray, run, all_run: bool):
 
 # ==================================================================================== fractional operators
 _BLAS_FLIGHTS = 96
-"""Flights per matrix product of the operator bank. OpenBLAS computes a wide product with other kernels (and
-threads) than the scalar bank's 2 × 87 by 87 × 12 one, and the skinny history product then rounds differently
-(measured: equal up to 200 flights per call here, different from 256 on); below its threading threshold
-(m·n·k ≤ 4 · 65536) each column is the scalar's bit for bit."""
+"""Flights per matrix product of the operator bank: one block's state (87 × 96·12 floats, 800 kB) fits the
+L2 cache. The products run with BLAS limited to one thread (threadpoolctl): multithreaded OpenBLAS rounds
+the skinny history product of a wide matrix unlike the scalar bank's 2 × 87 by 87 × 12 one (measured here:
+different from 256 flights per product on), and on 2 shared cores its threads make these small products
+30-60x slower. Single-threaded, every flight's columns are the scalar's bit for bit at any width."""
 
 
 class OperatorSumArrays:
     """The PTFSMC operator-sum bank (:class:`quadfo_mav.fractional.sums.ExpSum`) for N flights of one design.
 
-    The scalar bank's own matrices and layout, one copy of its state matrix ``S`` (rows × 12 columns) per
-    flight side by side: ``S`` here is (rows, N, 12). Its two matrix products (history ``W_slot @ S``, update
-    ``PQ_slot @ slots``) are taken over blocks of flights, which gives each flight's columns exactly the
-    scalar's values; the newest-sample slot alternates per flight as in the scalar bank.
+    The scalar bank's own matrices and layout, one copy of its state matrix (rows × 12 columns) per flight,
+    in blocks of B ≤ :data:`_BLAS_FLIGHTS` flights: ``S`` is (blocks, rows, 12, B), a block's column
+    ``c·B + j`` being column c of flight j. Each of the bank's products (history ``W_slot @ S``, update
+    ``PQ_slot @ slots``) is taken per block and per group of identical operators (ExpSum's column groups are
+    contiguous here), on the group's own columns only: every element is the same BLAS dot product over the
+    same rows as in the scalar bank, so each flight's values are the scalar's bit for bit. The newest-sample
+    slot alternates per flight as in the scalar bank. N is padded to blocks × B with flights that are fed
+    zeros (their state stays zero).
     """
 
     def __init__(self, template, n: int):
         t = template
-        self.R, self.C = t._s.shape
-        self.k = t._u.shape[0]
-        self.W = t._w_slot
-        self.PQ = t._pq_slot
-        self.decay = t._decay[:, None, :]  # (k, 1, C)
+        self.R, self.C = R, C = t._s.shape
+        self.k = k = t._u.shape[0]
+        nb = -(-n // _BLAS_FLIGHTS)
+        self.B = B = -(-n // nb)
+        self.NB, self.n, self.np = nb, n, nb * B
+        self.ng = ng = t._hist.shape[0]
+        self.cm = cm = C // ng  # columns per group
+        self.tm = tm = t._pq_slot[0].shape[1] // (2 * ng)  # terms per column
+        # per group g and slot parity p: its history row W[p, g] and its update matrix on its own slot rows
+        self.W = [np.ascontiguousarray(t._w_slot[p]) for p in (0, 1)]
+        self.PQ = [[np.ascontiguousarray(t._pq_slot[p][:, 2 * tm * g:2 * tm * (g + 1)]) for g in range(ng)]
+                   for p in (0, 1)]
+        self.decay = np.repeat(t._decay, B, axis=1)[None]  # (1, k, C·B)
         rows, cols = np.unravel_index(np.asarray(t._put_slot), t._s.shape)  # (2, inputs) each
         self.put_row, self.put_col = rows, cols
-        r0, c0 = np.unravel_index(t._put_x0, t._s.shape)
-        self.x0_row, self.x0_col = r0, c0
+        self.x0_row, self.x0_col = np.unravel_index(t._put_x0, t._s.shape)
         self.caputo = t._caputo[:, None]
         self.any_caputo = t._any_caputo
         self.start = np.asarray(t._start)[:, None]
         self.running = np.asarray(t._running)[:, None]
-        ng = t._hist.shape[0]
+        cols_h = t._hist.shape[1]
         self.pick = []  # per channel: the (group, column) entries of the mixing matrix (one or two)
         for c in range(t.channels):
-            nz = np.flatnonzero(t._mix[c])
-            self.pick.append([(int(j) // t._hist.shape[1], int(j) % t._hist.shape[1]) for j in nz])
-        self.ng = ng
+            self.pick.append([(int(j) // cols_h, int(j) % cols_h) for j in np.flatnonzero(t._mix[c])])
+        for ent in self.pick:
+            for g, at in ent:
+                if not g * cm <= at < (g + 1) * cm:
+                    raise ValueError("operator layout: a channel reads another group's column")
         self.inputs = t.inputs
-        self.S = np.zeros((self.R, n, self.C))
-        self.x0 = np.zeros((self.inputs, n))
-        self.slot = np.zeros(n, dtype=np.intp)
-        self.count = np.zeros(n, dtype=np.int64)
-        self.n = n
+        self.S = np.zeros((nb, R, C * B))
+        self.S4 = self.S.reshape(nb, R, C, B)
+        self.H = np.zeros((nb, ng, C * B))  # every group's history row for every column
+        self.H4 = self.H.reshape(nb, ng, C, B)
+        self.tmp = np.zeros((nb, ng, k, cm * B))  # the update's products, group by group
+        self.xp = np.zeros((self.inputs, self.np))
+        self.x0 = np.zeros((self.inputs, self.np))
+        self.slot = np.zeros(self.np, dtype=np.intp)
+        self.count = np.zeros(self.np, dtype=np.int64)
+
+    def _pad(self, m: np.ndarray, fill: bool) -> np.ndarray:
+        if self.np == self.n:
+            return m
+        return np.concatenate([m, np.full(self.np - self.n, fill)])
 
     def reset(self, idx: np.ndarray) -> None:
-        self.S[:, idx] = 0.0
+        b, j = idx // self.B, idx % self.B
+        self.S4[b, :, :, j] = 0.0
         self.x0[:, idx] = 0.0
         self.slot[idx] = 0
         self.count[idx] = 0
 
-    def _products(self, mats, rows: slice, out_rows: int, parity_mask=None) -> np.ndarray:
-        """``mats[parity] @ S[rows]`` per flight, (out_rows, N, C), in blocks of _BLAS_FLIGHTS flights."""
-        S = self.S[rows]
-        n, C = self.n, self.C
-        out = np.empty((out_rows, n, C))
+    def _blocks(self, fn) -> None:
+        """Run ``fn(b, p, cols)`` for every block and slot parity present in it (``cols``: None = all flights)."""
         par = self.slot
         p0 = int(par[0])
-        uniform = bool(np.all(par == p0))
-        for b0 in range(0, n, _BLAS_FLIGHTS):
-            b1 = min(n, b0 + _BLAS_FLIGHTS)
-            blk = S[:, b0:b1].reshape(S.shape[0], -1)
-            if uniform:
-                np.dot(mats[p0], blk, out=out[:, b0:b1].reshape(out_rows, -1))
-            else:
-                for p in (0, 1):
-                    sel = par[b0:b1] == p
-                    if sel.any():
-                        r = np.dot(mats[p], blk).reshape(out_rows, b1 - b0, C)
-                        out[:, b0:b1][:, sel] = r[:, sel]
-        return out
+        if bool(np.all(par == p0)):
+            for b in range(self.NB):
+                fn(b, p0, None)
+            return
+        P = par.reshape(self.NB, self.B)
+        for b in range(self.NB):
+            for p in (0, 1):
+                sel = np.flatnonzero(P[b] == p)
+                if sel.size:
+                    fn(b, p, None if sel.size == self.B else sel)
 
     def history(self) -> np.ndarray:
         """(channels, N): the part of each channel's value fixed by earlier samples (ExpSum.history)."""
-        H = self._products(self.W, slice(None), self.ng)
-        out = np.empty((len(self.pick), self.n))
+        S, H, B, cm = self.S, self.H, self.B, self.cm
+
+        def hist(b, p, sel):  # all columns: a one-row product would be a BLAS gemv, which sums in another order
+            if sel is None:
+                np.dot(self.W[p], S[b], out=H[b])
+            else:
+                h = np.dot(self.W[p], S[b]).reshape(self.ng, self.C, B)
+                self.H4[b][:, :, sel] = h[:, :, sel]
+        self._blocks(hist)
+        H4, n = self.H4, self.n
+        out = np.empty((len(self.pick), n))
         for c, ent in enumerate(self.pick):
             g, at = ent[0]
-            out[c] = H[g, :, at]
+            out[c] = H4[:, g, at].reshape(-1)[:n]
             for g, at in ent[1:]:
-                out[c] += H[g, :, at]
+                out[c] += H4[:, g, at].reshape(-1)[:n]
         return out
 
     def gain(self) -> np.ndarray:
         """(inputs, N): each input's coefficient at this sample (the start gain before the first commit)."""
-        return np.where(self.count > 0, self.running, self.start)
+        return np.where(self.count[:self.n] > 0, self.running, self.start)
 
     def commit(self, x: np.ndarray, run: np.ndarray, all_run: bool) -> None:
         """Feed this tick's inputs ``x`` (inputs, N) for the flights in ``run`` and advance them (ExpSum.commit)."""
-        first = run & (self.count == 0)
-        act = run & (self.count > 0)
-        if first.any():
-            if self.any_caputo:
-                self.x0 = np.where(first, x * self.caputo, self.x0)
-                fi = np.flatnonzero(first)
-                self.S[self.x0_row[:, None], fi[None, :], self.x0_col[:, None]] = self.x0[:, fi]
-        v = x - self.x0 if self.any_caputo else x
-        S = self.S
+        xp = self.xp
+        xp[:, :self.n] = x
+        runp = self._pad(run, True)
+        first = runp & (self.count == 0)
+        act = runp & (self.count > 0)
+        S, S4, B, nb, k, cm, tm = self.S, self.S4, self.B, self.NB, self.k, self.cm, self.tm
+        if self.any_caputo and first.any():
+            self.x0 = np.where(first, xp * self.caputo, self.x0)
+            fi = np.flatnonzero(first)
+            S4[(fi // B)[None, :], self.x0_row[:, None], self.x0_col[:, None], (fi % B)[None, :]] = self.x0[:, fi]
+        v = (xp - self.x0 if self.any_caputo else xp).reshape(-1, nb, B)
         for p in (0, 1):
-            sel = run & (self.slot == p)
+            sel = runp & (self.slot == p)
             if all_run and sel.all():
-                S[self.put_row[p][:, None], np.arange(self.n)[None, :], self.put_col[p][:, None]] = v
+                S4[:, self.put_row[p], self.put_col[p], :] = v.transpose(1, 0, 2)
             elif sel.any():
                 fi = np.flatnonzero(sel)
-                S[self.put_row[p][:, None], fi[None, :], self.put_col[p][:, None]] = v[:, fi]
+                S4[(fi // B)[None, :], self.put_row[p][:, None], self.put_col[p][:, None], (fi % B)[None, :]] = \
+                    v.reshape(-1, self.np)[:, fi]
         if act.any():
-            k = self.k
-            tmp = self._products(self.PQ, slice(k, k + self.PQ[0].shape[1]), k)
-            u = S[:k]
-            if act.all():
-                u *= self.decay
-                u += tmp
-            else:
-                ai = np.flatnonzero(act)
-                ua = u[:, ai]
-                ua *= self.decay
-                ua += tmp[:, ai]
-                u[:, ai] = ua
-        self.slot = np.where(run, 1 - self.slot, self.slot)
-        self.count += run
+            tmp = self.tmp
+
+            def update(b, p, sel):
+                for g in range(self.ng):
+                    cs = slice(g * cm * B, (g + 1) * cm * B)
+                    rows = slice(k + 2 * tm * g, k + 2 * tm * (g + 1))
+                    if sel is None:
+                        np.dot(self.PQ[p][g], S[b, rows, cs], out=tmp[b, g])
+                    else:
+                        r = np.dot(self.PQ[p][g], S[b, rows, cs]).reshape(k, cm, B)
+                        tmp[b, g].reshape(k, cm, B)[:, :, sel] = r[:, :, sel]
+            self._blocks(update)
+            u = S[:, :k]
+            u *= self.decay
+            if not act.all():  # flights not started (or landed) have a zero state: keep it zero
+                tmp.reshape(nb, self.ng, k, cm, B)[...] *= act.reshape(nb, 1, 1, 1, B)
+            u.reshape(nb, k, self.ng, cm * B)[...] += tmp.transpose(0, 2, 1, 3)
+        self.slot = np.where(runp, 1 - self.slot, self.slot)
+        self.count += runp
         flush = act & ((self.count & 255) == 0)
         if flush.any():
-            u = S[:self.k]
-            np.copyto(u, 0.0, where=(np.abs(u) < _FLUSH_BELOW) & flush[None, :, None])
+            u4 = S4[:, :k]
+            np.copyto(u4, 0.0, where=(np.abs(u4) < _FLUSH_BELOW) & flush.reshape(nb, 1, 1, B))
 
 
 # ================================================================================================ PTFSMC
@@ -1055,7 +1091,7 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
             reason[j] = why
 
     dist = None
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"), threadpool_limits(1, user_api="blas"):
         for b0 in range(0, n, 8192):
             b1 = min(n, b0 + 8192)
             t_block = (np.arange(b0, b1) * dt_s).tolist()
