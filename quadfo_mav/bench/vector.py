@@ -1,0 +1,151 @@
+"""The batched simulator's speed (issue 12, part 2): vehicle-steps per second, memory, and the campaign figure.
+
+What is timed: :func:`quadfo_mav.vector.simulate_flights` flying PTFSMC (the paper's controller, 1 kHz
+physics and control, sumexp operators, land detector on) through the paper scenario, each flight with its own
+sampled mass (0.8–1.2), inertia (0.8–1.2), motor time constant (15–30 ms), disturbance scale (0–1.5) and
+initial offset (0–0.3 m), without a record (the campaign path). A vehicle-step is one flight advanced by one
+plant step and its control tick.
+
+The floor, measured in the same run: one plain-Python RK4 step of the same quadrotor
+(:meth:`quadfo_mav.plant.Plant.step`, the scalar reference's, 1 ms, hovering), µs per step. The ratio is
+``floor µs / batched µs per vehicle-step``: how many plain-Python RK4 steps the batched engine replaces, which
+compares across machines (the batched step also runs the controller, which the floor does not).
+
+``measure(sizes, duration_s)`` gives the table for N = 1, 64, 1024, 8192; ``campaign(flights, duration_s,
+workers)`` times a whole campaign split over worker processes (the issue's figure: 1 000 flights of the 80 s
+scenario on 2 cores).
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+import tracemalloc
+from typing import Sequence
+
+import numpy as np
+
+
+def _setup(n: int, seed: int = 12):
+    """PTFSMC for the nominal vehicle and n sampled plants/starts/disturbance scales (the campaign's draw)."""
+    from ..experiment import prepare
+
+    exp = prepare(controllers=["ptfsmc"])
+    ctrl = exp.build("ptfsmc")
+    v = exp.vehicle
+    rng = np.random.default_rng(seed)
+    plants = [v.replace(mass_kg=v.mass_kg * rng.uniform(0.8, 1.2),
+                        inertia_kg_m2=tuple(i * rng.uniform(0.8, 1.2) for i in v.inertia_kg_m2),
+                        motor_time_constant_s=rng.uniform(0.015, 0.03)) for _ in range(n)]
+    r, a = rng.uniform(0.0, 0.3, n), rng.uniform(0.0, 2.0 * math.pi, n)
+    starts = np.column_stack([r * np.cos(a), r * np.sin(a), np.zeros(n)])
+    kw = dict(models=[v] * n, starts_nwu_m=starts, disturbance_scale=rng.uniform(0.0, 1.5, n),
+              land_detector=exp.land_detector)
+    return exp, [ctrl] * n, plants, kw
+
+
+def rk4_floor_us(steps: int = 20000, repeats: int = 5) -> float:
+    """µs per plain-Python RK4 step (Plant.step at hover, 1 ms), median of ``repeats`` blocks."""
+    from ..config import load_vehicle
+    from ..plant import NO_DISTURBANCE, Plant
+
+    p = Plant(load_vehicle())
+    w = p.params.hover_rotor_speed_rad_s
+    cmd = (w, w, w, w)
+    out = []
+    for _ in range(repeats):
+        x = p.initial_state((0.0, 0.0, 1.0), 0.0, w)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            x = p.step(x, cmd, NO_DISTURBANCE, 1e-3)
+        out.append((time.perf_counter() - t0) / steps * 1e6)
+    return float(np.median(out))
+
+
+def _fly(n: int, duration_s: float) -> float:
+    """Wall seconds of one batch of n flights over duration_s of the paper scenario."""
+    from ..vector import simulate_flights
+
+    exp, ctrls, plants, kw = _setup(n)
+    t0 = time.perf_counter()
+    simulate_flights(ctrls, plants, exp.scenario, duration_s=duration_s, **kw)
+    return time.perf_counter() - t0
+
+
+def _peak_mb(n: int, duration_s: float) -> float:
+    """Peak traced memory (MB: Python objects and numpy arrays) of a batch of n flights, without a record."""
+    from ..vector import simulate_flights
+
+    exp, ctrls, plants, kw = _setup(n)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        simulate_flights(ctrls, plants, exp.scenario, duration_s=duration_s, **kw)
+        return tracemalloc.get_traced_memory()[1] / 1e6
+    finally:
+        tracemalloc.stop()
+
+
+def measure(sizes: Sequence[int] = (1, 64, 1024, 8192), duration_s: float | Sequence[float] = 1.0,
+            floor_steps: int = 20000) -> dict:
+    """Vehicle-steps per second and memory for each N (one process), with the floor of the same run.
+
+    ``duration_s``: simulated seconds per N (one value, or one per size; short runs time the same per-step
+    work, steps are independent of t apart from the scenario's phases)."""
+    durations = list(duration_s) if isinstance(duration_s, (list, tuple)) else [float(duration_s)] * len(sizes)
+    floor_before = rk4_floor_us(floor_steps)
+    rows = {}
+    for n, d in zip(sizes, durations):
+        wall = _fly(n, d)
+        steps = int(round(d / 1e-3))
+        vs = n * steps / wall
+        rows[str(n)] = {"flights": n, "simulated_s": d, "wall_s": round(wall, 3), "vehicle_steps_per_s": vs,
+                        "us_per_vehicle_step": 1e6 / vs, "real_time_factor_aggregate": n * d / wall,
+                        "peak_mb": round(_peak_mb(n, min(d, 0.05)), 1)}
+    floor_after = rk4_floor_us(floor_steps)
+    floor = 0.5 * (floor_before + floor_after)
+    for r in rows.values():
+        r["ratio_to_rk4_floor"] = floor / r["us_per_vehicle_step"]
+    return {"rk4_floor_us": floor, "rk4_floor_us_before_after": [floor_before, floor_after],
+            "load_average": os.getloadavg(), "by_flights": rows}
+
+
+def _worker(args):
+    n, lo, hi, duration_s = args
+    from ..vector import simulate_flights
+
+    exp, ctrls, plants, kw = _setup(n)
+    sub = {k: (v[lo:hi] if isinstance(v, (list, np.ndarray)) else v) for k, v in kw.items()}
+    t0 = time.perf_counter()
+    r = simulate_flights(ctrls[lo:hi], plants[lo:hi], exp.scenario, duration_s=duration_s, **sub)
+    return time.perf_counter() - t0, int(np.isnan(r.diverged_at_s).sum())
+
+
+def campaign(flights: int = 1000, duration_s: float = 80.0, workers: int = 2, floor_steps: int = 20000) -> dict:
+    """Wall time of ``flights`` PTFSMC flights of ``duration_s`` of the paper scenario, split evenly over
+    ``workers`` processes (each a batch), and the aggregate real-time factor; floor measured alongside."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    floor_before = rk4_floor_us(floor_steps)
+    bounds = np.linspace(0, flights, workers + 1).astype(int)
+    jobs = [(flights, int(a), int(b), duration_s) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
+        parts = list(pool.map(_worker, jobs))
+    wall = time.perf_counter() - t0
+    floor = 0.5 * (floor_before + rk4_floor_us(floor_steps))
+    vs = flights * duration_s / 1e-3 / wall
+    return {"flights": flights, "simulated_s": duration_s, "workers": len(jobs), "wall_s": round(wall, 2),
+            "worker_wall_s": [round(p[0], 2) for p in parts], "completed": sum(p[1] for p in parts),
+            "real_time_factor_aggregate": flights * duration_s / wall, "vehicle_steps_per_s": vs,
+            "rk4_floor_us": floor, "ratio_to_rk4_floor": floor / (1e6 / vs), "load_average": os.getloadavg()}
+
+
+if __name__ == "__main__":  # python -m quadfo_mav.bench.vector [campaign]
+    import json
+    import sys
+
+    if sys.argv[1:2] == ["campaign"]:
+        print(json.dumps(campaign(*(float(a) if "." in a else int(a) for a in sys.argv[2:])), indent=1))
+    else:
+        print(json.dumps(measure(), indent=1))
