@@ -1,7 +1,7 @@
 """The ``quadfo-mav`` command line: a thin dispatcher to one module per subcommand.
 
 ``quadfo-mav [--connect URL] ...`` flies a vehicle (the bundled SITL when no URL is given); the other
-subcommands are ``sim``, ``replay``, ``report`` and ``bench``. Each lives in
+subcommands are ``sim``, ``replay``, ``report``, ``tune`` and ``bench``. Each lives in
 ``quadfo_mav/commands/<name>.py`` with ``add_arguments(parser)`` and ``run(args) -> exit code``.
 """
 from __future__ import annotations
@@ -17,6 +17,7 @@ SUBCOMMANDS = {
     "sim": "run controllers on the plant in-process (the paper's experiment), no MAVLink",
     "replay": "re-feed a recorded flight through the controller and compare the setpoints bit for bit",
     "report": "(re)draw the plots and report.md of a run directory",
+    "tune": "tune a controller's gains for a vehicle (CMA-ES over Monte-Carlo flights) into a --config preset",
     "bench": "measure speed: fractional operators, controllers, plant, whole loops",
 }
 

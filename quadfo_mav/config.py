@@ -213,12 +213,14 @@ def with_overrides(data: Mapping[str, Any], path: Path | str,
     return deep_merge(data, overrides), f"{path} (with overrides)"
 
 
-OVERRIDE_SECTIONS = ("vehicle", "ptfsmc", "pttsmm", "pid", "scenario", "offboard", "land_detector")
+OVERRIDE_SECTIONS = ("vehicle", "ptfsmc", "pttsmm", "pid", "scenario", "offboard", "land_detector", "provenance")
+"""``provenance`` is read by no loader: where a preset came from (quadfo-mav tune writes it)."""
 
 
 def load_overrides(path: Path | str | None) -> dict[str, dict[str, Any]]:
     """A user's ``--config`` file: partial sections (vehicle, a controller, scenario, offboard, land_detector) that
-    replace the bundled values key by key. Each section is validated later against its full schema."""
+    replace the bundled values key by key, and ``provenance`` (ignored). Each section is validated later against
+    its full schema."""
     if path is None:
         return {}
     data = load_yaml(path)

@@ -33,3 +33,30 @@ limits:                         # thrust vector (SPEC §3)
   tilt_max_deg: 35.0            # deg, SPEC §3 default (PX4's MPC_TILTMAX_AIR is 45)
   uc_min_m_s2: 2.0              # m/s², smallest upward specific force (PX4: MPC_THR_MIN 0.12 of max thrust
                                 #   = 0.12 x 2 g = 2.4 m/s² at thrust-to-weight 2; ours rounded to 2)
+
+tuning:                         # quadfo-mav tune (docs/tuning.md): the gains it searches, bounds and scale, per
+                                # --output. [0,1] = one value for x and y (roll and pitch): the vehicle is
+                                # symmetric. Bounds ours: about a decade either side of PX4's defaults above.
+                                # Gains that are 0 above (D of z and yaw) stay 0: a log scale cannot start there.
+  torque:
+    - {key: "position.p[0,1]", lo: 0.2,  hi: 5.0,  scale: log}    # 1/s
+    - {key: "position.p[2]",   lo: 0.2,  hi: 5.0,  scale: log}    # 1/s
+    - {key: "velocity.p[0,1]", lo: 0.3,  hi: 10.0, scale: log}    # 1/s
+    - {key: "velocity.p[2]",   lo: 0.5,  hi: 20.0, scale: log}    # 1/s
+    - {key: "velocity.i[0,1]", lo: 0.05, hi: 5.0,  scale: log}    # 1/s²
+    - {key: "velocity.i[2]",   lo: 0.1,  hi: 10.0, scale: log}    # 1/s²
+    - {key: "velocity.d[0,1]", lo: 0.02, hi: 1.0,  scale: log}
+    - {key: "attitude.p[0,1]", lo: 1.0,  hi: 20.0, scale: log}    # 1/s
+    - {key: "attitude.p[2]",   lo: 0.5,  hi: 10.0, scale: log}    # 1/s
+    - {key: "rate.p[0,1]",     lo: 0.03, hi: 0.8,  scale: log}    # per rad/s
+    - {key: "rate.p[2]",       lo: 0.1,  hi: 2.0,  scale: log}    # per rad/s
+    - {key: "rate.i[0,1]",     lo: 0.02, hi: 2.0,  scale: log}    # per rad
+    - {key: "rate.d[0,1]",     lo: 0.0003, hi: 0.03, scale: log}  # per rad/s²
+  attitude:                     # the autopilot's attitude and rate loops are its own: position side only
+    - {key: "position.p[0,1]", lo: 0.2,  hi: 5.0,  scale: log}    # 1/s
+    - {key: "position.p[2]",   lo: 0.2,  hi: 5.0,  scale: log}    # 1/s
+    - {key: "velocity.p[0,1]", lo: 0.3,  hi: 10.0, scale: log}    # 1/s
+    - {key: "velocity.p[2]",   lo: 0.5,  hi: 20.0, scale: log}    # 1/s
+    - {key: "velocity.i[0,1]", lo: 0.05, hi: 5.0,  scale: log}    # 1/s²
+    - {key: "velocity.i[2]",   lo: 0.1,  hi: 10.0, scale: log}    # 1/s²
+    - {key: "velocity.d[0,1]", lo: 0.02, hi: 1.0,  scale: log}

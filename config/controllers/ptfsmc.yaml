@@ -106,3 +106,29 @@ attitude_output:       # --output attitude (SET_ATTITUDE_TARGET): an autopilot's
     Tc: 4.0            # s, CHANGED from 2: halves k_c of Phi(e) (its sig^0.5 slope near e = 0 is what
                        #   keeps the cycle going once gamma is lowered: 2/4/2.5 -> 4/8/2.5 cut phi RMSE 56 -> 21 mrad)
     Td: 8.0            # s, CHANGED from 4 (tuned): halves k_s of the reaching law, the same reason as Tc
+
+tuning:                # quadfo-mav tune (docs/tuning.md): the gains it searches, bounds and scale, per --output.
+                       # Keys are paths into the selected preset (position.* / attitude.*); units are the gains'
+                       # own (above). Bounds are ours: about a decade either side of Table 2, inside the ranges
+                       # where the law is defined (alpha, q, qs in (0, 1)); log for times and gains (relative
+                       # steps), linear for the exponents. h stays auto (it follows alpha and the scenario).
+  torque:
+    - {key: position.Tc,    lo: 0.3,  hi: 20.0,  scale: log}      # s
+    - {key: position.Td,    lo: 0.3,  hi: 40.0,  scale: log}      # s
+    - {key: position.gamma, lo: 0.3,  hi: 50.0,  scale: log}      # 1/s
+    - {key: position.alpha, lo: 0.1,  hi: 0.9,   scale: linear}
+    - {key: position.q,     lo: 0.1,  hi: 0.9,   scale: linear}
+    - {key: position.qs,    lo: 0.1,  hi: 0.9,   scale: linear}
+    - {key: attitude.Tc,    lo: 0.05, hi: 5.0,   scale: log}      # s
+    - {key: attitude.Td,    lo: 0.05, hi: 10.0,  scale: log}      # s
+    - {key: attitude.gamma, lo: 1.0,  hi: 100.0, scale: log}      # 1/s
+    - {key: attitude.alpha, lo: 0.1,  hi: 0.9,   scale: linear}
+    - {key: attitude.q,     lo: 0.1,  hi: 0.9,   scale: linear}
+    - {key: attitude.qs,    lo: 0.1,  hi: 0.9,   scale: linear}
+  attitude:            # the autopilot flies the attitude: only the position loop is this controller's
+    - {key: position.Tc,    lo: 0.3,  hi: 40.0,  scale: log}      # s
+    - {key: position.Td,    lo: 0.3,  hi: 80.0,  scale: log}      # s
+    - {key: position.gamma, lo: 0.1,  hi: 20.0,  scale: log}      # 1/s
+    - {key: position.alpha, lo: 0.1,  hi: 0.9,   scale: linear}
+    - {key: position.q,     lo: 0.1,  hi: 0.9,   scale: linear}
+    - {key: position.qs,    lo: 0.1,  hi: 0.9,   scale: linear}

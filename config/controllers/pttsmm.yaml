@@ -56,3 +56,26 @@ attitude_output:          # --output attitude (SET_ATTITUDE_TARGET): an autopilo
                           #   loop's bandwidth, as PX4's MPC_XY_VEL_P_ACC 1.8)
     sign_boundary: 0.1    # m/s, CHANGED from 0: k sat(s/0.1) instead of the relay k sign(s), which limit-cycles
                           #   behind the attitude loop's lag whatever the other gains
+
+tuning:                   # quadfo-mav tune (docs/tuning.md): the gains it searches, bounds and scale, per --output;
+                          # the counterparts of PTFSMC's (no gamma, alpha: this law has none) plus the
+                          # regularisation eps. Bounds ours (about a decade either side of the values above);
+                          # k stays auto. sign_boundary is searched only for attitude output, where it is in use.
+  torque:
+    - {key: position.Tc,  lo: 0.3,   hi: 20.0, scale: log}      # s
+    - {key: position.Td,  lo: 0.3,   hi: 40.0, scale: log}      # s
+    - {key: position.q,   lo: 0.1,   hi: 0.9,  scale: linear}
+    - {key: position.qs,  lo: 0.1,   hi: 0.9,  scale: linear}
+    - {key: position.eps, lo: 0.005, hi: 0.5,  scale: log}      # m
+    - {key: attitude.Tc,  lo: 0.05,  hi: 5.0,  scale: log}      # s
+    - {key: attitude.Td,  lo: 0.05,  hi: 10.0, scale: log}      # s
+    - {key: attitude.q,   lo: 0.1,   hi: 0.9,  scale: linear}
+    - {key: attitude.qs,  lo: 0.1,   hi: 0.9,  scale: linear}
+    - {key: attitude.eps, lo: 0.001, hi: 0.2,  scale: log}      # rad
+  attitude:
+    - {key: position.Tc,  lo: 0.3,   hi: 40.0, scale: log}      # s
+    - {key: position.Td,  lo: 0.3,   hi: 80.0, scale: log}      # s
+    - {key: position.q,   lo: 0.1,   hi: 0.9,  scale: linear}
+    - {key: position.qs,  lo: 0.1,   hi: 0.9,  scale: linear}
+    - {key: position.eps, lo: 0.01,  hi: 1.0,  scale: log}      # m
+    - {key: position.sign_boundary, lo: 0.0, hi: 0.5, scale: linear}   # m/s

@@ -1,0 +1,152 @@
+"""The evaluator seam of ``quadfo-mav tune``: gain sets × Monte-Carlo samples → per-flight metrics.
+
+    evaluate(gain_sets: list[dict[str, float]], samples: list[dict]) -> np.ndarray  # [G, S, len(METRICS)]
+
+``gain_sets`` are ``{key: value}`` dicts over the tuning space (:mod:`.space`), ``samples`` the dicts of
+:mod:`.sample`, and the result's last axis is :data:`.objective.METRICS`. :class:`Problem` holds what every
+flight shares (controller, output, nominal vehicle, base gains, flight settings) and says how one flight is
+flown; :class:`ScalarEvaluator` flies each with the scalar :func:`~quadfo_mav.simulate.simulate` (the reference),
+one task per gain set over a process pool. A batched engine replaces it by implementing the same
+``evaluate`` (with :meth:`Problem.gains_for` for each gain set's full gains and :mod:`.sample` for each
+flight's plant and scenario); nothing else in the tuner changes.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from ..controllers import build_controller, load_gains
+from ..land_detector import LandDetectorConfig
+from ..metrics import compute_metrics
+from ..model import VehicleParams
+from ..plant import Plant
+from ..scenario import Scenario
+from ..simulate import simulate
+from . import sample as sampling
+from .objective import METRICS, flight_metrics
+from .space import Param, apply
+
+
+class Evaluator(Protocol):
+    def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
+        """Metrics ``[len(gain_sets), len(samples), len(METRICS)]``; a failed flight has ``diverged`` = 1."""
+        ...
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything one tuning flight needs besides its gain set and its sample."""
+
+    controller: str
+    output: str
+    """'torque' (the controller's own attitude law) or 'attitude' (the autopilot's attitude loop flies its
+    setpoint: :class:`~quadfo_mav.controllers.autopilot_attitude.AutopilotAttitude`)."""
+    vehicle: VehicleParams
+    """Nominal vehicle: what the controller is designed for; each sample perturbs the plant's copy."""
+    gains: Mapping[str, Any]
+    space: tuple[Param, ...]
+    scenario: Scenario
+    """Nominal scenario, already cut to the flight's duration."""
+    dt_s: float
+    control_dt_s: float
+    attitude_dt_s: float
+    noise_profile: Mapping[str, float]
+    land_detector: LandDetectorConfig | None = None
+    fractional_method: str | None = None
+    autopilot_gains: Mapping[str, Any] = field(default_factory=lambda: load_gains("pid"))
+
+    def gains_for(self, gain_set: Mapping[str, float]) -> dict[str, Any]:
+        return apply(self.gains, self.space, gain_set)
+
+    def build(self, gain_set: Mapping[str, float]):
+        """The controller for the nominal vehicle and scenario, wrapped for attitude output; its period is the
+        simulation's control period (``attitude_dt_s`` with attitude output, the autopilot loop's)."""
+        g = self.gains_for(gain_set)
+        ctrl = build_controller(self.controller, self.vehicle, self.control_dt_s, gains=g,
+                                fractional_method=self.fractional_method, disturbance=self.scenario.disturbance,
+                                duration_s=self.scenario.duration_s)
+        if self.output != "attitude":
+            return ctrl
+        from ..controllers.autopilot_attitude import AutopilotAttitude
+        from ..controllers.pid import AttitudeLoop
+
+        every = int(round(self.control_dt_s / self.attitude_dt_s))
+        return AutopilotAttitude(ctrl, AttitudeLoop(self.vehicle, self.attitude_dt_s, self.autopilot_gains), every)
+
+    @property
+    def sim_control_dt_s(self) -> float:
+        return self.attitude_dt_s if self.output == "attitude" else self.control_dt_s
+
+    def fly(self, controller, s: Mapping[str, Any]) -> np.ndarray:
+        """One flight of ``controller`` (fresh or reset) on sample ``s``: its METRICS row."""
+        res = simulate(controller, Plant(sampling.plant_vehicle(self.vehicle, s)),
+                       sampling.flight_scenario(self.scenario, s, self.noise_profile), dt_s=self.dt_s,
+                       control_dt_s=self.sim_control_dt_s, seed=int(s["seed"]), alloc_params=self.vehicle,
+                       escape_m=100.0, land_detector=self.land_detector)
+        return flight_metrics(compute_metrics(res.series), self.vehicle.torque_max_flu_nm,
+                              self.scenario.duration_s, res.diverged_at_s is not None)
+
+    def evaluate_one(self, gain_set: Mapping[str, float], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
+        """``[len(samples), len(METRICS)]`` for one gain set (the controller built once, copied per flight)."""
+        out = np.empty((len(samples), len(METRICS)))
+        try:
+            proto = self.build(gain_set)
+        except (ValueError, ArithmeticError) as e:  # gains the law cannot be built with: a failed flight
+            out[:] = failed_row(self.scenario.duration_s)
+            return out
+        for k, s in enumerate(samples):
+            try:
+                out[k] = self.fly(copy.deepcopy(proto), s)
+            except (ValueError, ArithmeticError):
+                out[k] = failed_row(self.scenario.duration_s)
+        return out
+
+
+def failed_row(duration_s: float) -> np.ndarray:
+    return np.array([0.0, 0.0, 0.0, 0.0, math.inf, 0.0, duration_s, 1.0])
+
+
+_PROBLEM: Problem | None = None
+
+
+def _init(problem: Problem) -> None:
+    global _PROBLEM
+    _PROBLEM = problem
+
+
+def _task(gain_set: Mapping[str, float], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
+    assert _PROBLEM is not None
+    return _PROBLEM.evaluate_one(gain_set, samples)
+
+
+class ScalarEvaluator:
+    """The evaluator on the scalar simulator: one task per gain set, over ``jobs`` worker processes (1: in
+    this process). A context manager; the pool lives until :meth:`close`."""
+
+    def __init__(self, problem: Problem, jobs: int = 1):
+        self.problem, self.jobs = problem, max(1, int(jobs))
+        self._pool = (ProcessPoolExecutor(max_workers=self.jobs, initializer=_init, initargs=(problem,))
+                      if self.jobs > 1 else None)
+
+    def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
+        if self._pool is None:
+            rows = [self.problem.evaluate_one(g, samples) for g in gain_sets]
+        else:
+            rows = list(self._pool.map(_task, gain_sets, [samples] * len(gain_sets)))
+        return np.stack(rows) if rows else np.empty((0, len(samples), len(METRICS)))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> "ScalarEvaluator":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
