@@ -186,7 +186,9 @@ def load_gains(name: str, overrides: Mapping[str, Any] | None = None, output: st
     path = config_path("controllers", name)
     data, source = with_overrides(load_yaml(path), path, overrides)
     att_out = data.pop("attitude_output", None)
-    data.pop("tuning", None)  # what quadfo-mav tune searches (quadfo_mav/tuning/space.py), not a gain
+    if "tuning" in data:  # what quadfo-mav tune searches (quadfo_mav/tuning/space.py), not a gain: checked, left out
+        from ..tuning.space import validate_tuning
+        validate_tuning(data.pop("tuning"), GAIN_SCHEMAS[name], source)
     gains = validate(data, _FILE_SCHEMAS[name], source)
     if att_out is not None:
         if name not in ATTITUDE_OUTPUT_SCHEMAS:

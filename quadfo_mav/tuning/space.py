@@ -74,14 +74,20 @@ def _schema_item(schema: Mapping[str, Any], path: Sequence[str]):
 def parse_space(entries: Any, schema: Mapping[str, Any], source: str, where: str) -> tuple[Param, ...]:
     """The declared parameters of one output, checked against the controller's gains ``schema``."""
     if not isinstance(entries, list) or not entries:
-        raise ConfigError(f"{source}: key '{where}' must be a non-empty list of {{key, lo, hi, scale}}")
+        raise ConfigError(f"{source}: key '{where}' = {entries!r} is not allowed: expected a non-empty list of "
+                          "{key, lo, hi, scale}")
     out: list[Param] = []
     seen: set[tuple[tuple[str, ...], int]] = set()
     for i, e in enumerate(entries):
         at = f"{where}[{i}]"
-        if not isinstance(e, Mapping) or set(e) - {"key", "lo", "hi", "scale"} or not {"key", "lo", "hi", "scale"} <= set(e):
-            raise ConfigError(f"{source}: key '{at}' = {e!r} is not allowed: expected a mapping with exactly "
-                              "key, lo, hi, scale")
+        if not isinstance(e, Mapping):
+            raise ConfigError(f"{source}: key '{at}' = {e!r} is not allowed: expected a mapping with key, lo, hi, scale")
+        unknown = sorted(str(k) for k in set(e) - {"key", "lo", "hi", "scale"})
+        if unknown:
+            raise ConfigError(f"{source}: unknown key '{at}.{unknown[0]}'; allowed keys: key, lo, hi, scale")
+        for k in ("key", "lo", "hi", "scale"):
+            if k not in e:
+                raise ConfigError(f"{source}: missing key '{at}.{k}'")
         key = e["key"]
         m = _KEY.match(key) if isinstance(key, str) else None
         if m is None:
@@ -101,7 +107,7 @@ def parse_space(entries: Any, schema: Mapping[str, Any], source: str, where: str
             if (path, k) in seen:
                 raise ConfigError(f"{source}: key '{at}.key' = {key!r} is not allowed: that gain is declared twice")
             seen.add((path, k))
-        if e["scale"] not in SCALES:
+        if not isinstance(e["scale"], str) or e["scale"] not in SCALES:
             raise ConfigError(f"{source}: key '{at}.scale' = {e['scale']!r} is not allowed: expected one of "
                               + ", ".join(repr(s) for s in SCALES))
         lo, hi = (num.check(e[b]) for b in ("lo", "hi"))
@@ -179,16 +185,26 @@ def load_space(name: str, output: str, overrides: Mapping[str, Any] | None = Non
         raise ConfigError(f"--output {output!r} is not allowed: expected one of {', '.join(OUTPUTS)}")
     path = config_path("controllers", name)
     data, source = with_overrides(load_yaml(path), path, overrides)
-    section = data.get("tuning")
+    return validate_tuning(data.get("tuning"), GAIN_SCHEMAS[name], source)[output]
+
+
+def validate_tuning(section: Any, schema: Mapping[str, Any], source: str) -> dict[str, tuple[Param, ...]]:
+    """A gains file's ``tuning`` section checked: ``{output: params}`` for both outputs."""
+    from ..controllers import OUTPUTS
+
     if not isinstance(section, Mapping):
-        raise ConfigError(f"{source}: missing key 'tuning' (a mapping of output -> list of tuned gains)")
-    unknown = sorted(set(map(str, section)) - set(OUTPUTS))
+        raise ConfigError(f"{source}: key 'tuning' = {section!r} is not allowed: expected a mapping of output "
+                          "(torque, attitude) to a list of tuned gains")
+    unknown = sorted(str(k) for k in set(section) - set(OUTPUTS))
     if unknown:
         raise ConfigError(f"{source}: unknown key 'tuning.{unknown[0]}'; allowed keys: "
                           + ", ".join(f"tuning.{o}" for o in OUTPUTS))
-    if output not in section:
-        raise ConfigError(f"{source}: missing key 'tuning.{output}' (the gains tuned for --output {output})")
-    return parse_space(section[output], GAIN_SCHEMAS[name], source, f"tuning.{output}")
+    out = {}
+    for o in OUTPUTS:
+        if o not in section:
+            raise ConfigError(f"{source}: missing key 'tuning.{o}' (the gains tuned for --output {o})")
+        out[o] = parse_space(section[o], schema, source, f"tuning.{o}")
+    return out
 
 
 def _plain(x: Any) -> Any:
