@@ -79,6 +79,10 @@ class Experiment:
     land_detector: Any = None
     """:class:`~quadfo_mav.land_detector.LandDetectorConfig` (``config/land_detector.yaml``); None: no land
     detection (the controller flies to the end of the run, also on the ground)."""
+    output: str = "torque"
+    """'torque': the controller's own torque law; 'attitude': its attitude setpoint and thrust are flown by an
+    autopilot's attitude loop (:class:`~quadfo_mav.controllers.autopilot_attitude.AutopilotAttitude`, PX4's
+    gains of pid.yaml) every plant step, as over SET_ATTITUDE_TARGET; the gains are load_gains(output=...)'s."""
 
     @property
     def duration_s(self) -> float:
@@ -93,9 +97,17 @@ class Experiment:
         from .controllers import build_controller
 
         sc = self.scenario if scenario is None else scenario
-        return build_controller(name, self.vehicle, self.control_period_s, gains=self.gains[name],
+        ctrl = build_controller(name, self.vehicle, self.control_period_s, gains=self.gains[name],
                                 fractional_method=self.fractional_method, disturbance=sc.disturbance,
                                 duration_s=sc.duration_s)
+        if self.output != "attitude":
+            return ctrl
+        from .controllers import load_gains
+        from .controllers.autopilot_attitude import AutopilotAttitude
+        from .controllers.pid import AttitudeLoop
+
+        every = int(round(self.control_period_s / self.dt_s))
+        return AutopilotAttitude(ctrl, AttitudeLoop(self.vehicle, self.dt_s, load_gains("pid")), every)
 
     def run(self, name: str, plant_vehicle: VehicleParams | None = None, scenario: Scenario | None = None,
             controller: Any = None, progress: Callable[[int, int], None] | None = None) -> SimResult:
@@ -104,7 +116,7 @@ class Experiment:
         ctrl = self.build(name) if controller is None else controller
         plant = Plant(self.vehicle if plant_vehicle is None else plant_vehicle)
         return simulate(ctrl, plant, self.scenario if scenario is None else scenario, dt_s=self.dt_s,
-                        control_dt_s=self.control_dt_s, seed=self.seed, alloc_params=self.vehicle,
+                        control_dt_s=self.dt_s if self.output == "attitude" else self.control_dt_s, seed=self.seed, alloc_params=self.vehicle,
                         progress=progress, meta={"controller": name}, land_detector=self.land_detector)
 
     def run_facts(self) -> dict[str, Any]:
@@ -118,6 +130,7 @@ class Experiment:
             "control_dt_s": self.control_period_s,
             "seed": self.seed,
             "fractional_method": self.fractional_method,
+            "output": self.output,
             "config_file": self.config_file,
             "version": package_version(),
         }
@@ -146,12 +159,12 @@ class Experiment:
         """Plain data from which :func:`prepare` rebuilds this experiment (for worker processes)."""
         return {"scenario": self.scenario_ref, "controllers": list(self.controllers), "config_file": self.config_file,
                 "fractional_method": self.fractional_method, "duration_s": self.duration_s, "dt_s": self.dt_s,
-                "control_dt_s": self.control_dt_s, "seed": self.seed}
+                "control_dt_s": self.control_dt_s, "seed": self.seed, "output": self.output}
 
 
 def prepare(scenario: str = "paper", controllers: Sequence[str] | None = None, config_file: str | None = None,
             fractional_method: str | None = None, duration_s: float | None = None, dt_s: float = 1e-3,
-            control_dt_s: float | None = None, seed: int = 0) -> Experiment:
+            control_dt_s: float | None = None, seed: int = 0, output: str = "torque") -> Experiment:
     """Load and validate everything for a run; raises ConfigError with a one-line message on bad input."""
     from .controllers import load_gains
     from .fractional import METHODS
@@ -178,9 +191,13 @@ def prepare(scenario: str = "paper", controllers: Sequence[str] | None = None, c
     except ValueError as e:
         raise ConfigError(str(e)) from None
     vehicle = load_vehicle(overrides=overrides.get("vehicle"))
-    gains = {n: load_gains(n, overrides.get(n)) for n in names}
+    from .controllers import OUTPUTS
+    if output not in OUTPUTS:
+        raise ConfigError(f"--output {output!r} is not allowed: expected one of {', '.join(OUTPUTS)}")
+    gains = {n: load_gains(n, overrides.get(n), output=output) for n in names}
     from .land_detector import load_land_detector
     land = load_land_detector(overrides.get("land_detector"))
     return Experiment(land_detector=land, scenario=sc, vehicle=vehicle, controllers=names, gains=gains, dt_s=dt, control_dt_s=cdt,
                       seed=seed, fractional_method=fractional_method, scenario_ref=str(scenario),
-                      config_file=None if config_file is None else str(config_file), overrides=overrides)
+                      config_file=None if config_file is None else str(config_file), overrides=overrides,
+                      output=output)

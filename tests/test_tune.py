@@ -230,3 +230,16 @@ def test_bad_command_lines_give_one_line(tmp_path, capsys):
     bad.write_text("objective: {robust: median}\n")
     assert main(["tune", "--controller", "pid", "--tuning", str(bad), "--out", str(tmp_path)]) == 2
     assert "key 'objective.robust' = 'median'" in capsys.readouterr().err
+
+
+def test_sim_flies_attitude_output_behind_the_autopilot_loop(tmp_path):
+    from quadfo_mav.experiment import prepare
+
+    exp = prepare(controllers=["pttsmm"], duration_s=1.0, dt_s=0.002, control_dt_s=0.004, output="attitude")
+    ctrl = exp.build("pttsmm")
+    assert ctrl.outer_every == 2 and ctrl.inner.dt_s == 0.002
+    assert exp.gains["pttsmm"] == load_gains("pttsmm", output="attitude")
+    assert exp.run("pttsmm").diverged_at_s is None
+    assert main(["sim", "--output", "attitude", "--controller", "pid", "--duration", "1", "--dt", "0.002",
+                 "--control-dt", "0.004", "--no-plots", "--out", str(tmp_path / "s")]) == 0
+    assert json.loads((tmp_path / "s" / "metrics.json").read_text())["run"]["output"] == "attitude"

@@ -2,7 +2,7 @@
 
     quadfo-mav sim [--scenario paper] [--controller ptfsmc --controller pttsmm --controller pid]
                    [--out DIR] [--config FILE] [--fractional-method M] [--duration S] [--dt S]
-                   [--control-dt S] [--seed N] [--no-plots] [--save-every K]
+                   [--control-dt S] [--seed N] [--output torque|attitude] [--no-plots] [--save-every K]
     quadfo-mav sim --runs N --vary PARAM=LO:HI [--vary ...] [--jobs J] ...   (batch, see quadfo_mav/batch.py)
 
 Writes a run directory (docs/run-directory.md): metrics.json (deterministic), timeseries-<controller>.npz,
@@ -40,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dt", default="0.001", metavar="S", help="plant step in s (default 0.001)")
     parser.add_argument("--control-dt", metavar="S", help="controller period in s, a multiple of --dt (default: --dt)")
     parser.add_argument("--seed", default="0", metavar="N", help="seed of sensor noise and batch sampling (default 0)")
+    parser.add_argument("--output", default="torque", metavar="torque|attitude",
+                        help="torque: the controller's own attitude law (default); attitude: an autopilot's attitude "
+                             "loop (PX4's, pid.yaml) flies its attitude setpoint every --dt, as SET_ATTITUDE_TARGET")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures (report.md still written)")
     parser.add_argument("--save-every", default="1", metavar="K",
                         help="store every K-th sample in timeseries-*.npz (default 1: all; metrics always use all)")
@@ -98,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         parse_vary(args.vary or [])
     exp = prepare(scenario=args.scenario, controllers=args.controller, config_file=args.config,
                   fractional_method=args.fractional_method, duration_s=args.duration, dt_s=args.dt,
-                  control_dt_s=args.control_dt, seed=seed)
+                  control_dt_s=args.control_dt, seed=seed, output=args.output)
     out = Path(args.out) if args.out else Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
     if batch:
         return run_batch(exp, runs, args.vary or [], jobs, out)
