@@ -214,7 +214,8 @@ def with_overrides(data: Mapping[str, Any], path: Path | str,
 
 
 OVERRIDE_SECTIONS = ("vehicle", "ptfsmc", "pttsmm", "pid", "scenario", "offboard", "land_detector", "provenance")
-"""``provenance`` is read by no loader: where a preset came from (quadfo-mav tune writes it)."""
+"""``provenance`` is used by no controller: where a preset came from (quadfo-mav tune writes it; checked by
+:func:`quadfo_mav.tuning.preset.check_provenance`)."""
 
 
 def load_overrides(path: Path | str | None) -> dict[str, dict[str, Any]]:
@@ -229,6 +230,9 @@ def load_overrides(path: Path | str | None) -> dict[str, dict[str, Any]]:
             raise ConfigError(f"{path}: unknown section '{key}'; allowed sections: {', '.join(OVERRIDE_SECTIONS)}")
         if not isinstance(value, dict):
             raise ConfigError(f"{path}: section '{key}' must be a mapping of keys to values, got {value!r}")
+    if "provenance" in data:
+        from .tuning.preset import check_provenance
+        check_provenance(data["provenance"], str(path))
     return data
 
 

@@ -71,6 +71,7 @@ LOADERS: dict[str, list[tuple[str, str, Callable]]] = {
     "vehicle": [("quadfo_mav.config", "load_vehicle", _by_path)],
     "vehicles": [("quadfo_mav.config", "load_vehicle", _by_path)],
     "tuning": [("quadfo_mav.tuning.settings", "load_tuning", _by_path)],
+    "presets": [("quadfo_mav.tuning.preset", "load_preset", _by_path)],
     "scenarios": [("quadfo_mav.scenario", "load_scenario", _by_path)],
     "controllers": [("quadfo_mav.controllers", "load_gains", _by_overrides)],
     "offboard": [("quadfo_mav.offboard.settings", "load_offboard", _by_path)],

@@ -162,17 +162,20 @@ def _plain(x: Any) -> Any:
 
 
 def write_preset(a: TuneArgs, problem: Problem, best: Mapping[str, float], facts: Mapping[str, Any]) -> Path:
+    from .preset import dump
+
     doc: dict[str, Any] = {a.controller: preset_section(a.controller, a.output, problem.gains_for(best), problem.space)}
     if a.vehicle_file:
         doc["vehicle"] = _plain(problem.vehicle.as_config())
-    doc["provenance"] = _plain(facts)
+    doc["provenance"] = {k: v for k, v in _plain(facts).items() if v is not None}
     head = (f"# quadfo-mav tune preset: {a.controller}, --output {a.output}, vehicle {facts['vehicle']}.\n"
-            f"# Use with --config (quadfo-mav sim / fly{' --output attitude' if a.output == 'attitude' else ''}).\n"
+            f"# Use with --config (quadfo-mav sim{' --output attitude' if a.output == 'attitude' else ''} / fly"
+            f"{' --output attitude' if a.output == 'attitude' else ''}).\n"
             f"# Budget {facts['budget']} evaluations ({facts['evaluations']} used, {facts['flights']} flights of "
             f"{problem.scenario.duration_s:g} s, {facts['engine']} engine, {facts['wall_s']:g} s wall); "
             f"score {facts['start_score']:.4g} -> {facts['best_score']:.4g} on the tuning sample.\n")
     path = a.out / "preset.yaml"
-    tuner.write_atomic(path, (head + yaml.safe_dump(_plain(doc), sort_keys=False, allow_unicode=True)).encode())
+    tuner.write_atomic(path, dump(_plain(doc), head))
     return path
 
 
@@ -210,6 +213,24 @@ _SUMMARY_ROWS = (("score", "robust score (objective)"), ("mean_cost", "mean flig
                  ("failed", "diverged or excursion (flights)"))
 
 
+def sensing_regime(sample_cfg: Mapping[str, Any]) -> str:
+    """The sample's sensing, in words (a verdict holds in this regime only)."""
+    lo, hi = sample_cfg["sensor_noise"]
+    prof = sample_cfg["noise_profile"]
+    if hi <= 0.0 or not any(v > 0 for v in prof.values()):
+        return "perfect measurements (no sensor noise)"
+    return (f"white sensor noise at {lo:g}..{hi:g} x (1 sigma) position {prof['pos_m']:g} m, velocity "
+            f"{prof['vel_m_s']:g} m/s, angles {prof['euler_rad']:g} rad, rates {prof['euler_rate_rad_s']:g} rad/s "
+            "(motion-capture grade; not GPS/EKF-grade)")
+
+
+def _sample_words(sample_cfg: Mapping[str, Any]) -> str:
+    r = lambda k: f"{sample_cfg[k][0]:g}..{sample_cfg[k][1]:g}"  # noqa: E731
+    return (f"mass x {r('mass')}, inertia x {r('inertia')}, motor time constant x {r('motor_time_constant')}, "
+            f"disturbance x {r('disturbance')}, start offset {r('initial_error_m')} m; sensing: "
+            + sensing_regime(sample_cfg))
+
+
 def _g(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
@@ -225,6 +246,8 @@ def write_report(a: TuneArgs, problem: Problem, facts: Mapping[str, Any]) -> Non
              f"Objective: weights {obj['weights']}, divergence penalty {obj['divergence_penalty']:g} (excursion "
              f"{obj['excursion_m']:g} m), robust score: {obj['robust']}"
              + (f" at level {obj['cvar_level']:g}" if obj["robust"] == "cvar" else "") + ".", "",
+             f"Sample ({facts['flights_per_evaluation']} flights, seed {facts['sample_seed']}; the same for every gain "
+             f"set): {_sample_words(facts['sample'])}.", "",
              f"Tuning sample score: starting gains {facts['start_score']:.4g}, tuned {facts['best_score']:.4g} "
              f"(found at evaluation {facts['best_found_at_evaluation']}).", "", "![convergence](convergence.png)", "",
              "| gain | unit | bounds | scale | start | tuned |", "|---|---|---|---|---|---|"]
@@ -279,6 +302,11 @@ def verdicts(results: Mapping[str, Mapping[str, Any]]) -> list[str]:
             out.append(f"{what}: {better} is better at equal tuning effort ({f[key]:.4g} PTFSMC vs {t[key]:.4g} PTTSMM); "
                        + ("the paper's claim that PTFSMC outperforms PTTSMM holds here."
                           if better == "PTFSMC" else "the paper's claim that PTFSMC outperforms PTTSMM does not hold here."))
+    if "pid" in ho and len(ho) > 1:
+        smc = min((n for n in ho if n != "pid"), key=lambda n: ho[n]["tuned"]["score"])
+        p, q = ho["pid"]["tuned"]["score"], ho[smc]["tuned"]["score"]
+        out.append(f"against the practitioner's baseline: the tuned cascade PID scores {p:.4g}, the best tuned sliding-mode "
+                   f"controller ({smc}) {q:.4g}: " + ("the PID is better." if p < q else f"{smc} is better."))
     for n, h in ho.items():
         if not h["tuned_beats_start"]:
             out.append(f"{n}: the tuned gains did not beat the starting gains on the held-out samples.")
@@ -291,7 +319,8 @@ def _comparison_lines(base: TuneArgs, results: Mapping[str, Mapping[str, Any]]) 
     lines = ["# Equal-effort comparison", "",
              f"Every controller tuned with a budget of {base.budget} evaluations, the same objective, the same tuning "
              f"sample (seed {base.seed}) and output `{base.output}`, vehicle `{any_r['vehicle']}`; compared on the same "
-             f"{ho0.get('size', '?')} held-out flights (seed {ho0.get('seed', '?')}, {ho0.get('duration_s', '?')} s).", "",
+             f"{ho0.get('size', '?')} held-out flights (seed {ho0.get('seed', '?')}, {ho0.get('duration_s', '?')} s). "
+             f"Sample: {_sample_words(any_r['sample'])}.", "",
              "| controller | evaluations | wall (s) | held-out score, start | held-out score, tuned | position IAE/T (m) | "
              "attitude IAE/T (rad) | torque TV/T (fs/s) | saturated | failed |", "|---|---|---|---|---|---|---|---|---|---|"]
     for n, r in results.items():
@@ -302,5 +331,6 @@ def _comparison_lines(base: TuneArgs, results: Mapping[str, Mapping[str, Any]]) 
         lines.append(f"| {n} | {r['evaluations']} | {r['wall_s']:g} | {h['start']['score']:.4g} | {t['score']:.4g} | "
                      f"{t['iae_pos_per_s_m']:.4g} | {t['iae_att_per_s_rad']:.4g} | {t['tv_torque_fs_per_s']:.4g} | "
                      f"{t['saturation_fraction']:.3g} | {t['failed']} |")
-    lines += [""] + [f"- {v}" for v in verdicts(results)]
+    lines += ["", f"Verdicts (held-out figures, in this sensing regime only: {sensing_regime(any_r['sample'])}):", ""]
+    lines += [f"- {v}" for v in verdicts(results)]
     return lines
