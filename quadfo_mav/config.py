@@ -213,12 +213,16 @@ def with_overrides(data: Mapping[str, Any], path: Path | str,
     return deep_merge(data, overrides), f"{path} (with overrides)"
 
 
-OVERRIDE_SECTIONS = ("vehicle", "ptfsmc", "pttsmm", "pid", "scenario", "offboard", "land_detector", "sensors")
+OVERRIDE_SECTIONS = ("vehicle", "ptfsmc", "pttsmm", "pid", "scenario", "offboard", "land_detector", "sensors",
+                     "provenance")
+"""``provenance`` is used by no controller: where a preset came from (quadfo-mav tune writes it; checked by
+:func:`quadfo_mav.tuning.preset.check_provenance`)."""
 
 
 def load_overrides(path: Path | str | None) -> dict[str, dict[str, Any]]:
     """A user's ``--config`` file: partial sections (vehicle, a controller, scenario, offboard, land_detector,
-    sensors) that replace the bundled values key by key. Each section is validated later against its full schema."""
+    sensors) that replace the bundled values key by key, and ``provenance`` (ignored). Each section is validated
+    later against its full schema."""
     if path is None:
         return {}
     data = load_yaml(path)
@@ -227,6 +231,9 @@ def load_overrides(path: Path | str | None) -> dict[str, dict[str, Any]]:
             raise ConfigError(f"{path}: unknown section '{key}'; allowed sections: {', '.join(OVERRIDE_SECTIONS)}")
         if not isinstance(value, dict):
             raise ConfigError(f"{path}: section '{key}' must be a mapping of keys to values, got {value!r}")
+    if "provenance" in data:
+        from .tuning.preset import check_provenance
+        check_provenance(data["provenance"], str(path))
     return data
 
 
