@@ -49,6 +49,16 @@ sequence:
   control_rate_tolerance: 0.1  # state samples (hence controller steps) must come within 10 % of --rate: the
                             # controllers are fixed-step (their operators assume dt = 1/rate); ours, not PX4's
 
+landing:                    # how a scenario that ends on the ground is landed (docs/offboard.md, Landing)
+  handover: autopilot       # autopilot: at the start of the final descent, command the vehicle's own LAND
+                            # (MAV_CMD_NAV_LAND) and wait for its landed state (EXTENDED_SYS_STATE ON_GROUND),
+                            # then disarm: its land detector and descent do not depend on a height estimate
+                            # that may be 0.5 m off (PX4 SIH's EKF2 after a flight, MAVLINK.md). controller:
+                            # fly the reference into the ground; our land detector ends the scenario there.
+  handover_below_m: 0.1     # the final descent = the scenario's last waypoints at most this high above where
+                            # the vehicle armed; the handover is at the first of them (ours: the paper's
+                            # ground waypoint is z = 0, its flight level 0.6 m)
+
 timeouts:                   # wall clock; each step fails with a clear message when it runs out
   heartbeat_s: 10.0
   precheck_s: 5.0

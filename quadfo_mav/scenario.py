@@ -125,6 +125,25 @@ class Scenario:
         """Times at which the reference starts to change (one per waypoint before the end)."""
         return tuple(t for t in self.waypoint_times_s if t < self.duration_s)
 
+    def final_descent_s(self, below_m: float, until_s: float | None = None) -> float | None:
+        """Scenario time at which the reference starts its final descent to the ground, or None.
+
+        The ground is ``start`` (where the vehicle stands). The final descent is the last run of waypoints
+        (among those before ``until_s``, default ``duration_s``) whose height above the ground is at most ``below_m``, when the
+        scenario ends on it; it starts at its first waypoint's time, where a step jumps and a min-jerk
+        transition starts to move. None when the scenario ends in the air, or on the ground from its start."""
+        z0 = self.start_pos_nwu_m[2]
+        end = self.duration_s if until_s is None else until_s
+        ks = [k for k, t in enumerate(self.waypoint_times_s) if t < end]
+        first = None
+        for k in reversed(ks):
+            if self.waypoint_pos_nwu_m[k][2] - z0 > below_m:
+                break
+            first = k
+        if first is None or first == 0:
+            return None
+        return self.waypoint_times_s[first]
+
     def _segment(self, k: int) -> tuple[Vec3, float, Vec3, float]:
         """(previous position, previous yaw, target position, target yaw) of waypoint k."""
         if k == 0:

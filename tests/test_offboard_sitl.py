@@ -182,15 +182,46 @@ LANDING_SCENARIO = """scenario:
       - {t_s: 0.0, pos_nwu_m: [0.0, 0.0, 0.5]}
       - {t_s: 5.0, pos_nwu_m: [0.0, 0.0, 0.0]}
 """
+FLY_INTO_THE_GROUND = LANDING_SCENARIO + """offboard:
+  landing: {handover: controller}
+"""
+
+
+@pytest.mark.parametrize("controller,output", [("ptfsmc", "torque"), ("pttsmm", "attitude"), ("pid", "attitude")])
+def test_final_descent_is_handed_over_to_the_vehicles_land_and_ends_on_its_landed_state(tmp_path, controller,
+                                                                                       output):
+    """``landing.handover: autopilot`` (the default): at the start of the final descent (5 s) the client asks the
+    vehicle's LAND, stops its setpoints once it is accepted, and disarms when EXTENDED_SYS_STATE says ON_GROUND;
+    no setpoint of ours flies the descent. The bundled SITL lands where it was (AUTO.LAND holds x, y)."""
+    cfg = tmp_path / "land.yaml"
+    cfg.write_text(LANDING_SCENARIO)
+    r, marks = fly(tmp_path, controller=controller, output=output, duration=None, config_file=str(cfg))
+    assert r.code == EXIT_OK, r.reason
+    sitl = marks["sitl"]
+    assert not sitl.autopilot.armed and sitl.vehicle.on_ground()
+    log = (r.out / "flight.log").read_text()
+    assert "final descent at scenario time 5.000 s: handing over to the vehicle's LAND" in log, log
+    assert "land detector" not in log and "landed and disarmed" in log
+    ticks = np.load(r.out / "ticks.npz")
+    # the last answered samples: at most the few between the LAND command and its acknowledgement
+    assert np.nanmax(ticks["t_scenario_s"]) < 5.0 + 0.1
+    # held the pre-descent reference (z 0.5 m) while the command was on its way
+    assert np.all(ticks["ref_pos_nwu_m"][:, 2][ticks["t_scenario_s"] >= 5.0] > 0.4)
+    recs = list(read_tlog(r.out / "flight.tlog"))
+    pos = [(rec.msg.x, rec.msg.y) for rec in recs if rec.msg.get_type() == "LOCAL_POSITION_NED"]
+    start = pos[0]
+    assert len(pos) > 1000 and max(math.hypot(x - start[0], y - start[1]) for x, y in pos[-50:]) < 0.1
+    assert replay(r.out / "flight.tlog").identical
 
 
 @pytest.mark.parametrize("controller,output", [("ptfsmc", "torque"), ("pid", "attitude"), ("ptfsmc", "attitude")])
 def test_touchdown_under_our_setpoints_ends_the_scenario_landed_and_disarmed(tmp_path, controller, output):
-    """A scenario whose reference goes to the ground (z = 0 from 5 s of 12 s): the land detector sees the
+    """``landing.handover: controller``: a scenario whose reference goes to the ground (z = 0 from 5 s of 12 s),
+    flown into the ground by our setpoints: the land detector sees the
     vehicle landed within its hold time (1 s) of touching down, the scenario stops there (not at 12 s), no
     controller setpoint pushes the grounded vehicle afterwards, and the sequence lands and disarms it."""
     cfg = tmp_path / "land.yaml"
-    cfg.write_text(LANDING_SCENARIO)
+    cfg.write_text(FLY_INTO_THE_GROUND)
     r, marks = fly(tmp_path, controller=controller, output=output, duration=None, config_file=str(cfg))
     assert r.code == EXIT_OK, r.reason
     sitl = marks["sitl"]

@@ -434,3 +434,28 @@ def test_prestream_judges_the_vehicle_rate_from_its_stamps_when_given():
         d.seq.on_tick(d.t, d.now, vehicle_rate_hz=125.0)
         d._keep(d.seq.take())
     assert d.finish.code == EXIT_FAILED and "--rate 125" in d.finish.reason
+
+
+def test_final_descent_hands_over_to_the_vehicles_land_and_waits_for_its_landed_state():
+    """``land_at_s`` (landing.handover: autopilot): LAND is commanded at the first sample of scenario time
+    ≥ land_at_s, the controller's setpoints go on only until it is accepted, and the flight ends on the
+    vehicle's own landed state (or its auto-disarm), not on the scenario's end."""
+    d = Driver(duration_s=10.0, land_at_s=1.0)
+    d.to_fly()
+    d.tick()
+    t0 = d.seq.fly_t0_s
+    d.tick(n=249)
+    assert d.seq.phase == Phase.FLY and d.t - t0 < 1.0
+    d.tick()
+    assert d.seq.phase == Phase.LAND and d.last_command().command == px4.MAV_CMD_NAV_LAND
+    assert d.seq.handover_s == pytest.approx(1.0) and d.seq.touchdown_s is None
+    assert d.tick() == Stream.CONTROL  # until the vehicle takes over
+    d.ack(px4.MAV_CMD_NAV_LAND)
+    assert d.tick() == Stream.NONE
+    d.heartbeat(mode=LAND, armed=True)
+    d._keep(d.seq.on_landed_state(px4.MAV_LANDED_STATE_IN_AIR, d.now))
+    assert d.seq.phase == Phase.LAND
+    d._keep(d.seq.on_landed_state(px4.MAV_LANDED_STATE_ON_GROUND, d.now))
+    assert d.seq.phase == Phase.DISARM
+    d.heartbeat(mode=LAND, armed=False)  # PX4's own auto-disarm may come first: just as good
+    assert d.finish == Finish(EXIT_OK, "flight complete: landed and disarmed")

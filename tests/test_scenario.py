@@ -196,3 +196,15 @@ def test_unknown_scenario_and_bad_base(tmp_path):
         load_scenario(str(f))
     with pytest.raises(ConfigError, match="duration"):
         load_scenario("paper").replace(duration_s=0.0)
+
+
+def test_final_descent_is_the_first_of_the_last_waypoints_on_the_ground(paper):
+    assert paper.final_descent_s(0.1) == 50.0
+    assert paper.final_descent_s(0.1, until_s=50.0) is None  # cut before it: ends in the air
+    assert paper.final_descent_s(0.7) is None  # every waypoint "on the ground": nothing to hand over
+    moved = paper.relative_to((3.0, -2.0, 1.5), 0.4)
+    assert moved.final_descent_s(0.1) == 50.0
+    staircase = paper.replace(waypoint_times_s=(0.0, 10.0, 20.0, 30.0),
+                              waypoint_pos_nwu_m=((0, 0, 1.0), (0, 0, 0.05), (0, 0, 0.0), (0, 0, 0.0)),
+                              waypoint_yaw_rad=(0.0,) * 4)
+    assert staircase.final_descent_s(0.1) == 10.0 and staircase.final_descent_s(0.01) == 20.0

@@ -105,8 +105,13 @@ class Pilot:
             attitude_source=tel["attitude_source"], position_source=tel["position_source"], tick_on=tel["tick_on"],
             control_period_s=1.0 / setup.rate_hz, max_position_age_s=tel["position_max_age_s"],
             max_jump_s=tel["max_time_jump_s"])
+        landing = settings["landing"]
+        self.land_at_s = scenario.final_descent_s(landing["handover_below_m"], until_s=setup.duration_s) \
+            if landing["handover"] == "autopilot" else None
+        """Scenario time of the handover to the vehicle's LAND (the start of the final descent), or None."""
         self.seq = FlightSequence(settings.sequence(duration_s=setup.duration_s, rate_hz=setup.rate_hz,
-                                                    dry_run=setup.dry_run, allow_takeover=setup.allow_takeover))
+                                                    dry_run=setup.dry_run, allow_takeover=setup.allow_takeover,
+                                                    land_at_s=self.land_at_s))
         self.thrust = ThrustModel(settings.thrust_model(setup.hover_thrust), vehicle.mass_kg, vehicle.gravity_m_s2)
         self.tilt_max_rad = math.radians(settings["control"]["tilt_max_deg"])
         self._tilt_limit_cos = tilt_limit_cos(self.tilt_max_rad)
@@ -421,7 +426,13 @@ class Pilot:
     def _reference(self, t: float):
         at = self._ref_at
         if at is None or at[0] != t:
-            at = self._ref_at = (t, self._scn.reference(t))
+            land_at = self.land_at_s
+            if land_at is not None and t >= land_at:
+                # handed over (or about to be): until the vehicle accepts its LAND, hold the reference from
+                # before the descent rather than fly the descent on our estimate
+                at = self._ref_at = (t, self._scn.reference(land_at - 1e-6))
+            else:
+                at = self._ref_at = (t, self._scn.reference(t))
         return at[1]
 
     def _record(self, state: VehicleState, stream: Stream, sp, row) -> None:
@@ -448,7 +459,9 @@ class Pilot:
             f"scenario: {getattr(self.scenario, 'name', '?')}, {s.duration_s:g} s, positions relative to where the "
             f"vehicle stands when it arms",
             "sequence: stream setpoints "
-            f"{self.seq.cfg.prestream_s:g} s → OFFBOARD → arm → fly → land → disarm; failsafe action "
+            f"{self.seq.cfg.prestream_s:g} s → OFFBOARD → arm → fly → "
+            + (f"the vehicle's LAND at the final descent ({self.land_at_s:g} s)" if self.land_at_s is not None
+               else "land") + " → disarm; failsafe action "
             f"{self.seq.cfg.failsafe_action}, telemetry timeout {self.stale_timeout_s:g} s",
         ]
         if ap is not None and ap.name == "ArduPilot" and not self.torque_mode:

@@ -19,6 +19,7 @@ from .thrust_model import ThrustModelConfig
 
 OUTPUTS = ("attitude", "torque")
 FAILSAFE_ACTIONS = ("land", "hold", "rtl", "none")
+LANDING_HANDOVERS = ("autopilot", "controller")
 
 _ID = Num(1, 255, integer=True)
 _S = Num(0.0, 3600.0, lo_open=True, unit="s")
@@ -91,6 +92,10 @@ SCHEMA = {
         "prestream_min_rate_hz": Num(0.0, 1000.0, unit="Hz"),
         "control_rate_tolerance": Num(0.0, 1.0, lo_open=True),
     },
+    "landing": {
+        "handover": Choice(LANDING_HANDOVERS),
+        "handover_below_m": Num(0.0, 100.0, unit="m"),
+    },
     "timeouts": {
         "heartbeat_s": _S, "precheck_s": _S, "rates_s": _S, "prestream_s": _S, "offboard_s": _S, "arm_s": _S,
         "fly_margin_s": _S, "land_s": _S, "disarm_s": _S, "failsafe_command_s": _S,
@@ -142,7 +147,7 @@ class OffboardConfig:
             adapt_time_constant_s=t["adapt_time_constant_s"], hover_min=t["hover_min"], hover_max=t["hover_max"])
 
     def sequence(self, *, duration_s: float, rate_hz: float, dry_run: bool = False,
-                 allow_takeover: bool | None = None) -> SequenceConfig:
+                 allow_takeover: bool | None = None, land_at_s: float | None = None) -> SequenceConfig:
         r, s, t, f = self.raw["telemetry"], self.raw["sequence"], self.raw["timeouts"], self.raw["failsafe"]
         period_us = 1e6 / rate_hz
         pos_hz = r["position_rate_hz"] or rate_hz
@@ -173,7 +178,8 @@ class OffboardConfig:
             failsafe_command_timeout_s=t["failsafe_command_s"], ack_timeout_s=t["ack_s"],
             command_retries=t["command_retries"], allowed_types=tuple(s["allowed_vehicle_types"]),
             allow_takeover=s["allow_takeover"] if allow_takeover is None else allow_takeover,
-            failsafe_action=f["action"], rate_requests=tuple(reqs), duration_s=duration_s, dry_run=dry_run)
+            failsafe_action=f["action"], rate_requests=tuple(reqs), duration_s=duration_s, dry_run=dry_run,
+            land_at_s=land_at_s)
 
 
 def offboard_from_dict(data: Mapping[str, Any], source: str) -> OffboardConfig:

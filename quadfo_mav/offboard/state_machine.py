@@ -147,6 +147,9 @@ class SequenceConfig:
     """(message id, interval µs) pairs sent with MAV_CMD_SET_MESSAGE_INTERVAL, in order."""
     duration_s: float = 80.0
     """Scenario length (vehicle time from the first sample after arming)."""
+    land_at_s: float | None = None
+    """Scenario time of the handover to the vehicle's LAND (``landing.handover: autopilot``: the start of the
+    scenario's final descent); None: fly the scenario to its end (or to the land detector's touchdown)."""
     dry_run: bool = False
 
 
@@ -198,6 +201,8 @@ class FlightSequence:
     interrupted: bool = False
     touchdown_s: float | None = None
     """Scenario time at which the land detector ended the scenario (None: it did not)."""
+    handover_s: float | None = None
+    """Scenario time at which the final descent was handed over to the vehicle's LAND (None: it was not)."""
     history: list[tuple[float, str]] = field(default_factory=list)
     """(wall time, phase name) of every phase entered."""
     _out: list = field(default_factory=list)
@@ -482,6 +487,11 @@ class FlightSequence:
                 self._log(f"scenario starts at vehicle time {t_s:.3f} s")
             elif t_s - self.fly_t0_s >= self.cfg.duration_s:
                 self._log(f"scenario complete at vehicle time {t_s:.3f} s")
+                self._start_land(now)
+            elif self.cfg.land_at_s is not None and t_s - self.fly_t0_s >= self.cfg.land_at_s:
+                self.handover_s = t_s - self.fly_t0_s
+                self._log(f"final descent at scenario time {self.handover_s:.3f} s: handing over to the vehicle's "
+                          f"LAND")
                 self._start_land(now)
         return self.stream
 
