@@ -48,6 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --connect: the vehicle is a bundled SITL started with 'quadfo-sitl --lockstep' "
                              "(its clock waits for our setpoints; output defaults to torque as for the embedded SITL)")
     parser.add_argument("--quiet", action="store_true", help="only warnings and errors on stderr")
+    parser.add_argument("--no-plots", action="store_true",
+                        help="write the run directory without its figures (`quadfo-mav report DIR` draws them later)")
 
 
 class _Printer:
@@ -95,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--out {str(out)!r}: cannot create the run directory: {e.strerror}") from None
         try:
             result = asyncio.run(run_flight(plan, out, url=args.connect, signing_key=key, require_signed=require,
-                                            log=_Printer(args.quiet)))
+                                            log=_Printer(args.quiet), plots=not args.no_plots))
         except LinkError as e:
             print(f"quadfo-mav: {e}", file=sys.stderr)
             return 2
