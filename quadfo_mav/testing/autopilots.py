@@ -54,6 +54,19 @@ def _port_free(port: int, kind: int) -> bool:
         s.close()
 
 
+def can_realtime(priority: int = 10) -> bool:
+    """Whether this process may run threads under SCHED_FIFO (Linux with CAP_SYS_NICE)."""
+    if not hasattr(os, "sched_setscheduler") or not hasattr(os, "SCHED_FIFO"):
+        return False
+    old_policy, old_param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        return False
+    os.sched_setscheduler(0, old_policy, old_param)
+    return True
+
+
 class _Sitl:
     """One SITL process started from ``shared/<folder>/run WORKDIR``."""
 
@@ -66,8 +79,11 @@ class _Sitl:
     """Where the autopilot's companion link sends (both SITLs send to 127.0.0.1:14540)."""
 
     def __init__(self, workdir: Path | str, *, env: Optional[Mapping[str, str]] = None,
-                 ready_timeout_s: float = 60.0, stop_timeout_s: float = 10.0) -> None:
+                 ready_timeout_s: float = 60.0, stop_timeout_s: float = 10.0, realtime_priority: int = 0) -> None:
         self.workdir = Path(workdir)
+        self.realtime_priority = realtime_priority
+        """SCHED_FIFO priority of the SITL's process (0: the normal scheduler), as a flight computer runs it;
+        needs CAP_SYS_NICE (:func:`can_realtime`)."""
         self.extra_env = dict(env or {})
         self.ready_timeout_s = ready_timeout_s
         self.stop_timeout_s = stop_timeout_s
@@ -115,9 +131,11 @@ class _Sitl:
             raise AutopilotUnavailable(f"{self.folder}: port(s) {', '.join(taken)} in use "
                                        "(another instance running?)")
         self.workdir.mkdir(parents=True, exist_ok=True)
+        rt = self.realtime_priority
+        preexec = (lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))) if rt else None
         self.proc = subprocess.Popen([str(self.home() / "run"), str(self.workdir)], env=self._environment(),
                                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL, start_new_session=True)
+                                     stderr=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec)
         try:
             self._wait_ready()
         except BaseException:
