@@ -10,7 +10,9 @@ identity:
   heartbeat_hz: 1.0         # companion HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER); PX4 >= 1.13 waits for one
 
 control:
-  rate_hz: 250.0            # --rate default (issue 4): controller step and setpoint rate
+  rate_hz: 250.0            # --rate default (issue 4): controller step and setpoint rate; a vehicle that streams
+                            # its state slower (ArduPilot: 200 Hz at most) is flown at the rate it streams
+  rate_min_hz: 50.0         # ... but not below this (the attitude-output gains were tuned at 200-250 Hz; ours)
   output_connect: attitude  # --output default with --connect: SET_ATTITUDE_TARGET, what autopilots accept
   output_embedded: torque   # --output default against the bundled SITL: the paper's full cascade
   tilt_max_deg: 35.0        # last limit on the attitude setpoint sent (SPEC §3 default 35 deg)
@@ -25,6 +27,8 @@ telemetry:
                             # attitude_and_position: per stamp once both samples of it are in (lockstep)
   position_rate_hz: 0.0     # rate asked for the position message; 0: the control rate
   extended_sys_state_hz: 5.0   # landed state; PX4's onboard default (MAVLINK.md)
+  status_hz: 2.0            # SYS_STATUS and GPS_RAW_INT, read while waiting for the vehicle to be ready (EKF and
+                            # pre-arm health, GPS fix); ArduPilot sends neither unless asked (ardupilot-sitl README)
   streams_off:              # streams the controller does not read, turned off (interval -1) to spare the link
     - ATTITUDE_QUATERNION   # and the decoder: each costs ~10 us of pure-Python parsing (MAVLINK.md); the
     - HIGHRES_IMU           # sources above and HEARTBEAT/EXTENDED_SYS_STATE are never turned off
@@ -48,10 +52,16 @@ sequence:
   prestream_min_rate_hz: 2.0   # PX4 leaves/refuses OFFBOARD below 2 Hz of setpoints (MAVLINK.md)
   control_rate_tolerance: 0.1  # state samples (hence controller steps) must come within 10 % of --rate: the
                             # controllers are fixed-step (their operators assume dt = 1/rate); ours, not PX4's
+  ready_progress_s: 5.0     # while waiting for the vehicle to be ready, say what is missing this often
+  ready_gps_fix_min: 3      # GPS_RAW_INT fix type needed once the vehicle reports one (3: 3D); 0 for a vehicle
+                            # that flies without GPS (motion capture)
 
 timeouts:                   # wall clock; each step fails with a clear message when it runs out
   heartbeat_s: 10.0
   precheck_s: 5.0
+  ready_s: 120.0            # wait for position, GPS fix, EKF and pre-arm health: a cold-started ArduCopter SITL
+                            # uses GPS after ~40 s of simulated time (ardupilot-sitl README), a real GPS receiver's
+                            # cold start takes 30-60 s (typical TTFF); issue 14 asks for at least 90 s
   rates_s: 5.0               # per SET_MESSAGE_INTERVAL request (an unanswered one is a warning)
   prestream_s: 10.0
   offboard_s: 5.0
@@ -73,10 +83,19 @@ failsafe:
   geofence_radius_m: 0.0    # horizontal distance from where the vehicle armed (PX4 GF_MAX_HOR_DIST, whose
                             # default 0 is off as here; the paper scenario stays within 1 m)
 
+takeoff:                    # quadfo_mav/offboard/takeoff.py (issue 14)
+  hold_until_liftoff: true  # reset the controller (integrators, fractional memories) before every step until the
+                            # vehicle lifts off, as PX4's PositionControl::resetIntegral() while landed/spooling up:
+                            # ArduPilot holds the motors 2 s after arming, and the first step's integrals wound
+                            # up against the ground (1.6 m climb on a 0.6 m step)
+  liftoff_height_m: 0.05    # above where the vehicle armed: lifted off (EKF height noise on the ground ~1 cm)
+
 thrust_model:               # normalised SET_ATTITUDE_TARGET thrust (quadfo_mav/offboard/thrust_model.py)
   hover_thrust: 0.5         # PX4 MPC_THR_HOVER on its simulated quad (about 0.5, MAVLINK.md); equals
                             # weight / thrust_max of config/vehicle.yaml (thrust_to_weight 2), the bundled
-                            # SITL's mapping (quadfo_mav/mavlink/actuator_scaling.py)
+                            # SITL's mapping (quadfo_mav/mavlink/actuator_scaling.py). With --connect the
+                            # vehicle's own value is read and flown instead (PX4 MPC_THR_HOVER, ArduPilot
+                            # MOT_THST_HOVER) unless a --config file sets this key
   thrust_min: 0.0
   thrust_max: 1.0
   adapt: false              # online hover-thrust estimate from the measured vertical acceleration

@@ -25,7 +25,7 @@ class Stub:
         self.n, self.bad_after, self.exc = 0, bad_after, exc
 
     def reset(self):
-        self.n = 0
+        pass  # ``n`` counts the flight's steps: the fake vehicle never lifts off, so the pilot resets before each
 
     def update(self, state, ref):
         self.n += 1
@@ -56,8 +56,8 @@ def frame(t_ms):
 
 
 class Run:
-    def __init__(self, output="torque", lockstep=False, ctrl=None, rate=250.0):
-        settings = load_offboard()
+    def __init__(self, output="torque", lockstep=False, ctrl=None, rate=250.0, offboard=None):
+        settings = load_offboard(overrides=offboard)
         self.p = Pilot(PilotSetup(output=output, rate_hz=rate, duration_s=2.0, hover_thrust=0.5, lockstep=lockstep),
                        settings, VEHICLE, ctrl or Stub(), load_scenario("paper"))
         self.now = 0.0
@@ -174,7 +174,7 @@ def test_missed_samples_step_the_fixed_step_controller_once_per_period_on_the_he
     """F6: one controller step per control period of vehicle time; periods no sample answered run on the
     held state before the new sample's step, and only the new sample is answered."""
     c = Clock()
-    r = Run(ctrl=c)
+    r = Run(ctrl=c, offboard={"takeoff": {"hold_until_liftoff": False}})  # the fake vehicle never lifts off
     r.to_fly()
     r.step(3)
     n0 = len(c.steps)

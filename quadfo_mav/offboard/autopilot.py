@@ -8,6 +8,9 @@ ArduPilot Copter (``MAV_AUTOPILOT_ARDUPILOTMEGA``): ``custom_mode`` is the mode 
 (attitude targets also in GUIDED_NOGPS, 20), LOITER 5, LAND 9. For normalised thrust to be read as thrust and
 not as a climb rate, the vehicle needs ``GUID_OPTIONS`` bit 3 (value 8) set (MAVLINK.md); this client does
 not change parameters, it says so in the plan.
+
+Hover thrust: PX4 ``MPC_THR_HOVER``, ArduPilot ``MOT_THST_HOVER`` (both learned in flight by the autopilot's own
+estimator while it controls altitude itself; ArduPilot does not learn it while a companion commands thrust).
 """
 from __future__ import annotations
 
@@ -32,6 +35,8 @@ class Autopilot:
     """param1..3 of MAV_CMD_DO_SET_MODE that select the offboard (guided) mode."""
     hold_mode_params: tuple[float, float, float]
     offboard_custom_modes: tuple[int, ...]
+    hover_thrust_param: str
+    """The parameter holding the autopilot's hover-thrust estimate (normalised thrust that holds a hover)."""
 
     def is_offboard(self, custom_mode: int) -> bool:
         return int(custom_mode) in self.offboard_custom_modes
@@ -50,6 +55,7 @@ PX4 = Autopilot(
     offboard_mode_params=(float(px4.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(px4.MAIN_OFFBOARD), 0.0),
     hold_mode_params=(float(px4.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(px4.MAIN_AUTO), float(px4.SUB_AUTO_LOITER)),
     offboard_custom_modes=(px4.custom_mode(px4.MAIN_OFFBOARD, 0),),
+    hover_thrust_param="MPC_THR_HOVER",
 )
 
 ARDUPILOT = Autopilot(
@@ -57,6 +63,7 @@ ARDUPILOT = Autopilot(
     offboard_mode_params=(float(px4.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 4.0, 0.0),
     hold_mode_params=(float(px4.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 5.0, 0.0),
     offboard_custom_modes=(4, 20),
+    hover_thrust_param="MOT_THST_HOVER",
 )
 
 AUTOPILOTS = {px4.MAV_AUTOPILOT_PX4: PX4, MAV_AUTOPILOT_ARDUPILOTMEGA: ARDUPILOT}

@@ -24,6 +24,10 @@ from .settings import OUTPUTS, OffboardConfig, load_offboard, offboard_from_dict
 
 RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
 
+_BEFORE = {"telemetry": {"status_hz": 0.0}, "takeoff": {"hold_until_liftoff": False}}
+"""Offboard keys that change the setpoints, added after flights were recorded (issue 14), and the value that
+reproduces a recording without them: no SYS_STATUS/GPS_RAW_INT requests, no controller hold before liftoff."""
+
 
 @dataclass
 class FlightPlan:
@@ -39,16 +43,20 @@ class FlightPlan:
     land_detector: Any = None
     """:class:`~quadfo_mav.land_detector.LandDetectorConfig` (``config/land_detector.yaml``); None: off."""
 
-    def build_controller(self):
+    def build_controller(self, rate_hz: float | None = None):
+        """The controller at ``rate_hz`` (default: the plan's rate)."""
         from ..controllers import build_controller
-        return build_controller(self.controller, self.vehicle, 1.0 / self.setup.rate_hz, gains=self.gains,
+        rate = self.setup.rate_hz if rate_hz is None else rate_hz
+        return build_controller(self.controller, self.vehicle, 1.0 / rate, gains=self.gains,
                                 fractional_method=self.fractional_method, disturbance=self.scenario.disturbance,
                                 duration_s=self.scenario.duration_s)
 
     def build_pilot(self, log=None, controller=None) -> Pilot:
         ctrl = self.build_controller() if controller is None else controller
+        # a lockstep SITL streams at the rate asked; a real autopilot may stream slower (ArduPilot: 200 Hz at most)
+        factory = None if self.setup.lockstep else self.build_controller
         return Pilot(self.setup, self.settings, self.vehicle, ctrl, self.scenario, log=log,
-                     land_detector=self.land_detector)
+                     land_detector=self.land_detector, controller_factory=factory)
 
     def resolved_config(self, controller=None) -> dict[str, Any]:
         gains = copy.deepcopy(self.gains)
@@ -110,8 +118,11 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
     gains = load_gains(controller, overrides.get(controller), output=output)
     hover = settings["thrust_model"]["hover_thrust"]
     user = overrides.get("offboard", {}) or {}
+    user_hover = "hover_thrust" in (user.get("thrust_model", {}) or {})
+    # a real autopilot publishes its hover thrust (MPC_THR_HOVER, MOT_THST_HOVER): fly it unless the user set one
+    hover_param = None if bundled or user_hover or output != "attitude" else "auto"
     if bundled:
-        if "hover_thrust" not in user.get("thrust_model", {}):
+        if not user_hover:
             hover = default_hover_thrust(vehicle)  # the bundled SITL's own model (quadfo_mav/mavlink/actuator_scaling)
         if "tick_on" not in user.get("telemetry", {}):
             # the SITL's lockstep frame carries ATTITUDE then LOCAL_POSITION_NED of one stamp (docs/sitl.md):
@@ -119,7 +130,8 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
             settings = offboard_from_dict(deep_merge(settings.raw, {"telemetry": {"tick_on": "attitude_and_position"}}),
                                           "config/offboard.yaml (embedded SITL)")
     setup = PilotSetup(output=output, rate_hz=rate, duration_s=sc.duration_s, hover_thrust=hover, dry_run=dry_run,
-                       allow_takeover=takeover or settings["sequence"]["allow_takeover"], lockstep=bundled)
+                       allow_takeover=takeover or settings["sequence"]["allow_takeover"], hover_param=hover_param,
+                       lockstep=bundled)
     return FlightPlan(vehicle, sc, controller, gains, fractional_method, settings, setup,
                       facts={"connect": connect or "embedded SITL", "scenario_source": scenario,
                              "config_file": config_file}, land_detector=land)
@@ -152,7 +164,12 @@ def plan_from_config(config: Mapping[str, Any], source: str, overrides: Mapping[
     current = {k: v for k, v in load_gains(name).items() if k in GAIN_SCHEMAS[name]}
     gains = validate(deep_merge(deep_merge(current, gains), ov.get(name, {})), GAIN_SCHEMAS[name],
                      f"{source} ({name} gains)")
-    settings = offboard_from_dict(deep_merge(deep_merge(dict(load_offboard().raw), config["offboard"]),
+    recorded = config["offboard"]
+    for section, keys in _BEFORE.items():  # what a recording from before these keys flew with
+        for k, v in keys.items():
+            if k not in (recorded.get(section) or {}):
+                recorded = deep_merge(recorded, {section: {k: v}})
+    settings = offboard_from_dict(deep_merge(deep_merge(dict(load_offboard().raw), recorded),
                                              ov.get("offboard", {})), source)
     from ..land_detector import land_detector_from_dict, load_land_detector
     land = land_detector_from_dict(deep_merge(deep_merge(load_land_detector().as_config(),
@@ -161,7 +178,8 @@ def plan_from_config(config: Mapping[str, Any], source: str, overrides: Mapping[
     try:
         setup = PilotSetup(output=f["output"], rate_hz=float(f["rate_hz"]), duration_s=float(f["duration_s"]),
                            hover_thrust=float(f["hover_thrust"]), dry_run=bool(f.get("dry_run", False)),
-                           allow_takeover=bool(f.get("allow_takeover", False)), lockstep=bool(f.get("lockstep", False)))
+                           allow_takeover=bool(f.get("allow_takeover", False)),
+                           hover_param=f.get("hover_param"), lockstep=bool(f.get("lockstep", False)))
     except (KeyError, TypeError, ValueError) as e:
         raise ConfigError(f"{source}: key 'flight' is incomplete or invalid ({e})") from None
     return FlightPlan(vehicle, sc, name, gains, f.get("fractional_method"), settings, setup,

@@ -44,9 +44,11 @@ from .autopilot import MULTIROTOR_TYPES
 from .settings import OffboardConfig
 from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attitude_setpoint, idle_actuator,
                         idle_attitude, limit_tilt)
-from .state_machine import Finish, FlightSequence, Log, Phase, SendCommand, Stream, VehicleStatus
+from .state_machine import (Finish, FlightSequence, Log, Phase, RequestParam, SelectRate, SendCommand, Stream,
+                            UseHoverThrust, VehicleStatus)
 from .excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit, tilt_limit_cos
 from .record import TickRecorder
+from .takeoff import LiftoffDetector, TakeoffConfig
 from .telemetry import TelemetryAssembler
 from .thrust_model import ThrustModel
 
@@ -54,7 +56,7 @@ PHASE_CODES = {p: i for i, p in enumerate(Phase)}
 
 # The members the per-tick path compares with, bound once: on Python 3.11 every attribute read on an Enum class goes
 # through EnumType's __getattr__ hook (about 0.1 µs, several per tick).
-_FLY, _PRESTREAM = Phase.FLY, Phase.PRESTREAM
+_FLY, _PRESTREAM, _POSITION = Phase.FLY, Phase.PRESTREAM, Phase.POSITION
 _NO_STREAM, _IDLE = Stream.NONE, Stream.IDLE
 
 SETPOINT_TYPES = ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")
@@ -71,6 +73,9 @@ class PilotSetup:
     hover_thrust: float
     dry_run: bool = False
     allow_takeover: bool = False
+    hover_param: str | None = None
+    """Read the hover thrust from this vehicle parameter and fly it instead of ``hover_thrust`` (MPC_THR_HOVER,
+    MOT_THST_HOVER, or 'auto': the connected autopilot's); None: fly ``hover_thrust``."""
     lockstep: bool = False
     """The vehicle is a lockstep simulator whose clock waits for our setpoints (the bundled SITL): when the
     stream stops (landing, failsafe, takeover) the pilot hands the clock back by turning ATTITUDE off
@@ -79,7 +84,11 @@ class PilotSetup:
 
 class Pilot:
     def __init__(self, setup: PilotSetup, settings: OffboardConfig, vehicle: VehicleParams, controller: Any,
-                 scenario: Any, log: Callable[[str, str], None] | None = None, land_detector: Any = None):
+                 scenario: Any, log: Callable[[str, str], None] | None = None, land_detector: Any = None,
+                 controller_factory: Callable[[float], Any] | None = None):
+        """``controller_factory(rate_hz)`` builds the controller again at another fixed step: with it, a vehicle
+        that streams slower than ``setup.rate_hz`` is flown at the rate it streams (the sequence's
+        :class:`SelectRate`), without it the flight stops there."""
         if setup.output not in ("attitude", "torque"):
             raise ValueError(f"output {setup.output!r}: expected 'attitude' or 'torque'")
         self.setup = setup
@@ -105,8 +114,15 @@ class Pilot:
             attitude_source=tel["attitude_source"], position_source=tel["position_source"], tick_on=tel["tick_on"],
             control_period_s=1.0 / setup.rate_hz, max_position_age_s=tel["position_max_age_s"],
             max_jump_s=tel["max_time_jump_s"])
+        self.controller_factory = controller_factory
+        self.rate_hz = setup.rate_hz
+        """The control rate in force: ``setup.rate_hz``, or the vehicle's stream rate once the sequence selected it."""
+        self.hover_source = "config"
+        """Where the hover thrust in force came from: 'config' or the vehicle parameter's name."""
         self.seq = FlightSequence(settings.sequence(duration_s=setup.duration_s, rate_hz=setup.rate_hz,
-                                                    dry_run=setup.dry_run, allow_takeover=setup.allow_takeover))
+                                                    dry_run=setup.dry_run, allow_takeover=setup.allow_takeover,
+                                                    select_rate=controller_factory is not None,
+                                                    hover_param=setup.hover_param))
         self.thrust = ThrustModel(settings.thrust_model(setup.hover_thrust), vehicle.mass_kg, vehicle.gravity_m_s2)
         self.tilt_max_rad = math.radians(settings["control"]["tilt_max_deg"])
         self._tilt_limit_cos = tilt_limit_cos(self.tilt_max_rad)
@@ -126,6 +142,9 @@ class Pilot:
         self.land_config = land_detector
         """:class:`~quadfo_mav.land_detector.LandDetectorConfig`, or None (no land detection)."""
         self.land = None
+        self.takeoff_config = TakeoffConfig.from_settings(settings["takeoff"])
+        self.liftoff: LiftoffDetector | None = None
+        """Until it says airborne, the controller is reset before each step (:mod:`.takeoff`)."""
         self.excursion_config = ExcursionConfig.from_settings(settings["failsafe"])
         self.excursion: ExcursionMonitor | None = None
         """The excursion failsafe (:mod:`.excursion`, robustness F9), from the first controller step on."""
@@ -167,6 +186,25 @@ class Pilot:
             elif isinstance(a, Finish):
                 # the failure itself was logged as an error when it happened: this is the summary line
                 self._say("info", f"exit {a.code}: {a.reason}")
+            elif isinstance(a, RequestParam):
+                out.append(mavlink2.MAVLink_param_request_read_message(
+                    self.target[0], self.target[1], a.name.encode(), -1))
+                self._say("info", f"sent: read parameter {a.name}" + (f" (retry {a.attempt})" if a.attempt else ""))
+            elif isinstance(a, UseHoverThrust):
+                self.thrust = ThrustModel(self.settings.thrust_model(a.value), self.vehicle.mass_kg,
+                                          self.vehicle.gravity_m_s2)
+                self.hover_source = a.source
+            elif isinstance(a, SelectRate):
+                self._select_rate(a.rate_hz)
+
+    def _select_rate(self, rate_hz: float) -> None:
+        """Fly the controller at ``rate_hz`` (before its first step: the sequence selects it at the end of
+        PRESTREAM, whose setpoints are idle ones)."""
+        assert self.controller_factory is not None and self._t0 is None
+        self.controller = self.controller_factory(rate_hz)
+        self.rate_hz = rate_hz
+        self._period_us = int(round(1e6 / rate_hz))
+        self.telemetry.period_us = self._period_us
 
     @property
     def finished(self) -> Finish | None:
@@ -279,6 +317,16 @@ class Pilot:
             self._run(seq.on_ack(int(msg.command), int(msg.result), now), out)
         elif name == "EXTENDED_SYS_STATE":
             self._run(seq.on_landed_state(int(msg.landed_state), now), out)
+        elif name == "SYS_STATUS":
+            self._run(seq.on_sys_status(int(msg.onboard_control_sensors_present),
+                                        int(msg.onboard_control_sensors_health), now), out)
+        elif name == "GPS_RAW_INT":
+            self._run(seq.on_gps(int(msg.fix_type), int(msg.satellites_visible), now), out)
+        elif name == "PARAM_VALUE":
+            pid = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
+            value = float(msg.param_value)
+            if math.isfinite(value):
+                self._run(seq.on_param(pid.split("\0", 1)[0], value, now), out)
         elif name == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
             text = text.split("\0", 1)[0]
@@ -301,7 +349,8 @@ class Pilot:
         phase = seq.phase
         if phase is _FLY and self.land is not None:
             self._check_landed(state, now, out)
-        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None)
+        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz()
+                             if phase is _PRESTREAM or phase is _POSITION else None)
         self._run(seq.take(), out)
         if stream is not _NO_STREAM:
             self._answer(stream, out)
@@ -373,6 +422,7 @@ class Pilot:
             self.controller.reset()
             self.thrust.reset()
             self.excursion = ExcursionMonitor(self.excursion_config, state.pos_nwu_m)
+            self.liftoff = LiftoffDetector(self.takeoff_config, state.pos_nwu_m[2])
             if self.land_config is not None:
                 from ..land_detector import LandDetector
                 self.land = LandDetector(self.land_config, self.vehicle.mass_kg, self.vehicle.gravity_m_s2,
@@ -386,15 +436,22 @@ class Pilot:
             return None, None, (f"telemetry gap: {missed} control periods without a state sample before vehicle "
                                 f"time {state.t_s:.3f} s (limit telemetry.max_missed_ticks = {self.max_missed_ticks})")
         self._ctl_stamp_us, self._ctl_local = stamp, local
+        lift = self.liftoff
+        grounded = not lift.airborne and not lift.update(t, state.pos_nwu_m[2])
+        if lift.liftoff_t_s == t and self.takeoff_config.hold_until_liftoff:
+            self._say("info", f"liftoff at scenario time {t:.3f} s: the controller's integrators start")
         try:
             if missed > 0 and held is not None:
-                # fixed-step controllers: one step per control period of vehicle time; the periods no sample
-                # answered run on the held state (zero-order hold) with the reference of their own time
                 self.missed_ticks += missed
                 c = self.counters
                 c["ticks_held"] += missed
                 if missed > c["ticks_held_longest_run"]:
                     c["ticks_held_longest_run"] = missed
+            if grounded:
+                self.controller.reset()  # hold integral and fractional states at their start (:mod:`.takeoff`)
+            elif missed > 0 and held is not None:
+                # fixed-step controllers: one step per control period of vehicle time; the periods no sample
+                # answered run on the held state (zero-order hold) with the reference of their own time
                 for i in range(1, missed + 1):
                     ti = (last + i * self._period_us) * 1e-6 - self._t0
                     self.controller.update(VehicleState(ti, held.pos_nwu_m, held.vel_nwu_m_s, held.euler_rad,

@@ -101,7 +101,7 @@ async def run_flight(plan: FlightPlan, out: Path, *, url: str | None = None, sig
         if on_client is not None:
             on_client(client, None)
         result = await client.run()
-    return finish_session(plan, pilot, controller, result, out, write=write, plots=plots, t_wall=t_wall,
+    return finish_session(plan, pilot, pilot.controller, result, out, write=write, plots=plots, t_wall=t_wall,
                           sitl_info=sitl_info)
 
 
@@ -114,14 +114,14 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
     series = flight_series(a, controller=plan.controller, scenario=plan.scenario, duration_s=plan.setup.duration_s,
                            output=plan.setup.output,
                            meta={"source": f"MAVLink offboard ({plan.setup.output})",
-                                 "dt_s": 1.0 / plan.setup.rate_hz,
+                                 "dt_s": 1.0 / pilot.rate_hz,
                                  "origin_nwu_m": list(pilot.origin_nwu_m or (0.0, 0.0, 0.0))})
     config = plan.resolved_config(controller)
     metrics = None
     if series is not None and len(series) > 1:
         run_facts = {"scenario": plan.scenario.name, "scenario_source": plan.facts.get("scenario_source"),
                      "controllers": [plan.controller], "duration_s": plan.setup.duration_s,
-                     "dt_s": None, "control_dt_s": 1.0 / plan.setup.rate_hz, "seed": None,
+                     "dt_s": None, "control_dt_s": 1.0 / pilot.rate_hz, "seed": None,
                      "fractional_method": plan.fractional_method, "config_file": plan.facts.get("config_file"),
                      "source": f"MAVLink offboard flight, output {plan.setup.output}, {plan.facts.get('connect')}"}
         metrics = metrics_document(run_facts, {plan.controller: compute_metrics(series)}, definitions())
@@ -135,7 +135,8 @@ def finish_session(plan: FlightPlan, pilot, controller, result: FlightResult, ou
         "latency": lat, "phases_wall_s": _phase_times(pilot),
         "telemetry_counters": dict(pilot.counters), "link_counters": result.link_counters,
         "events_wall_s": result.reaction, "origin_nwu_m": list(pilot.origin_nwu_m or ()),
-        "hover_thrust_final": pilot.thrust.hover, "sitl": sitl_info or {},
+        "hover_thrust_final": pilot.thrust.hover, "hover_thrust_source": pilot.hover_source,
+        "control_rate_hz": pilot.rate_hz, "sitl": sitl_info or {},
         "started_unix_s": t_wall,
     }
     if write:

@@ -67,6 +67,7 @@ SCHEMA = {
     },
     "control": {
         "rate_hz": Num(1.0, 2000.0, unit="Hz"),
+        "rate_min_hz": Num(0.0, 2000.0, unit="Hz"),
         "output_connect": Choice(OUTPUTS),
         "output_embedded": Choice(OUTPUTS),
         "tilt_max_deg": Num(1.0, 80.0, unit="deg"),
@@ -78,6 +79,7 @@ SCHEMA = {
         "tick_on": Choice(TICK_RULES),
         "position_rate_hz": Num(0.0, 10000.0, unit="Hz"),
         "extended_sys_state_hz": Num(0.0, 100.0, unit="Hz"),
+        "status_hz": Num(0.0, 100.0, unit="Hz"),
         "streams_off": _NameList(),
         "stale_timeout_s": Num(0.01, 60.0, unit="s"),
         "position_max_age_s": Num(0.001, 60.0, unit="s"),
@@ -90,9 +92,11 @@ SCHEMA = {
         "prestream_s": Num(0.0, 60.0, unit="s"),
         "prestream_min_rate_hz": Num(0.0, 1000.0, unit="Hz"),
         "control_rate_tolerance": Num(0.0, 1.0, lo_open=True),
+        "ready_progress_s": Num(0.1, 3600.0, unit="s"),
+        "ready_gps_fix_min": Num(0, 6, integer=True, unit="GPS_FIX_TYPE, 0: not required"),
     },
     "timeouts": {
-        "heartbeat_s": _S, "precheck_s": _S, "rates_s": _S, "prestream_s": _S, "offboard_s": _S, "arm_s": _S,
+        "heartbeat_s": _S, "precheck_s": _S, "ready_s": _S, "rates_s": _S, "prestream_s": _S, "offboard_s": _S, "arm_s": _S,
         "fly_margin_s": _S, "land_s": _S, "disarm_s": _S, "failsafe_command_s": _S,
         "ack_s": Num(0.01, 60.0, unit="s"),
         "command_retries": Num(0, 20, integer=True),
@@ -102,6 +106,10 @@ SCHEMA = {
         "max_position_error_m": Num(0.0, 10000.0, unit="m (0: off)"),
         "max_tilt_saturation_s": Num(0.0, 3600.0, unit="s (0: off)"),
         "geofence_radius_m": Num(0.0, 100000.0, unit="m (0: off)"),
+    },
+    "takeoff": {
+        "hold_until_liftoff": Flag(),
+        "liftoff_height_m": Num(0.0, 100.0, unit="m"),
     },
     "thrust_model": {
         "hover_thrust": Num(0.0, 1.0, lo_open=True, hi_open=True),
@@ -142,7 +150,8 @@ class OffboardConfig:
             adapt_time_constant_s=t["adapt_time_constant_s"], hover_min=t["hover_min"], hover_max=t["hover_max"])
 
     def sequence(self, *, duration_s: float, rate_hz: float, dry_run: bool = False,
-                 allow_takeover: bool | None = None) -> SequenceConfig:
+                 allow_takeover: bool | None = None, select_rate: bool = False,
+                 hover_param: str | None = None) -> SequenceConfig:
         r, s, t, f = self.raw["telemetry"], self.raw["sequence"], self.raw["timeouts"], self.raw["failsafe"]
         period_us = 1e6 / rate_hz
         pos_hz = r["position_rate_hz"] or rate_hz
@@ -161,6 +170,9 @@ class OffboardConfig:
                 reqs.append((getattr(mavlink2, f"MAVLINK_MSG_ID_{name}"), -1.0))
         if r["extended_sys_state_hz"] > 0:
             reqs.append((mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1e6 / r["extended_sys_state_hz"]))
+        if r["status_hz"] > 0:  # readiness: EKF and pre-arm health, GPS fix (ArduPilot streams nothing unasked)
+            reqs.append((mavlink2.MAVLINK_MSG_ID_SYS_STATUS, 1e6 / r["status_hz"]))
+            reqs.append((mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, 1e6 / r["status_hz"]))
         if position_msg != attitude_msg:
             reqs.append((position_msg, 1e6 / pos_hz))
         reqs.append((attitude_msg, period_us))
@@ -168,6 +180,10 @@ class OffboardConfig:
             heartbeat_timeout_s=t["heartbeat_s"], precheck_timeout_s=t["precheck_s"], rates_timeout_s=t["rates_s"],
             prestream_s=s["prestream_s"], prestream_min_rate_hz=s["prestream_min_rate_hz"],
             control_rate_hz=rate_hz, control_rate_tolerance=s["control_rate_tolerance"],
+            select_rate=select_rate, rate_min_hz=self.raw["control"]["rate_min_hz"],
+            ready_timeout_s=t["ready_s"], ready_progress_s=s["ready_progress_s"],
+            ready_gps_fix_min=s["ready_gps_fix_min"], hover_param=hover_param,
+            hover_range=(self.raw["thrust_model"]["hover_min"], self.raw["thrust_model"]["hover_max"]),
             prestream_timeout_s=t["prestream_s"], offboard_timeout_s=t["offboard_s"], arm_timeout_s=t["arm_s"],
             fly_margin_s=t["fly_margin_s"], land_timeout_s=t["land_s"], disarm_timeout_s=t["disarm_s"],
             failsafe_command_timeout_s=t["failsafe_command_s"], ack_timeout_s=t["ack_s"],

@@ -4,8 +4,12 @@
                                                    any failure on the way → FAILSAFE (or straight to the exit)
 
 PRECHECK checks what the heartbeat tells (autopilot, vehicle type, not armed in another mode unless a takeover
-is allowed); POSITION waits for a complete, finite state sample (position valid). Telemetry that already flows
-(PX4) passes POSITION at once; a lockstep simulator publishes only once the ATTITUDE rate is set, hence the order.
+is allowed); POSITION waits for the vehicle to be ready: a complete, finite state sample (position valid), and,
+where the vehicle reports them, a GPS fix (GPS_RAW_INT), a healthy attitude estimate and passing pre-arm checks
+(SYS_STATUS ``MAV_SYS_STATUS_AHRS``, ``MAV_SYS_STATUS_PREARM_CHECK``), and the hover thrust read from its
+parameters (PARAM_REQUEST_READ), with progress logged while it waits: a cold-started ArduPilot needs about 40 s
+of simulated time for its EKF to use GPS. Telemetry that already flows (PX4) passes POSITION at once; a lockstep
+simulator publishes only once the ATTITUDE rate is set, hence the order.
 
 No sockets, no clock, no controller: the caller feeds events (``on_heartbeat``, ``on_ack``, ``on_tick``,
 ``on_timer``, ...) with the wall time ``now`` (monotonic seconds) and the vehicle time of state samples, and
@@ -48,7 +52,7 @@ class Phase(enum.Enum):
     WAIT_HEARTBEAT = "wait for heartbeat"
     PRECHECK = "pre-flight checks"
     REQUEST_RATES = "request telemetry rates"
-    POSITION = "wait for a valid position"
+    POSITION = "wait for the vehicle to be ready"
     PRESTREAM = "stream setpoints before OFFBOARD"
     OFFBOARD = "switch to OFFBOARD"
     ARM = "arm"
@@ -111,7 +115,36 @@ class Finish:
     reason: str
 
 
-Action = SendCommand | Log | Finish
+@dataclass(frozen=True, slots=True)
+class RequestParam:
+    """Send PARAM_REQUEST_READ for ``name`` (``attempt`` 0 first, then retries)."""
+
+    name: str
+    attempt: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class UseHoverThrust:
+    """The vehicle published its hover thrust: fly the thrust model with it."""
+
+    value: float
+    source: str
+
+
+@dataclass(frozen=True, slots=True)
+class SelectRate:
+    """The vehicle streams slower than the configured control rate: step the controller at ``rate_hz``."""
+
+    rate_hz: float
+
+
+Action = SendCommand | Log | Finish | RequestParam | UseHoverThrust | SelectRate
+
+RATE_TICKS = 16
+"""State samples the rate selection judges the vehicle's stream on (their stamps: 80 ms at ArduPilot's 200 Hz)."""
+MAV_SYS_STATUS_AHRS = 0x200000
+MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
+GPS_FIX_3D = 3
 
 
 @dataclass(frozen=True)
@@ -128,6 +161,26 @@ class SequenceConfig:
     ``control_rate_tolerance`` of it, or the controller's integrators and fractional operators would run on
     the wrong time scale."""
     control_rate_tolerance: float = 0.1
+    select_rate: bool = False
+    """A vehicle streaming slower than ``control_rate_hz`` (ArduPilot: 200 Hz at most) gets the controller at the
+    rate it streams (:class:`SelectRate`), down to ``rate_min_hz``; False: exit 1 with the ``--rate`` to use."""
+    rate_min_hz: float = 0.0
+    ready_timeout_s: float | None = None
+    """How long POSITION waits for the vehicle to be ready; None: ``precheck_timeout_s``."""
+    ready_progress_s: float = 5.0
+    """While POSITION waits, what is still missing is logged this often (wall clock)."""
+    ready_gps_fix_min: int = GPS_FIX_3D
+    """GPS_RAW_INT fix type the vehicle must report, once it reports one (0: not required)."""
+    hover_param: str | None = None
+    """Vehicle parameter to read the hover thrust from (MPC_THR_HOVER, MOT_THST_HOVER, or 'auto': the autopilot's
+    :attr:`.autopilot.Autopilot.hover_thrust_param`); None: do not read."""
+    hover_range: tuple[float, float] = (0.1, 0.9)
+    """A published hover thrust outside this range is not used (the configured one is, with a warning)."""
+    param_attempts: int = 5
+    """PARAM_REQUEST_READ attempts, ``ack_timeout_s`` apart (wall clock: they only send requests)."""
+    param_wait_s: float = 2.0
+    """PRESTREAM goes on this much longer (vehicle time) for an unanswered hover-thrust read; then the configured
+    hover thrust is flown. Vehicle time and message order only, so a replay decides the same."""
     prestream_timeout_s: float = 10.0
     offboard_timeout_s: float = 5.0
     arm_timeout_s: float = 5.0
@@ -205,6 +258,23 @@ class FlightSequence:
     _pending: _Pending | None = None
     _last_text: str = ""
     _precheck_position: bool = False
+    _sys_present: int = 0
+    _sys_health: int = 0
+    _gps: tuple[int, int] | None = None
+    """(fix type, satellites) of the last GPS_RAW_INT."""
+    _prearm_text: str = ""
+    _param_name: str | None = None
+    """The parameter asked for and not answered yet (None: none pending)."""
+    _param_retrying: bool = False
+    _param_sent_at: float = 0.0
+    _param_attempts: int = 0
+    _progress_at: float = 0.0
+    _stream_rate_hz: float | None = None
+    _rate_ticks: int = 0
+    hover_thrust: float | None = None
+    """The hover thrust the vehicle published (None: not read, or not usable)."""
+    selected_rate_hz: float | None = None
+    """The control rate :class:`SelectRate` chose (None: ``cfg.control_rate_hz`` stands)."""
     _rate_index: int = 0
     _prestream_first: float | None = None
     _prestream_count: int = 0
@@ -327,6 +397,40 @@ class FlightSequence:
     def on_statustext(self, severity: int, text: str, now: float) -> list:
         if severity <= px4.MAV_SEVERITY_WARNING:
             self._last_text = text
+        if text.startswith("PreArm:"):
+            self._prearm_text = text  # ArduPilot names each failing pre-arm check so (every 30 s while disarmed)
+        return self._drain()
+
+    def on_sys_status(self, present: int, health: int, now: float) -> list:
+        """SYS_STATUS: which sensors/subsystems the vehicle reports, and which of them are healthy."""
+        self._sys_present, self._sys_health = int(present), int(health)
+        if self.phase == Phase.POSITION:
+            self._check_ready(now)
+        return self._drain()
+
+    def on_gps(self, fix_type: int, satellites: int, now: float) -> list:
+        self._gps = (int(fix_type), int(satellites))
+        if self.phase == Phase.POSITION:
+            self._check_ready(now)
+        return self._drain()
+
+    def on_param(self, name: str, value: float, now: float) -> list:
+        """PARAM_VALUE: the hover thrust, if it is the one asked for."""
+        if name != self._param_name or self.finished is not None:
+            return self._drain()
+        self._param_name, self._param_retrying = None, False
+        if self.fly_t0_s is not None or self.phase not in (Phase.POSITION, Phase.PRESTREAM):
+            self._log(f"hover thrust: {name} = {value:g} came after the setpoint stream started; flying the "
+                      f"configured thrust_model.hover_thrust", "warning")
+            return self._drain()
+        lo, hi = self.cfg.hover_range
+        if lo <= value <= hi:
+            self.hover_thrust = float(value)
+            self._log(f"hover thrust from the vehicle: {name} = {value:.4g}")
+            self._emit(UseHoverThrust(float(value), name))
+        else:
+            self._log(f"hover thrust: the vehicle's {name} = {value:g} is outside [{lo:g}, {hi:g}]; flying the "
+                      f"configured thrust_model.hover_thrust", "warning")
         return self._drain()
 
     def on_landed_state(self, state: int, now: float) -> list:
@@ -452,30 +556,37 @@ class FlightSequence:
         self._armed.ticks += 1
         self._precheck_position = True  # a complete, finite state sample: the position is valid
         if self.phase is _POSITION:
-            self._position_ok(now)
+            if vehicle_rate_hz is not None:
+                self._stream_rate_hz = vehicle_rate_hz
+                self._rate_ticks += 1
+            self._check_ready(now)
         ph = self.phase
         if ph is _PRESTREAM:
             if self._prestream_first is None:
                 self._prestream_first = t_s
             self._prestream_count += 1
             span = t_s - self._prestream_first
-            if span >= self.cfg.prestream_s:
+            if span >= self.cfg.prestream_s and self._param_name is not None \
+                    and span < self.cfg.prestream_s + self.cfg.param_wait_s:
+                pass  # the hover thrust may still come (it must be known before the controller's first step)
+            elif span >= self.cfg.prestream_s:
+                if self._param_name is not None:
+                    self._log(f"hover thrust: no PARAM_VALUE {self._param_name} within {span:.1f} s of vehicle time; "
+                              f"flying the configured thrust_model.hover_thrust", "warning")
+                    self._param_name = None
                 rate = (self._prestream_count - 1) / span
-                want = self.cfg.control_rate_hz
+                want = self.selected_rate_hz or self.cfg.control_rate_hz
                 vrate = rate if vehicle_rate_hz is None else vehicle_rate_hz
+                tol = self.cfg.control_rate_tolerance
                 if rate <= self.cfg.prestream_min_rate_hz:
                     self._fail(now, EXIT_FAILED, f"setpoint stream only {rate:.2f} Hz (telemetry too slow); "
                                                  f"OFFBOARD needs more than {self.cfg.prestream_min_rate_hz:g} Hz")
-                elif want and abs(vrate - want) > self.cfg.control_rate_tolerance * want:
+                elif want and abs(vrate - want) > tol * want:
                     self._fail(now, EXIT_FAILED, f"the vehicle's state samples come at {vrate:.1f} Hz (vehicle time), "
                                                  f"the controller steps at {want:g} Hz: fly with --rate "
                                                  f"{max(1, round(vrate)):d} (or raise the vehicle's stream rates)")
                 else:
-                    self._log(f"streamed setpoints for {span:.2f} s of vehicle time at {rate:.1f} Hz")
-                    self._enter(Phase.OFFBOARD, now)
-                    assert self.autopilot is not None
-                    self._send(now, px4.MAV_CMD_DO_SET_MODE, _params(*self.autopilot.offboard_mode_params),
-                               "set mode OFFBOARD")
+                    self._to_offboard(span, rate, now)
         elif ph is _FLY:
             if self.fly_t0_s is None:
                 self.fly_t0_s = t_s
@@ -484,6 +595,12 @@ class FlightSequence:
                 self._log(f"scenario complete at vehicle time {t_s:.3f} s")
                 self._start_land(now)
         return self.stream
+
+    def _to_offboard(self, span: float, rate: float, now: float) -> None:
+        self._log(f"streamed setpoints for {span:.2f} s of vehicle time at {rate:.1f} Hz")
+        self._enter(Phase.OFFBOARD, now)
+        assert self.autopilot is not None
+        self._send(now, px4.MAV_CMD_DO_SET_MODE, _params(*self.autopilot.offboard_mode_params), "set mode OFFBOARD")
 
     def take(self) -> list:
         """Actions produced by :meth:`on_tick` (which returns the stream instead)."""
@@ -511,6 +628,10 @@ class FlightSequence:
             p.attempts += 1
             p.sent_at = now
             self._emit(c)
+        if self.phase == Phase.POSITION:
+            self._ready_housekeeping(now)
+            if self.finished is not None or self.phase != Phase.POSITION:
+                return self._drain()
         limit = self._phase_timeout()
         if limit is not None and now - self._entered >= limit:
             self._timeout(now, f"{self.phase.value}: timed out after {limit:g} s{self._timeout_detail()}{self._why()}")
@@ -522,7 +643,7 @@ class FlightSequence:
         return {
             Phase.WAIT_HEARTBEAT: c.heartbeat_timeout_s,
             Phase.PRECHECK: c.precheck_timeout_s,
-            Phase.POSITION: c.precheck_timeout_s,
+            Phase.POSITION: c.precheck_timeout_s if c.ready_timeout_s is None else c.ready_timeout_s,
             Phase.REQUEST_RATES: c.rates_timeout_s,
             Phase.PRESTREAM: c.prestream_timeout_s,
             Phase.OFFBOARD: c.offboard_timeout_s,
@@ -537,7 +658,10 @@ class FlightSequence:
         if self.phase == Phase.WAIT_HEARTBEAT:
             return ": no HEARTBEAT from the vehicle (wrong URL or port, not running, or a signing key mismatch?)"
         if self.phase == Phase.POSITION:
-            return ": no attitude and position telemetry from the vehicle (position not valid?)"
+            missing = self._not_ready()
+            if missing == ["no attitude and position telemetry"]:
+                return ": no attitude and position telemetry from the vehicle (position not valid?)"
+            return ": " + "; ".join(missing)
         if self.phase == Phase.PRESTREAM:
             return f": telemetry advanced only {self._prestream_count} samples"
         if self.phase == Phase.LAND:
@@ -590,8 +714,74 @@ class FlightSequence:
                        f"set interval of message {msgid} to {interval_us:g} us")
             return
         self._enter(Phase.POSITION, now)
-        if self._precheck_position:
+        self._progress_at = now
+        name = self.cfg.hover_param
+        if name == "auto" and self.autopilot is not None:
+            name = self.autopilot.hover_thrust_param
+        if name and self.hover_thrust is None:
+            self._param_name, self._param_attempts, self._param_sent_at = name, 1, now
+            self._param_retrying = True
+            self._emit(RequestParam(name, 0))
+        self._check_ready(now)
+
+    # ------------------------------------------------------------------ readiness
+    def _not_ready(self) -> list[str]:
+        """What the vehicle still lacks before it may be armed (empty: ready)."""
+        out = []
+        if not self._precheck_position:
+            out.append("no attitude and position telemetry")
+        elif self.cfg.select_rate and self._rate_ticks < RATE_TICKS:
+            out.append(f"measuring the state stream's rate ({self._rate_ticks} of {RATE_TICKS} samples)")
+        gps, need = self._gps, self.cfg.ready_gps_fix_min
+        if gps is not None and need and gps[0] < need:
+            out.append(f"GPS fix type {gps[0]} (needs {need}: 3D), {gps[1]} satellites")
+        present, health = self._sys_present, self._sys_health
+        if present & MAV_SYS_STATUS_AHRS and not health & MAV_SYS_STATUS_AHRS:
+            out.append("attitude/position estimate (EKF) not healthy (SYS_STATUS)")
+        if present & MAV_SYS_STATUS_PREARM_CHECK and not health & MAV_SYS_STATUS_PREARM_CHECK:
+            out.append("pre-arm checks failing" + (f" (vehicle said: {self._prearm_text})" if self._prearm_text else
+                                                  " (SYS_STATUS)"))
+        return out
+
+    def _check_ready(self, now: float) -> None:
+        if self.phase == Phase.POSITION and not self._not_ready():
+            if not self.cfg.dry_run and self._select_rate():
+                return  # the controller was rebuilt (which may take a while): the stream starts on the next sample
+            waited = now - (self._entered or now)
+            if waited >= self.cfg.ready_progress_s:
+                self._log(f"vehicle ready after {waited:.1f} s")
             self._position_ok(now)
+
+    def _ready_housekeeping(self, now: float) -> None:
+        """POSITION, on the wall clock: PARAM_REQUEST_READ retries, progress while waiting."""
+        cfg = self.cfg
+        if self._param_retrying and self._param_name is not None and now - self._param_sent_at >= cfg.ack_timeout_s:
+            if self._param_attempts >= cfg.param_attempts:
+                self._param_retrying = False  # no more requests; PRESTREAM decides on vehicle time
+            else:
+                self._emit(RequestParam(self._param_name, self._param_attempts))
+                self._param_attempts += 1
+                self._param_sent_at = now
+        if now - self._progress_at >= cfg.ready_progress_s:
+            self._progress_at = now
+            limit = self._phase_timeout()
+            self._log(f"waiting for the vehicle to be ready ({now - (self._entered or now):.0f} s of {limit:g} s): "
+                      + "; ".join(self._not_ready()))
+
+    def _select_rate(self) -> bool:
+        """Before the stream starts (a controller rebuilt at another step may take a while): the highest rate up
+        to the configured one that the vehicle's stream supports. True if it selected one."""
+        want, vrate, tol = self.cfg.control_rate_hz, self._stream_rate_hz, self.cfg.control_rate_tolerance
+        if self.selected_rate_hz is not None or not (self.cfg.select_rate and want and vrate) \
+                or vrate >= (1.0 - tol) * want:
+            return False
+        if vrate < self.cfg.rate_min_hz:
+            return False  # the check at the end of PRESTREAM says what to do
+        self.selected_rate_hz = vrate
+        self._log(f"the vehicle's state samples come at {vrate:.1f} Hz (vehicle time), below the configured "
+                  f"{want:g} Hz: the controller steps at {vrate:.1f} Hz")
+        self._emit(SelectRate(vrate))
+        return True
 
     def _position_ok(self, now: float) -> None:
         self._log("position valid")
