@@ -88,7 +88,12 @@ takeoff:                    # quadfo_mav/offboard/takeoff.py (issue 14)
                             # vehicle lifts off, as PX4's PositionControl::resetIntegral() while landed/spooling up:
                             # ArduPilot holds the motors 2 s after arming, and the first step's integrals wound
                             # up against the ground (1.6 m climb on a 0.6 m step)
-  liftoff_height_m: 0.05    # above where the vehicle armed: lifted off (EKF height noise on the ground ~1 cm)
+  liftoff_height_m: 0.15    # above where the vehicle armed (and not ON_GROUND by EXTENDED_SYS_STATE): lifted off.
+                            # ArduCopter SITL's EKF reads 5-13 cm for ~1.2 s while the vehicle is still held
+                            # level on the ground (measured, issue 14); 0.05 started the ramp too early
+  ramp_s: 3.0               # from liftoff the reference ramps (quintic) to the first target over this long, as
+                            # PX4's takeoff ramp (MPC_TKO_RAMP_T, 3 s); before liftoff it holds the horizontal
+                            # position where the vehicle armed. 0: the scenario's first step as it is
 
 thrust_model:               # normalised SET_ATTITUDE_TARGET thrust (quadfo_mav/offboard/thrust_model.py)
   hover_thrust: 0.5         # PX4 MPC_THR_HOVER on its simulated quad (about 0.5, MAVLINK.md); equals

@@ -24,9 +24,10 @@ from .settings import OUTPUTS, OffboardConfig, load_offboard, offboard_from_dict
 
 RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
 
-_BEFORE = {"telemetry": {"status_hz": 0.0}, "takeoff": {"hold_until_liftoff": False}}
+_BEFORE = {"telemetry": {"status_hz": 0.0}, "takeoff": {"hold_until_liftoff": False, "ramp_s": 0.0}}
 """Offboard keys that change the setpoints, added after flights were recorded (issue 14), and the value that
-reproduces a recording without them: no SYS_STATUS/GPS_RAW_INT requests, no controller hold before liftoff."""
+reproduces a recording without them: no SYS_STATUS/GPS_RAW_INT requests, no controller hold before liftoff, no
+takeoff ramp."""
 
 
 @dataclass

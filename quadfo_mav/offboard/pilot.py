@@ -39,7 +39,7 @@ from typing import Any, Callable
 from ..mavlink import px4
 from ..mavlink.codec import mavlink2
 from ..model import VehicleParams
-from ..state import SAT_TILT, VehicleState
+from ..state import SAT_TILT, ZERO3, Reference, VehicleState
 from .autopilot import MULTIROTOR_TYPES
 from .settings import OffboardConfig
 from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attitude_setpoint, idle_actuator,
@@ -48,7 +48,7 @@ from .state_machine import (Finish, FlightSequence, Log, Phase, RequestParam, Se
                             UseHoverThrust, VehicleStatus)
 from .excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit, tilt_limit_cos
 from .record import TickRecorder
-from .takeoff import LiftoffDetector, TakeoffConfig
+from .takeoff import LiftoffDetector, TakeoffConfig, TakeoffRamp
 from .telemetry import TelemetryAssembler
 from .thrust_model import ThrustModel
 
@@ -145,6 +145,9 @@ class Pilot:
         self.takeoff_config = TakeoffConfig.from_settings(settings["takeoff"])
         self.liftoff: LiftoffDetector | None = None
         """Until it says airborne, the controller is reset before each step (:mod:`.takeoff`)."""
+        self.ramp: TakeoffRamp | None = None
+        """The reference from liftoff to the first target while it lasts (:mod:`.takeoff`)."""
+        self._ramp_pending = self.takeoff_config.ramp_s > 0.0
         self.excursion_config = ExcursionConfig.from_settings(settings["failsafe"])
         self.excursion: ExcursionMonitor | None = None
         """The excursion failsafe (:mod:`.excursion`, robustness F9), from the first controller step on."""
@@ -437,9 +440,14 @@ class Pilot:
                                 f"time {state.t_s:.3f} s (limit telemetry.max_missed_ticks = {self.max_missed_ticks})")
         self._ctl_stamp_us, self._ctl_local = stamp, local
         lift = self.liftoff
-        grounded = not lift.airborne and not lift.update(t, state.pos_nwu_m[2])
+        grounded = not lift.airborne and not lift.update(t, state.pos_nwu_m[2], self.seq.landed_state)
         if lift.liftoff_t_s == t and self.takeoff_config.hold_until_liftoff:
             self._say("info", f"liftoff at scenario time {t:.3f} s: the controller's integrators start")
+        if self._ramp_pending and lift.airborne:
+            self._ramp_pending = False
+            T = self.takeoff_config.ramp_s
+            self.ramp = TakeoffRamp(t, T, state.pos_nwu_m, state.vel_nwu_m_s, self._scn.reference(t + T).pos_nwu_m)
+            self._ref_at = None  # the land detector may have asked for this tick's reference before the ramp
         try:
             if missed > 0 and held is not None:
                 self.missed_ticks += missed
@@ -456,7 +464,7 @@ class Pilot:
                     ti = (last + i * self._period_us) * 1e-6 - self._t0
                     self.controller.update(VehicleState(ti, held.pos_nwu_m, held.vel_nwu_m_s, held.euler_rad,
                                                         held.euler_rate_rad_s, held.rotor_residual_rad_s),
-                                           self._scn.reference(ti))
+                                           self._takeoff_reference(ti, self._scn.reference(ti)))
             ref = self._reference(t)
             co = self.controller.update(local, ref)
             cmd = co.command
@@ -478,8 +486,24 @@ class Pilot:
     def _reference(self, t: float):
         at = self._ref_at
         if at is None or at[0] != t:
-            at = self._ref_at = (t, self._scn.reference(t))
+            at = self._ref_at = (t, self._takeoff_reference(t, self._scn.reference(t)))
         return at[1]
+
+    def _takeoff_reference(self, t: float, ref):
+        """The scenario's reference, or during takeoff the takeoff's (:mod:`.takeoff`): before liftoff the
+        horizontal position where the vehicle armed, then the ramp until it ends or the scenario's target moves."""
+        if self._ramp_pending:
+            o = self.origin_nwu_m
+            return Reference(t, (o[0], o[1], ref.pos_nwu_m[2]), ZERO3, ZERO3, ref.yaw_rad, ref.yaw_rate_rad_s,
+                             ref.yaw_acc_rad_s2)
+        ramp = self.ramp
+        if ramp is None:
+            return ref
+        if t >= ramp.end_s or ref.pos_nwu_m != ramp.target:
+            if t >= ramp.t0_s:
+                self.ramp = None
+            return ref
+        return ramp.reference(t, ref)
 
     def _record(self, state: VehicleState, stream: Stream, sp, row) -> None:
         if row is None:

@@ -110,6 +110,7 @@ SCHEMA = {
     "takeoff": {
         "hold_until_liftoff": Flag(),
         "liftoff_height_m": Num(0.0, 100.0, unit="m"),
+        "ramp_s": Num(0.0, 600.0, unit="s (0: off)"),
     },
     "thrust_model": {
         "hover_thrust": Num(0.0, 1.0, lo_open=True, hi_open=True),
