@@ -56,7 +56,7 @@ PHASE_CODES = {p: i for i, p in enumerate(Phase)}
 
 # The members the per-tick path compares with, bound once: on Python 3.11 every attribute read on an Enum class goes
 # through EnumType's __getattr__ hook (about 0.1 µs, several per tick).
-_FLY, _PRESTREAM, _POSITION = Phase.FLY, Phase.PRESTREAM, Phase.POSITION
+_FLY, _PRESTREAM = Phase.FLY, Phase.PRESTREAM
 _NO_STREAM, _IDLE = Stream.NONE, Stream.IDLE
 
 SETPOINT_TYPES = ("SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")
@@ -160,6 +160,7 @@ class Pilot:
         self.counters = self.telemetry.counters
         self._now = 0.0
         self._watch_from: float | None = None
+        self._rewatch = False
         self._released = False
         self._deferred: list = []
         """Lockstep: commands produced between two frames, sent with the next answer (before its setpoint)."""
@@ -201,13 +202,14 @@ class Pilot:
                 self._select_rate(a.rate_hz)
 
     def _select_rate(self, rate_hz: float) -> None:
-        """Fly the controller at ``rate_hz`` (before its first step: the sequence selects it at the end of
-        PRESTREAM, whose setpoints are idle ones)."""
+        """Fly the controller at ``rate_hz`` (before its first step: the sequence selects it during PRESTREAM,
+        whose setpoints are idle ones). Wall time spent here only delays the stream."""
         assert self.controller_factory is not None and self._t0 is None
         self.controller = self.controller_factory(rate_hz)
         self.rate_hz = rate_hz
         self._period_us = int(round(1e6 / rate_hz))
         self.telemetry.period_us = self._period_us
+        self._rewatch = True  # building it may have taken a while: staleness counts from the next timer call
 
     @property
     def finished(self) -> Finish | None:
@@ -260,6 +262,8 @@ class Pilot:
         self._now = now
         out: list = []
         seq = self.seq
+        if self._rewatch:
+            self._rewatch, self._watch_from = False, now
         if seq.finished is None and seq.phase not in (Phase.WAIT_HEARTBEAT, Phase.FAILSAFE, Phase.DONE):
             streaming_phase = seq.stream != Stream.NONE or seq.phase in (Phase.OFFBOARD, Phase.ARM)
             # a state needs both streams: either one stale (ATTITUDE lost, positions still coming) is a lost state
@@ -352,8 +356,7 @@ class Pilot:
         phase = seq.phase
         if phase is _FLY and self.land is not None:
             self._check_landed(state, now, out)
-        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz()
-                             if phase is _PRESTREAM or phase is _POSITION else None)
+        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None)
         self._run(seq.take(), out)
         if stream is not _NO_STREAM:
             self._answer(stream, out)

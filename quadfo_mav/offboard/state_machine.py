@@ -140,8 +140,6 @@ class SelectRate:
 
 Action = SendCommand | Log | Finish | RequestParam | UseHoverThrust | SelectRate
 
-RATE_TICKS = 16
-"""State samples the rate selection judges the vehicle's stream on (their stamps: 80 ms at ArduPilot's 200 Hz)."""
 MAV_SYS_STATUS_AHRS = 0x200000
 MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
 GPS_FIX_3D = 3
@@ -269,8 +267,6 @@ class FlightSequence:
     _param_sent_at: float = 0.0
     _param_attempts: int = 0
     _progress_at: float = 0.0
-    _stream_rate_hz: float | None = None
-    _rate_ticks: int = 0
     hover_thrust: float | None = None
     """The hover thrust the vehicle published (None: not read, or not usable)."""
     selected_rate_hz: float | None = None
@@ -556,9 +552,6 @@ class FlightSequence:
         self._armed.ticks += 1
         self._precheck_position = True  # a complete, finite state sample: the position is valid
         if self.phase is _POSITION:
-            if vehicle_rate_hz is not None:
-                self._stream_rate_hz = vehicle_rate_hz
-                self._rate_ticks += 1
             self._check_ready(now)
         ph = self.phase
         if ph is _PRESTREAM:
@@ -581,6 +574,15 @@ class FlightSequence:
                 if rate <= self.cfg.prestream_min_rate_hz:
                     self._fail(now, EXIT_FAILED, f"setpoint stream only {rate:.2f} Hz (telemetry too slow); "
                                                  f"OFFBOARD needs more than {self.cfg.prestream_min_rate_hz:g} Hz")
+                elif want and self.cfg.select_rate and self.selected_rate_hz is None \
+                        and self.cfg.rate_min_hz <= vrate < (1.0 - tol) * want:
+                    # the highest rate up to the configured one that the stream supports; the controller is rebuilt
+                    # at that step (not stepped yet: PRESTREAM streams idle setpoints), and PRESTREAM starts again
+                    self.selected_rate_hz = vrate
+                    self._log(f"the vehicle's state samples come at {vrate:.1f} Hz (vehicle time), below the "
+                              f"configured {want:g} Hz: the controller steps at {vrate:.1f} Hz")
+                    self._emit(SelectRate(vrate))
+                    self._prestream_first, self._prestream_count = None, 0
                 elif want and abs(vrate - want) > tol * want:
                     self._fail(now, EXIT_FAILED, f"the vehicle's state samples come at {vrate:.1f} Hz (vehicle time), "
                                                  f"the controller steps at {want:g} Hz: fly with --rate "
@@ -730,8 +732,6 @@ class FlightSequence:
         out = []
         if not self._precheck_position:
             out.append("no attitude and position telemetry")
-        elif self.cfg.select_rate and self._rate_ticks < RATE_TICKS:
-            out.append(f"measuring the state stream's rate ({self._rate_ticks} of {RATE_TICKS} samples)")
         gps, need = self._gps, self.cfg.ready_gps_fix_min
         if gps is not None and need and gps[0] < need:
             out.append(f"GPS fix type {gps[0]} (needs {need}: 3D), {gps[1]} satellites")
@@ -745,8 +745,6 @@ class FlightSequence:
 
     def _check_ready(self, now: float) -> None:
         if self.phase == Phase.POSITION and not self._not_ready():
-            if not self.cfg.dry_run and self._select_rate():
-                return  # the controller was rebuilt (which may take a while): the stream starts on the next sample
             waited = now - (self._entered or now)
             if waited >= self.cfg.ready_progress_s:
                 self._log(f"vehicle ready after {waited:.1f} s")
@@ -767,21 +765,6 @@ class FlightSequence:
             limit = self._phase_timeout()
             self._log(f"waiting for the vehicle to be ready ({now - (self._entered or now):.0f} s of {limit:g} s): "
                       + "; ".join(self._not_ready()))
-
-    def _select_rate(self) -> bool:
-        """Before the stream starts (a controller rebuilt at another step may take a while): the highest rate up
-        to the configured one that the vehicle's stream supports. True if it selected one."""
-        want, vrate, tol = self.cfg.control_rate_hz, self._stream_rate_hz, self.cfg.control_rate_tolerance
-        if self.selected_rate_hz is not None or not (self.cfg.select_rate and want and vrate) \
-                or vrate >= (1.0 - tol) * want:
-            return False
-        if vrate < self.cfg.rate_min_hz:
-            return False  # the check at the end of PRESTREAM says what to do
-        self.selected_rate_hz = vrate
-        self._log(f"the vehicle's state samples come at {vrate:.1f} Hz (vehicle time), below the configured "
-                  f"{want:g} Hz: the controller steps at {vrate:.1f} Hz")
-        self._emit(SelectRate(vrate))
-        return True
 
     def _position_ok(self, now: float) -> None:
         self._log("position valid")
