@@ -39,14 +39,16 @@ from typing import Any, Callable
 from ..mavlink import px4
 from ..mavlink.codec import mavlink2
 from ..model import VehicleParams
-from ..state import SAT_TILT, VehicleState
+from ..state import SAT_TILT, ZERO3, Reference, VehicleState
 from .autopilot import MULTIROTOR_TYPES
 from .settings import OffboardConfig
 from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attitude_setpoint, idle_actuator,
                         idle_attitude, limit_tilt)
-from .state_machine import Finish, FlightSequence, Log, Phase, SendCommand, Stream, VehicleStatus
+from .state_machine import (Finish, FlightSequence, Log, Phase, RequestParam, SelectRate, SendCommand, Stream,
+                            UseHoverThrust, VehicleStatus)
 from .excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit, tilt_limit_cos
 from .record import TickRecorder
+from .takeoff import LiftoffDetector, TakeoffConfig, TakeoffRamp
 from .telemetry import TelemetryAssembler
 from .thrust_model import ThrustModel
 
@@ -71,6 +73,9 @@ class PilotSetup:
     hover_thrust: float
     dry_run: bool = False
     allow_takeover: bool = False
+    hover_param: str | None = None
+    """Read the hover thrust from this vehicle parameter and fly it instead of ``hover_thrust`` (MPC_THR_HOVER,
+    MOT_THST_HOVER, or 'auto': the connected autopilot's); None: fly ``hover_thrust``."""
     lockstep: bool = False
     """The vehicle is a lockstep simulator whose clock waits for our setpoints (the bundled SITL): when the
     stream stops (landing, failsafe, takeover) the pilot hands the clock back by turning ATTITUDE off
@@ -79,7 +84,11 @@ class PilotSetup:
 
 class Pilot:
     def __init__(self, setup: PilotSetup, settings: OffboardConfig, vehicle: VehicleParams, controller: Any,
-                 scenario: Any, log: Callable[[str, str], None] | None = None, land_detector: Any = None):
+                 scenario: Any, log: Callable[[str, str], None] | None = None, land_detector: Any = None,
+                 controller_factory: Callable[[float], Any] | None = None):
+        """``controller_factory(rate_hz)`` builds the controller again at another fixed step: with it, a vehicle
+        that streams slower than ``setup.rate_hz`` is flown at the rate it streams (the sequence's
+        :class:`SelectRate`), without it the flight stops there."""
         if setup.output not in ("attitude", "torque"):
             raise ValueError(f"output {setup.output!r}: expected 'attitude' or 'torque'")
         self.setup = setup
@@ -105,13 +114,20 @@ class Pilot:
             attitude_source=tel["attitude_source"], position_source=tel["position_source"], tick_on=tel["tick_on"],
             control_period_s=1.0 / setup.rate_hz, max_position_age_s=tel["position_max_age_s"],
             max_jump_s=tel["max_time_jump_s"])
+        self.controller_factory = controller_factory
+        self.rate_hz = setup.rate_hz
+        """The control rate in force: ``setup.rate_hz``, or the vehicle's stream rate once the sequence selected it."""
+        self.hover_source = "config"
+        """Where the hover thrust in force came from: 'config' or the vehicle parameter's name."""
         landing = settings["landing"]
         self.land_at_s = scenario.final_descent_s(landing["handover_below_m"], until_s=setup.duration_s) \
             if landing["handover"] == "autopilot" else None
         """Scenario time of the handover to the vehicle's LAND (the start of the final descent), or None."""
         self.seq = FlightSequence(settings.sequence(duration_s=setup.duration_s, rate_hz=setup.rate_hz,
                                                     dry_run=setup.dry_run, allow_takeover=setup.allow_takeover,
-                                                    land_at_s=self.land_at_s))
+                                                    land_at_s=self.land_at_s,
+                                                    select_rate=controller_factory is not None,
+                                                    hover_param=setup.hover_param))
         self.thrust = ThrustModel(settings.thrust_model(setup.hover_thrust), vehicle.mass_kg, vehicle.gravity_m_s2)
         self.tilt_max_rad = math.radians(settings["control"]["tilt_max_deg"])
         self._tilt_limit_cos = tilt_limit_cos(self.tilt_max_rad)
@@ -131,6 +147,12 @@ class Pilot:
         self.land_config = land_detector
         """:class:`~quadfo_mav.land_detector.LandDetectorConfig`, or None (no land detection)."""
         self.land = None
+        self.takeoff_config = TakeoffConfig.from_settings(settings["takeoff"])
+        self.liftoff: LiftoffDetector | None = None
+        """Until it says airborne, the controller is reset before each step (:mod:`.takeoff`)."""
+        self.ramp: TakeoffRamp | None = None
+        """The reference from liftoff to the first target while it lasts (:mod:`.takeoff`)."""
+        self._ramp_pending = self.takeoff_config.ramp_s > 0.0
         self.excursion_config = ExcursionConfig.from_settings(settings["failsafe"])
         self.excursion: ExcursionMonitor | None = None
         """The excursion failsafe (:mod:`.excursion`, robustness F9), from the first controller step on."""
@@ -143,6 +165,7 @@ class Pilot:
         self.counters = self.telemetry.counters
         self._now = 0.0
         self._watch_from: float | None = None
+        self._rewatch = False
         self._released = False
         self._deferred: list = []
         """Lockstep: commands produced between two frames, sent with the next answer (before its setpoint)."""
@@ -172,6 +195,26 @@ class Pilot:
             elif isinstance(a, Finish):
                 # the failure itself was logged as an error when it happened: this is the summary line
                 self._say("info", f"exit {a.code}: {a.reason}")
+            elif isinstance(a, RequestParam):
+                out.append(mavlink2.MAVLink_param_request_read_message(
+                    self.target[0], self.target[1], a.name.encode(), -1))
+                self._say("info", f"sent: read parameter {a.name}" + (f" (retry {a.attempt})" if a.attempt else ""))
+            elif isinstance(a, UseHoverThrust):
+                self.thrust = ThrustModel(self.settings.thrust_model(a.value), self.vehicle.mass_kg,
+                                          self.vehicle.gravity_m_s2)
+                self.hover_source = a.source
+            elif isinstance(a, SelectRate):
+                self._select_rate(a.rate_hz)
+
+    def _select_rate(self, rate_hz: float) -> None:
+        """Fly the controller at ``rate_hz`` (before its first step: the sequence selects it during PRESTREAM,
+        whose setpoints are idle ones). Wall time spent here only delays the stream."""
+        assert self.controller_factory is not None and self._t0 is None
+        self.controller = self.controller_factory(rate_hz)
+        self.rate_hz = rate_hz
+        self._period_us = int(round(1e6 / rate_hz))
+        self.telemetry.period_us = self._period_us
+        self._rewatch = True  # building it may have taken a while: staleness counts from the next timer call
 
     @property
     def finished(self) -> Finish | None:
@@ -224,6 +267,8 @@ class Pilot:
         self._now = now
         out: list = []
         seq = self.seq
+        if self._rewatch:
+            self._rewatch, self._watch_from = False, now
         if seq.finished is None and seq.phase not in (Phase.WAIT_HEARTBEAT, Phase.FAILSAFE, Phase.DONE):
             streaming_phase = seq.stream != Stream.NONE or seq.phase in (Phase.OFFBOARD, Phase.ARM)
             # a state needs both streams: either one stale (ATTITUDE lost, positions still coming) is a lost state
@@ -284,6 +329,16 @@ class Pilot:
             self._run(seq.on_ack(int(msg.command), int(msg.result), now), out)
         elif name == "EXTENDED_SYS_STATE":
             self._run(seq.on_landed_state(int(msg.landed_state), now), out)
+        elif name == "SYS_STATUS":
+            self._run(seq.on_sys_status(int(msg.onboard_control_sensors_present),
+                                        int(msg.onboard_control_sensors_health), now), out)
+        elif name == "GPS_RAW_INT":
+            self._run(seq.on_gps(int(msg.fix_type), int(msg.satellites_visible), now), out)
+        elif name == "PARAM_VALUE":
+            pid = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
+            value = float(msg.param_value)
+            if math.isfinite(value):
+                self._run(seq.on_param(pid.split("\0", 1)[0], value, now), out)
         elif name == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("utf-8", "replace")
             text = text.split("\0", 1)[0]
@@ -378,6 +433,7 @@ class Pilot:
             self.controller.reset()
             self.thrust.reset()
             self.excursion = ExcursionMonitor(self.excursion_config, state.pos_nwu_m)
+            self.liftoff = LiftoffDetector(self.takeoff_config, state.pos_nwu_m[2])
             if self.land_config is not None:
                 from ..land_detector import LandDetector
                 self.land = LandDetector(self.land_config, self.vehicle.mass_kg, self.vehicle.gravity_m_s2,
@@ -391,20 +447,32 @@ class Pilot:
             return None, None, (f"telemetry gap: {missed} control periods without a state sample before vehicle "
                                 f"time {state.t_s:.3f} s (limit telemetry.max_missed_ticks = {self.max_missed_ticks})")
         self._ctl_stamp_us, self._ctl_local = stamp, local
+        lift = self.liftoff
+        grounded = not lift.airborne and not lift.update(t, state.pos_nwu_m[2], self.seq.landed_state)
+        if lift.liftoff_t_s == t and self.takeoff_config.hold_until_liftoff:
+            self._say("info", f"liftoff at scenario time {t:.3f} s: the controller's integrators start")
+        if self._ramp_pending and lift.airborne:
+            self._ramp_pending = False
+            T = self.takeoff_config.ramp_s
+            self.ramp = TakeoffRamp(t, T, state.pos_nwu_m, state.vel_nwu_m_s, self._scn.reference(t + T).pos_nwu_m)
+            self._ref_at = None  # the land detector may have asked for this tick's reference before the ramp
         try:
             if missed > 0 and held is not None:
-                # fixed-step controllers: one step per control period of vehicle time; the periods no sample
-                # answered run on the held state (zero-order hold) with the reference of their own time
                 self.missed_ticks += missed
                 c = self.counters
                 c["ticks_held"] += missed
                 if missed > c["ticks_held_longest_run"]:
                     c["ticks_held_longest_run"] = missed
+            if grounded:
+                self.controller.reset()  # hold integral and fractional states at their start (:mod:`.takeoff`)
+            elif missed > 0 and held is not None:
+                # fixed-step controllers: one step per control period of vehicle time; the periods no sample
+                # answered run on the held state (zero-order hold) with the reference of their own time
                 for i in range(1, missed + 1):
                     ti = (last + i * self._period_us) * 1e-6 - self._t0
                     self.controller.update(VehicleState(ti, held.pos_nwu_m, held.vel_nwu_m_s, held.euler_rad,
                                                         held.euler_rate_rad_s, held.rotor_residual_rad_s),
-                                           self._scn.reference(ti))
+                                           self._takeoff_reference(ti, self._scn.reference(ti)))
             ref = self._reference(t)
             co = self.controller.update(local, ref)
             cmd = co.command
@@ -432,8 +500,24 @@ class Pilot:
                 # before the descent rather than fly the descent on our estimate
                 at = self._ref_at = (t, self._scn.reference(land_at - 1e-6))
             else:
-                at = self._ref_at = (t, self._scn.reference(t))
+                at = self._ref_at = (t, self._takeoff_reference(t, self._scn.reference(t)))
         return at[1]
+
+    def _takeoff_reference(self, t: float, ref):
+        """The scenario's reference, or during takeoff the takeoff's (:mod:`.takeoff`): before liftoff the
+        horizontal position where the vehicle armed, then the ramp until it ends or the scenario's target moves."""
+        if self._ramp_pending:
+            o = self.origin_nwu_m
+            return Reference(t, (o[0], o[1], ref.pos_nwu_m[2]), ZERO3, ZERO3, ref.yaw_rad, ref.yaw_rate_rad_s,
+                             ref.yaw_acc_rad_s2)
+        ramp = self.ramp
+        if ramp is None:
+            return ref
+        if t >= ramp.end_s or ref.pos_nwu_m != ramp.target:
+            if t >= ramp.t0_s:
+                self.ramp = None
+            return ref
+        return ramp.reference(t, ref)
 
     def _record(self, state: VehicleState, stream: Stream, sp, row) -> None:
         if row is None:
