@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 from .config import ConfigError, load_overrides, load_vehicle
-from .metrics import compute_metrics, definitions
+from .metrics import compute_metrics_with_truth, definitions
 from .model import VehicleParams
 from .plant import Plant
 from .report import metrics_document
@@ -79,6 +79,13 @@ class Experiment:
     land_detector: Any = None
     """:class:`~quadfo_mav.land_detector.LandDetectorConfig` (``config/land_detector.yaml``); None: no land
     detection (the controller flies to the end of the run, also on the ground)."""
+    sensors: Any = None
+    """:class:`~quadfo_mav.sensing.SensorConfig` (``config/sensors.yaml``): what the controllers see (None or profile
+    ``perfect``: the plant state)."""
+
+    @property
+    def sensor_profile(self) -> str:
+        return "perfect" if self.sensors is None else self.sensors.profile
 
     @property
     def duration_s(self) -> float:
@@ -105,7 +112,8 @@ class Experiment:
         plant = Plant(self.vehicle if plant_vehicle is None else plant_vehicle)
         return simulate(ctrl, plant, self.scenario if scenario is None else scenario, dt_s=self.dt_s,
                         control_dt_s=self.control_dt_s, seed=self.seed, alloc_params=self.vehicle,
-                        progress=progress, meta={"controller": name}, land_detector=self.land_detector)
+                        progress=progress, meta={"controller": name}, land_detector=self.land_detector,
+                        sensors=self.sensors)
 
     def run_facts(self) -> dict[str, Any]:
         """The ``run`` block of metrics.json: what was run, nothing about when or how fast."""
@@ -119,6 +127,7 @@ class Experiment:
             "seed": self.seed,
             "fractional_method": self.fractional_method,
             "config_file": self.config_file,
+            "sensors": self.sensor_profile,
             "version": package_version(),
         }
 
@@ -136,22 +145,23 @@ class Experiment:
             "scenario": _plain(self.scenario.to_dict()),
             "controllers": ctl,
             **({"land_detector": _plain(self.land_detector.as_config())} if self.land_detector is not None else {}),
+            **({"sensors": _plain(self.sensors.as_config())} if self.sensors is not None else {}),
         }
 
     def metrics_doc(self, results: Mapping[str, SimResult]) -> dict[str, Any]:
-        return metrics_document(self.run_facts(), {n: compute_metrics(r.series) for n, r in results.items()},
+        return metrics_document(self.run_facts(), {n: compute_metrics_with_truth(r.series) for n, r in results.items()},
                                 definitions())
 
     def spec(self) -> dict[str, Any]:
         """Plain data from which :func:`prepare` rebuilds this experiment (for worker processes)."""
         return {"scenario": self.scenario_ref, "controllers": list(self.controllers), "config_file": self.config_file,
                 "fractional_method": self.fractional_method, "duration_s": self.duration_s, "dt_s": self.dt_s,
-                "control_dt_s": self.control_dt_s, "seed": self.seed}
+                "control_dt_s": self.control_dt_s, "seed": self.seed, "sensors": self.sensor_profile}
 
 
 def prepare(scenario: str = "paper", controllers: Sequence[str] | None = None, config_file: str | None = None,
             fractional_method: str | None = None, duration_s: float | None = None, dt_s: float = 1e-3,
-            control_dt_s: float | None = None, seed: int = 0) -> Experiment:
+            control_dt_s: float | None = None, seed: int = 0, sensors: str | None = None) -> Experiment:
     """Load and validate everything for a run; raises ConfigError with a one-line message on bad input."""
     from .controllers import load_gains
     from .fractional import METHODS
@@ -181,6 +191,8 @@ def prepare(scenario: str = "paper", controllers: Sequence[str] | None = None, c
     gains = {n: load_gains(n, overrides.get(n)) for n in names}
     from .land_detector import load_land_detector
     land = load_land_detector(overrides.get("land_detector"))
-    return Experiment(land_detector=land, scenario=sc, vehicle=vehicle, controllers=names, gains=gains, dt_s=dt, control_dt_s=cdt,
+    from .sensing import load_sensors
+    sens = load_sensors(overrides.get("sensors"), sensors)
+    return Experiment(land_detector=land, sensors=sens, scenario=sc, vehicle=vehicle, controllers=names, gains=gains, dt_s=dt, control_dt_s=cdt,
                       seed=seed, fractional_method=fractional_method, scenario_ref=str(scenario),
                       config_file=None if config_file is None else str(config_file), overrides=overrides)

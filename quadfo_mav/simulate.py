@@ -112,13 +112,23 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
              control_dt_s: float | None = None, duration_s: float | None = None, seed: int = 0,
              alloc_params: VehicleParams | None = None, escape_m: float = 1e3, record_every: int = 1,
              progress: Callable[[int, int], None] | None = None, progress_every: int = 2000,
-             meta: dict | None = None, land_detector: LandDetectorConfig | None = None) -> SimResult:
+             meta: dict | None = None, land_detector: LandDetectorConfig | None = None,
+             sensors=None, sensing_preroll_s: float = 5.0) -> SimResult:
     """Fly ``controller`` on ``plant`` through ``scenario``; see the module docstring.
 
     ``duration_s`` defaults to the scenario's; ``seed`` seeds the sensor noise (unused when the scenario
     has none); ``record_every`` keeps every k-th sample (and the last) in the series, for long flights;
     ``progress(k, N)`` is called every ``progress_every`` samples and at the end; ``meta`` is merged into
     the series' meta; ``land_detector`` enables the land detector (None: the controller flies to the end).
+
+    ``sensors`` (a :class:`~quadfo_mav.sensing.SensorConfig` whose profile is ``mocap`` or ``gps``): the controller
+    and the land detector see the regime's estimate instead of the plant state (:mod:`quadfo_mav.sensing.regime`,
+    stepped every estimator period on the plant's clock, seeded by ``seed``). The estimator first runs
+    ``sensing_preroll_s`` on the vehicle at rest (converged, as a vehicle is before take-off); the scenario is then
+    flown relative to where the *estimate* puts the start (as the offboard client flies it), and the series
+    records the estimate as the state, the plant state as ``true_*`` shifted by the estimate's mean error over the
+    pre-roll's last second (``meta.truth_offset_at_start_m``; see :mod:`quadfo_mav.truth`). The euler-rate
+    estimate adds the gyro's body-rate error to the true Euler rates (equal to first order in the tilt).
 
     Memory: references, disturbances and noise are prepared a block of ``_BLOCK`` samples at a time, so
     what a run holds beyond its fixed size is the recorded series (41 floats per recorded sample plus the
@@ -143,9 +153,32 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
     scale = np.repeat([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], 3)
 
     x = plant.initial_state(scenario.start_pos_nwu_m, scenario.start_yaw_rad)
+    regime = None
+    sense_every = 0
+    truth_offset = None
+    if sensors is not None and sensors.profile != "perfect":
+        from .sensing.regime import SensedState
+
+        regime = SensedState(sensors, seed, plant.params.gravity_m_s2)
+        sense_every = int(round(regime.period_us * 1e-6 / dt_s))
+        if sense_every < 1 or abs(sense_every * dt_s - regime.period_us * 1e-6) > 1e-9:
+            raise ValueError(f"estimator period {regime.period_us * 1e-6:g} s must be a whole multiple of the plant "
+                             f"step {dt_s!r} s")
+        k_pre = int(round(sensing_preroll_s * 1e6 / regime.period_us))
+        k_avg = max(1, int(round(1e6 / regime.period_us)))
+        errs = []
+        for k in range(k_pre):
+            regime.update(regime.next_us, x)
+            if k >= k_pre - k_avg:
+                errs.append(regime.err[0])
+        truth_offset = np.mean(errs, axis=0) if errs else np.zeros(3)
+        regime.next_us = 0
+        e0 = regime.err[0]
+        scenario = scenario.relative_to((x[6] + e0[0], x[8] + e0[1], x[10] + e0[2]))
+        est_rec = np.empty((rec_idx.shape[0], 12))
     controller.reset()
     ld = None if land_detector is None else LandDetector(land_detector, ap.mass_kg, ap.gravity_m_s2,
-                                                          x[10])
+                                                          x[10] if regime is None else x[10] + regime.err[0][2])
     landed = False
     landed_at: float | None = None
     last_thrust = math.inf  # no demand yet: not "low thrust" before the controller has run
@@ -172,8 +205,22 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
                 noise = (rng.standard_normal((tc.shape[0], 12)) * scale).tolist()
             j = 0
             for i, ti, di in zip(range(b0, b1), tl, dl):
+                if regime is not None and i % sense_every == 0:
+                    regime.update(int(round(ti * 1e6)), x)
+                    ep, ev, ee, ew = regime.err
                 if i % every == 0:
-                    if noisy:
+                    if regime is not None:
+                        vs = VS(ti, (x[6] + ep[0], x[8] + ep[1], x[10] + ep[2]),
+                                (x[7] + ev[0], x[9] + ev[1], x[11] + ev[2]),
+                                (x[0] + ee[0], x[2] + ee[1], x[4] + ee[2]),
+                                (x[1] + ew[0], x[3] + ew[1], x[5] + ew[2]), x[12] - x[13] + x[14] - x[15])
+                        if noisy:
+                            w = noise[j]
+                            vs = VS(ti, tuple(a + b for a, b in zip(vs.pos_nwu_m, w[0:3])),
+                                    tuple(a + b for a, b in zip(vs.vel_nwu_m_s, w[3:6])),
+                                    tuple(a + b for a, b in zip(vs.euler_rad, w[6:9])),
+                                    tuple(a + b for a, b in zip(vs.euler_rate_rad_s, w[9:12])), vs.rotor_residual_rad_s)
+                    elif noisy:
                         w = noise[j]
                         vs = VS(ti, (x[6] + w[0], x[8] + w[1], x[10] + w[2]),
                                 (x[7] + w[3], x[9] + w[4], x[11] + w[5]),
@@ -211,6 +258,8 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
                     break
                 if record_every == 1 or i % record_every == 0 or i == n - 1:
                     pack_row(rec, nrec * row_bytes, *x, *ctrl)
+                    if regime is not None:
+                        est_rec[nrec] = (*ep, *ev, *ee, *ew)
                     nrec += 1
                 if i == next_progress:
                     progress(i, n)
@@ -239,10 +288,21 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
     if record_every > 1:
         info["recorded_every"] = record_every
     info.update(meta or {})
+    state = {"pos_nwu_m": r[:, [6, 8, 10]], "vel_nwu_m_s": r[:, [7, 9, 11]], "euler_rad": r[:, [0, 2, 4]],
+             "euler_rate_rad_s": r[:, [1, 3, 5]]}
+    truth = {}
+    if regime is not None:  # the state is the estimate; the plant state is the truth (shifted by the start offset)
+        er = est_rec[:nrec]
+        truth = {"true_pos_nwu_m": state["pos_nwu_m"] + truth_offset, "true_vel_nwu_m_s": state["vel_nwu_m_s"],
+                 "true_euler_rad": state["euler_rad"]}
+        eul = state["euler_rad"] + er[:, 6:9]
+        eul[:, 2] = (eul[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        state = {"pos_nwu_m": state["pos_nwu_m"] + er[:, 0:3], "vel_nwu_m_s": state["vel_nwu_m_s"] + er[:, 3:6],
+                 "euler_rad": eul, "euler_rate_rad_s": state["euler_rate_rad_s"] + er[:, 9:12]}
+        info.update(sensors=sensors.profile, truth_reference="simulation (plant state)",
+                    truth_offset_at_start_m=[float(v) for v in truth_offset], sensing_preroll_s=sensing_preroll_s)
     series = TimeSeries(
-        t_s=t,
-        pos_nwu_m=r[:, [6, 8, 10]], vel_nwu_m_s=r[:, [7, 9, 11]],
-        euler_rad=r[:, [0, 2, 4]], euler_rate_rad_s=r[:, [1, 3, 5]],
+        t_s=t, **state, **truth,
         ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"], ref_acc_nwu_m_s2=ref["acc"],
         ref_yaw_rad=ref["yaw"],
         euler_sp_rad=r[:, _EULER_SP], thrust_n=r[:, _THRUST], torque_flu_nm=r[:, _TORQUE],

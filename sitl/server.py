@@ -122,7 +122,7 @@ class Sitl:
         g = self.params
         sensing = None
         if opts.sensors is not None and opts.sensors.profile != "perfect":
-            from .sensing import SensedState
+            from quadfo_mav.sensing.regime import SensedState
 
             sensing = SensedState(opts.sensors, opts.seed, vparams.gravity_m_s2)
         self.vehicle = SimVehicle(vparams, seed=opts.seed, noise=self._noise(), disturbance=dist,

@@ -125,7 +125,7 @@ class SimVehicle:
         self.battery_min = 0.5
         self.armed = False
         self.sensing = sensing
-        """A :class:`sitl.sensing.SensedState` (``mocap`` or ``gps`` profile), or None: the true state is published."""
+        """A :class:`quadfo_mav.sensing.regime.SensedState` (``mocap`` or ``gps`` profile), or None: the true state is published."""
         if sensing is not None:
             sensing.update(self.t_us, self.x)
 
@@ -235,7 +235,7 @@ class SimVehicle:
             return p
         x = self.x
         w = frames.euler_rates_to_body_rates((x[0], x[2], x[4]), (x[1], x[3], x[5]))  # FLU
-        if self.sensing is not None:  # the regime's estimate: the true state plus its error (sitl.sensing)
+        if self.sensing is not None:  # the regime's estimate: the true state plus its error (quadfo_mav.sensing.regime)
             ep, ev, ee, ew = self.sensing.err
             pos = (x[6] + ep[0], x[8] + ep[1], x[10] + ep[2])
             vel = (x[7] + ev[0], x[9] + ev[1], x[11] + ev[2])

@@ -106,3 +106,30 @@ def test_sitl_flight_with_gps_sensing_records_the_estimate_error(tmp_path):
     for ax in "xyz":
         assert 0.01 < est[ax]["rms"] < 1.0, (ax, est[ax])
     assert est["z"]["tau_s"] is None or est["z"]["tau_s"] > 0.5
+
+
+def test_in_process_sim_under_each_regime_records_estimate_and_truth(tmp_path):
+    """`quadfo-mav sim --sensors all`: three run directories and a comparison whose figures come from them; under
+    gps the controller flew on an estimate that was centimetres to decimetres from the truth."""
+    from quadfo_mav.cli import main
+
+    out = tmp_path / "cmp"
+    assert main(["sim", "--sensors", "all", "--controller", "pid", "--duration", "4", "--no-plots",
+                 "--out", str(out)]) == 0
+    docs = {p: json.loads((out / p / "metrics.json").read_text()) for p in ("perfect", "mocap", "gps")}
+    assert "on_truth" not in docs["perfect"]["controllers"]["pid"]
+    mo, gp = docs["mocap"]["controllers"]["pid"], docs["gps"]["controllers"]["pid"]
+    assert all(mo["estimation"][a]["rms"] < 0.003 for a in "xyz")
+    assert all(0.01 < gp["estimation"][a]["rms"] < 1.0 for a in "xyz")
+    assert docs["gps"]["run"]["sensors"] == "gps"
+    text = (out / "comparison.md").read_text()
+    assert "| gps | cascade PID |" in text and "Which claim held in which regime" in text
+    cmp = json.loads((out / "comparison.json").read_text())
+    row = next(r for r in cmp["rows"] if r["sensors"] == "gps")
+    assert row["estimation_rms_m"] == [gp["estimation"][a]["rms"] for a in "xyz"]
+
+
+def test_sim_rejects_an_unknown_profile():
+    from quadfo_mav.cli import main
+
+    assert main(["sim", "--sensors", "sonar", "--duration", "1"]) == 2

@@ -54,7 +54,7 @@ def test_run_directory_is_complete(run_dir):
             assert set(m[sig]) == {"effort", "total_variation"}
         assert "any" in m["saturation_s"]
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    assert set(cfg) == {"sim", "vehicle", "scenario", "controllers", "land_detector"}
+    assert set(cfg) == {"sim", "vehicle", "scenario", "controllers", "land_detector", "sensors"}
     assert cfg["vehicle"]["mass_kg"] == 2.0 and set(cfg["controllers"]) == set(ALL)
     assert cfg["scenario"]["reference"]["waypoints"][0]["pos_nwu_m"] == [0.6, 0.6, 0.6]
     s = TimeSeries.load_npz(run_dir / "timeseries-ptfsmc.npz")

@@ -2,7 +2,7 @@
 
     quadfo-mav sim [--scenario paper] [--controller ptfsmc --controller pttsmm --controller pid]
                    [--out DIR] [--config FILE] [--fractional-method M] [--duration S] [--dt S]
-                   [--control-dt S] [--seed N] [--no-plots] [--save-every K]
+                   [--control-dt S] [--seed N] [--sensors perfect|mocap|gps|all] [--no-plots] [--save-every K]
     quadfo-mav sim --runs N --vary PARAM=LO:HI [--vary ...] [--jobs J] ...   (batch, see quadfo_mav/batch.py)
 
 Writes a run directory (docs/run-directory.md): metrics.json (deterministic), timeseries-<controller>.npz,
@@ -40,6 +40,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dt", default="0.001", metavar="S", help="plant step in s (default 0.001)")
     parser.add_argument("--control-dt", metavar="S", help="controller period in s, a multiple of --dt (default: --dt)")
     parser.add_argument("--seed", default="0", metavar="N", help="seed of sensor noise and batch sampling (default 0)")
+    parser.add_argument("--sensors", metavar="P",
+                        help="what the controllers see: perfect (the plant state), mocap, gps (config/sensors.yaml; "
+                             "default: its profile, perfect), or all: one run directory per profile under --out "
+                             "and a comparison.md/comparison.json of the three")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures (report.md still written)")
     parser.add_argument("--save-every", default="1", metavar="K",
                         help="store every K-th sample in timeseries-*.npz (default 1: all; metrics always use all)")
@@ -96,13 +100,31 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--vary needs --runs N (the number of sampled runs)")
         jobs = _int("--jobs", args.jobs, 1, None)
         parse_vary(args.vary or [])
-    exp = prepare(scenario=args.scenario, controllers=args.controller, config_file=args.config,
-                  fractional_method=args.fractional_method, duration_s=args.duration, dt_s=args.dt,
-                  control_dt_s=args.control_dt, seed=seed)
+    from ..sensing import PROFILES
+
+    if args.sensors is not None and args.sensors not in PROFILES + ("all",):
+        raise ConfigError(f"--sensors {args.sensors!r} is not allowed: expected one of {', '.join(PROFILES + ('all',))}")
+    profiles = PROFILES if args.sensors == "all" else (args.sensors,)
+    if batch and len(profiles) > 1:
+        raise ConfigError("--sensors all runs single experiments; give one profile with --runs")
+    exps = [prepare(scenario=args.scenario, controllers=args.controller, config_file=args.config,
+                    fractional_method=args.fractional_method, duration_s=args.duration, dt_s=args.dt,
+                    control_dt_s=args.control_dt, seed=seed, sensors=p) for p in profiles]
     out = Path(args.out) if args.out else Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
     if batch:
-        return run_batch(exp, runs, args.vary or [], jobs, out)
-    return run_single(exp, out, plots=not args.no_plots, save_every=save_every)
+        return run_batch(exps[0], runs, args.vary or [], jobs, out)
+    if len(exps) == 1:
+        return run_single(exps[0], out, plots=not args.no_plots, save_every=save_every)
+    from ..comparison import write_comparison
+
+    docs = {}
+    for exp in exps:
+        print(f"== sensors: {exp.sensor_profile}", file=sys.stdout)
+        run_single(exp, out / exp.sensor_profile, plots=not args.no_plots, save_every=save_every)
+        docs[exp.sensor_profile] = json.loads((out / exp.sensor_profile / "metrics.json").read_text(encoding="utf-8"))
+    path = write_comparison(out, docs)
+    print(f"comparison of the sensing regimes: {path}", file=sys.stdout)
+    return 0
 
 
 def run_single(exp: Experiment, out: Path, plots: bool = True, save_every: int = 1, stderr: TextIO | None = None,

@@ -1,4 +1,6 @@
-"""The SITL's sensing regime: :mod:`quadfo_mav.sensing` run on the vehicle's true state (batch of N = 1).
+"""A sensing regime run on one vehicle's true state (:mod:`quadfo_mav.sensing` with a batch of N = 1): what
+the bundled SITL and the in-process simulation publish to their controllers. A plain class, ``update`` on the
+simulated clock, no I/O (the PositionControl pattern).
 
 Every estimator period (``gps.estimator_rate_hz``, 250 Hz by default) the regime's step runs on the true state
 and the error it makes (estimate − truth, per published quantity) is kept; between steps the published state
@@ -13,8 +15,9 @@ import math
 
 import numpy as np
 
-from quadfo_mav import frames
-from quadfo_mav.sensing import SensorConfig, gps_init, gps_step, mocap_step
+from .. import frames
+from .pipeline import gps_init, gps_step, mocap_step
+from .profiles import SensorConfig
 
 
 class SensedState:
