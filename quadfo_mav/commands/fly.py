@@ -35,6 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sensors", choices=("perfect", "mocap", "gps"),
                         help="without --connect: the bundled SITL's sensor profile (config/sensors.yaml; default "
                              "the config's sensors.profile, perfect)")
+    parser.add_argument("--seed", metavar="N", help="without --connect: seed of the bundled SITL's sensors (default 0)")
     parser.add_argument("--scenario", default="paper", metavar="NAME|FILE", help="scenario (default: paper)")
     parser.add_argument("--controller", default="ptfsmc", metavar="NAME", help="ptfsmc (default), pttsmm or pid")
     parser.add_argument("--output", metavar="MODE",
@@ -94,8 +95,13 @@ def run(args: argparse.Namespace) -> int:
 
         sections = load_overrides(args.config) if args.config else {}
         sitl_options = {"sensors": load_sensors(sections.get("sensors"), args.sensors)}
-    elif args.sensors is not None:
-        raise ConfigError("--sensors chooses the bundled SITL's sensors: it needs no --connect (a real vehicle has its own)")
+        if args.seed is not None:
+            if not args.seed.isdigit():
+                raise ConfigError(f"--seed {args.seed!r} is not allowed: expected a whole number >= 0")
+            sitl_options["seed"] = int(args.seed)
+    elif args.sensors is not None or args.seed is not None:
+        raise ConfigError("--sensors and --seed choose the bundled SITL's sensors: they need no --connect (a real "
+                          "vehicle has its own)")
     if args.require_signed and not args.signing_key:
         raise ConfigError("--require-signed needs --signing-key FILE")
     plan = plan_from_options(connect=args.connect, scenario=args.scenario, controller=args.controller,
