@@ -606,7 +606,7 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
     facts = [f"scenario **{run.get('scenario', '?')}**", f"controllers {', '.join(label(n) for n in ctl)}"]
     for key, fmt in (("duration_s", "duration {:g} s"), ("dt_s", "plant step {:g} s"),
                      ("control_dt_s", "control period {:g} s"), ("seed", "seed {}"),
-                     ("fractional_method", "fractional method {}")):
+                     ("fractional_method", "fractional method {}"), ("sensors", "sensors **{}**")):
         if run.get(key) is not None:
             facts.append(fmt.format(run[key]))
     g = _gains(config, PROPOSED)
@@ -633,7 +633,8 @@ def render_markdown(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
     if truth:
         lines += ["Ground truth: " + _truth_sentence(metrics) + ". The verdicts below and every tracking figure in "
                   "them are on the true state (what the vehicle did); the controller flew on the estimate.", ""]
-    lines += ["## Which of the paper's claims held in this run", ""]
+    regime = run.get("sensors")
+    lines += ["## Which of the paper's claims held in this run" + (f" (sensing: {regime})" if regime else ""), ""]
     if not claims:
         lines.append("No claim could be tested (the run needs PTFSMC and a comparator).")
     counts: dict[str, int] = {}

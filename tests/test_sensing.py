@@ -133,3 +133,17 @@ def test_sim_rejects_an_unknown_profile():
     from quadfo_mav.cli import main
 
     assert main(["sim", "--sensors", "sonar", "--duration", "1"]) == 2
+
+
+def test_sitl_command_line_takes_the_profile_and_checks_the_config(tmp_path, capsys):
+    from sitl.__main__ import build_parser, main, options_from_args
+
+    o = options_from_args(build_parser().parse_args(["--sensors", "gps", "--truth", "none"]))
+    assert o.sensors.profile == "gps" and o.truth_links == ()
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("sensors: {profile: mocap}\n")
+    o = options_from_args(build_parser().parse_args(["--config", str(cfg)]))
+    assert o.sensors.profile == "mocap" and o.truth_links == ("udpout:127.0.0.1:19410",)
+    cfg.write_text("sensors: {gps: {baro: {noise_m: -0.1}}}\n")
+    assert main(["--config", str(cfg)]) == 2
+    assert "key 'gps.baro.noise_m' = -0.1 is not allowed" in capsys.readouterr().err
