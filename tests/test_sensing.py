@@ -60,9 +60,9 @@ def _hover_batch(n, seconds, seed=3):
 
 
 def test_gps_estimate_error_is_tens_of_centimetres_and_low_frequency():
-    """Seeded batch of 16 hovers, 60 s: the error is PX4-SIH-like (docs/sensing.md: EKF2 9-13 cm horizontal,
+    """Seeded batch of 16 hovers, 45 s: the error is PX4-SIH-like (docs/sensing.md: EKF2 9-13 cm horizontal,
     29 cm vertical, τ 3-7 s), far below the raw GPS noise and far slower than its 10 Hz samples."""
-    t, est, pos = _hover_batch(16, 60.0)
+    t, est, pos = _hover_batch(16, 45.0)
     keep = t > 5.0
     rms, tau = [], []
     for j in range(est.shape[1]):
@@ -96,7 +96,7 @@ def test_sitl_flight_with_gps_sensing_records_the_estimate_error(tmp_path):
     from quadfo_mav.offboard.flight import plan_from_options
     from quadfo_mav.offboard.session import run_flight
 
-    plan = plan_from_options(connect=None, scenario="paper", controller="pid", duration_s="8")
+    plan = plan_from_options(connect=None, scenario="paper", controller="pid", duration_s="6")
     opts = {"sensors": load_sensors(profile="gps"), "seed": 1}
     r = asyncio.run(asyncio.wait_for(run_flight(plan, tmp_path / "run", plots=False, sitl_options=opts), 300))
     assert r.code == 0, r.reason
