@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..metrics import compute_metrics, definitions
+    from ..metrics import compute_metrics_with_truth, definitions
     from ..report import dump_metrics, load_run, metrics_document, summary_table, write_report
 
     d = Path(args.run_dir)
@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         if missing:
             raise ConfigError(f"{d}: --recompute needs the time series of {', '.join(missing)} "
                               f"(timeseries-<controller>.npz)")
-        metrics = metrics_document(metrics.get("run", {}), {n: compute_metrics(s) for n, s in series.items()},
+        metrics = metrics_document(metrics.get("run", {}), {n: compute_metrics_with_truth(s) for n, s in series.items()},
                                    definitions())
         out.mkdir(parents=True, exist_ok=True)
         (out / "metrics.json").write_text(dump_metrics(metrics), encoding="utf-8")
