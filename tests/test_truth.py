@@ -113,3 +113,8 @@ def test_sitl_flight_records_truth_beside_the_estimate(tmp_path):
     z = np.load(tmp_path / "run" / "truth.npz")
     assert z["raw"].shape[1] == 12 and len(z["t_vehicle_s"]) > 500
     assert "Ground truth" in (tmp_path / "run" / "report.md").read_text()
+    # an observer only: the same flight without the truth sends the very same setpoints
+    r2 = asyncio.run(asyncio.wait_for(run_flight(plan, tmp_path / "bare", plots=False, truth=False), 240))
+    assert r2.code == 0 and not (tmp_path / "bare" / "truth.npz").exists()
+    a, b = np.load(tmp_path / "run" / "ticks.npz"), np.load(tmp_path / "bare" / "ticks.npz")
+    assert np.array_equal(a["setpoint"], b["setpoint"], equal_nan=True) and np.array_equal(a["stamp_us"], b["stamp_us"])
