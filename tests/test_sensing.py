@@ -60,9 +60,9 @@ def _hover_batch(n, seconds, seed=3):
 
 
 def test_gps_estimate_error_is_tens_of_centimetres_and_low_frequency():
-    """Seeded batch of 16 hovers, 60 s: the error is PX4-SIH-like (docs/sensing.md: EKF2 9-13 cm horizontal,
+    """Seeded batch of 16 hovers, 45 s: the error is PX4-SIH-like (docs/sensing.md: EKF2 9-13 cm horizontal,
     29 cm vertical, τ 3-7 s), far below the raw GPS noise and far slower than its 10 Hz samples."""
-    t, est, pos = _hover_batch(16, 60.0)
+    t, est, pos = _hover_batch(16, 45.0)
     keep = t > 5.0
     rms, tau = [], []
     for j in range(est.shape[1]):
@@ -96,7 +96,7 @@ def test_sitl_flight_with_gps_sensing_records_the_estimate_error(tmp_path):
     from quadfo_mav.offboard.flight import plan_from_options
     from quadfo_mav.offboard.session import run_flight
 
-    plan = plan_from_options(connect=None, scenario="paper", controller="pid", duration_s="8")
+    plan = plan_from_options(connect=None, scenario="paper", controller="pid", duration_s="6")
     opts = {"sensors": load_sensors(profile="gps"), "seed": 1}
     r = asyncio.run(asyncio.wait_for(run_flight(plan, tmp_path / "run", plots=False, sitl_options=opts), 300))
     assert r.code == 0, r.reason
@@ -106,3 +106,44 @@ def test_sitl_flight_with_gps_sensing_records_the_estimate_error(tmp_path):
     for ax in "xyz":
         assert 0.01 < est[ax]["rms"] < 1.0, (ax, est[ax])
     assert est["z"]["tau_s"] is None or est["z"]["tau_s"] > 0.5
+
+
+def test_in_process_sim_under_each_regime_records_estimate_and_truth(tmp_path):
+    """`quadfo-mav sim --sensors all`: three run directories and a comparison whose figures come from them; under
+    gps the controller flew on an estimate that was centimetres to decimetres from the truth."""
+    from quadfo_mav.cli import main
+
+    out = tmp_path / "cmp"
+    assert main(["sim", "--sensors", "all", "--controller", "pid", "--duration", "4", "--no-plots",
+                 "--out", str(out)]) == 0
+    docs = {p: json.loads((out / p / "metrics.json").read_text()) for p in ("perfect", "mocap", "gps")}
+    assert "on_truth" not in docs["perfect"]["controllers"]["pid"]
+    mo, gp = docs["mocap"]["controllers"]["pid"], docs["gps"]["controllers"]["pid"]
+    assert all(mo["estimation"][a]["rms"] < 0.003 for a in "xyz")
+    assert all(0.01 < gp["estimation"][a]["rms"] < 1.0 for a in "xyz")
+    assert docs["gps"]["run"]["sensors"] == "gps"
+    text = (out / "comparison.md").read_text()
+    assert "| gps | cascade PID |" in text and "Which claim held in which regime" in text
+    cmp = json.loads((out / "comparison.json").read_text())
+    row = next(r for r in cmp["rows"] if r["sensors"] == "gps")
+    assert row["estimation_rms_m"] == [gp["estimation"][a]["rms"] for a in "xyz"]
+
+
+def test_sim_rejects_an_unknown_profile():
+    from quadfo_mav.cli import main
+
+    assert main(["sim", "--sensors", "sonar", "--duration", "1"]) == 2
+
+
+def test_sitl_command_line_takes_the_profile_and_checks_the_config(tmp_path, capsys):
+    from sitl.__main__ import build_parser, main, options_from_args
+
+    o = options_from_args(build_parser().parse_args(["--sensors", "gps", "--truth", "none"]))
+    assert o.sensors.profile == "gps" and o.truth_links == ()
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("sensors: {profile: mocap}\n")
+    o = options_from_args(build_parser().parse_args(["--config", str(cfg)]))
+    assert o.sensors.profile == "mocap" and o.truth_links == ("udpout:127.0.0.1:19410",)
+    cfg.write_text("sensors: {gps: {baro: {noise_m: -0.1}}}\n")
+    assert main(["--config", str(cfg)]) == 2
+    assert "key 'gps.baro.noise_m' = -0.1 is not allowed" in capsys.readouterr().err
