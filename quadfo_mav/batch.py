@@ -417,8 +417,10 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
                         bar.update(n)
         except KeyboardInterrupt:
             execute.close()
+            again = command + (["--scheduler", scheduler] if scheduler else ["--jobs", str(jobs)] if jobs else []) + (
+                ["--shard-size", str(shard_flights)] if shard_flights else [])
             print(f"quadfo-mav: interrupted: {len(store.rows)} of {len(every)} flights are saved in "
-                  f"{store.results_path}; resume with: {shlex.join(command)}", file=err)
+                  f"{store.results_path}; resume with: {shlex.join(again)}", file=err)
             return 130
         finally:
             execute.close()

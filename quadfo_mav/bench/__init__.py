@@ -39,6 +39,8 @@ REQUIRED_KEYS = tuple(k for ks in SECTION_KEYS.values() for k in ks)
 
 DEFAULT_REPEATS = {False: 9, True: 5}
 """Repeats of each micro-benchmark (full, quick); whole-loop runs use at most 3 (see :mod:`.loops`)."""
+FLOOR_BLOCKS = {False: (7, 0.02), True: (5, 0.01)}
+"""(blocks, seconds per block) of each floor measurement (full, quick)."""
 LOOP_REPEATS_MAX = {False: 3, True: 3}
 """Most repeats of a whole-loop measurement (each one is a whole flight)."""
 
@@ -80,7 +82,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
             continue
         if progress:
             progress(s)
-        before = floor.measure()
+        before = floor.measure(*FLOOR_BLOCKS[quick])
         t0 = time.perf_counter()
         try:
             res = _run_section(s, ctx, hs, reps, loop_reps, quick)
@@ -88,7 +90,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
             res = {k: None for k in SECTION_KEYS[s]}
             res["not_measured"] = {k: f"section '{s}' failed: {type(e).__name__}: {e}" for k in SECTION_KEYS[s]}
         elapsed[s] = round(time.perf_counter() - t0, 2)
-        floors[s] = (before, floor.measure())
+        floors[s] = (before, floor.measure(*FLOOR_BLOCKS[quick]))
         for k, v in res.items():
             if k == "details":
                 details[s] = v
