@@ -229,20 +229,25 @@ def _ignore_sigint() -> None:
 
 def _process_pool(engine_name: str, exp: Experiment, work: list[list[Flight]], jobs: int) -> Iterator[list[Row]]:
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
+    finished = False
     try:
         pending = {pool.submit(fly_shard, engine_name, exp, shard) for shard in work}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
                 yield f.result()
+        finished = True
     finally:
-        pool.shutdown(wait=False, cancel_futures=True)
-        stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
-        if stop is not None:
-            stop()
-        else:  # the running shards would otherwise finish first (their flights are lost anyway)
-            for p in list((getattr(pool, "_processes", None) or {}).values()):
-                p.terminate()
+        if finished:  # idle workers: let them exit (and be reaped)
+            pool.shutdown(wait=True)
+        else:  # interrupted or failed: the running shards would otherwise finish first (their flights are lost)
+            pool.shutdown(wait=False, cancel_futures=True)
+            stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+            if stop is not None:
+                stop()
+            else:
+                for p in list((getattr(pool, "_processes", None) or {}).values()):
+                    p.terminate()
 
 
 def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: str) -> Iterator[list[Row]]:

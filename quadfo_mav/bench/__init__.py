@@ -72,6 +72,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
     not_measured: dict = {}
     details: dict = {}
     elapsed: dict = {}
+    elapsed_cpu: dict = {}
     floors: dict = {}
     ctx: dict = {}
     hs = histories(quick)
@@ -83,13 +84,14 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
         if progress:
             progress(s)
         before = floor.measure(*FLOOR_BLOCKS[quick])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), timing.cpu_s_with_children()
         try:
             res = _run_section(s, ctx, hs, reps, loop_reps, quick)
         except Exception as e:  # a section that breaks says so; the others still run
             res = {k: None for k in SECTION_KEYS[s]}
             res["not_measured"] = {k: f"section '{s}' failed: {type(e).__name__}: {e}" for k in SECTION_KEYS[s]}
         elapsed[s] = round(time.perf_counter() - t0, 2)
+        elapsed_cpu[s] = round(timing.cpu_s_with_children() - c0, 2)
         floors[s] = (before, floor.measure(*FLOOR_BLOCKS[quick]))
         for k, v in res.items():
             if k == "details":
@@ -101,6 +103,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
     out["not_measured"] = not_measured
     out["load_average_end"] = timing.load_average()
     out["elapsed_s"] = elapsed
+    out["elapsed_cpu_s"] = elapsed_cpu
     out["details"] = details
     by_section = {s: timing._round(0.5 * (a["us_per_step"] + b["us_per_step"]), 4) for s, (a, b) in floors.items()}
     out["floor_us"] = timing.spread(list(by_section.values()))["median"] if by_section else None
@@ -376,8 +379,9 @@ def format_table(r: dict) -> str:
     ]
     for row in rows:
         lines.append("  ".join(c.ljust(widths[i]) if i < k else c for i, c in enumerate(row)))
-    wall = sum((r.get("elapsed_s") or {}).values())
-    lines += ["", f"sections took {wall:.0f} s: " + ", ".join(f"{s} {v:.0f} s" for s, v in (r.get("elapsed_s") or {}).items())]
+    el, cpu = r.get("elapsed_s") or {}, r.get("elapsed_cpu_s") or {}
+    lines += ["", f"sections took {sum(el.values()):.0f} s wall, {sum(cpu.values()):.0f} s CPU (this process and its "
+              "children): " + ", ".join(f"{s} {v:.0f}/{cpu.get(s, 0):.0f} s" for s, v in el.items())]
     return "\n".join(lines)
 
 

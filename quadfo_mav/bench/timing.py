@@ -164,6 +164,12 @@ def peak_rss_mb() -> float:
     return kb / 1024.0
 
 
+def cpu_s_with_children() -> float:
+    """CPU seconds (user + system) of this process and of its children that have ended."""
+    me, ch = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
+
+
 # --- machine --------------------------------------------------------------------------------------------
 
 def machine() -> dict:
