@@ -259,7 +259,12 @@ def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: 
         from distributed import as_completed
 
         for f in as_completed(futures):
-            yield f.result()
+            try:
+                rows = f.result()
+            except ImportError as e:  # raised on a worker, unpickling the task
+                raise ConfigError(f"--scheduler {address!r}: a Dask worker cannot import {e.name or 'quadfo_mav'} ({e}): "
+                                  "install the same quadfo-mav on every worker (docs/campaigns.md)") from None
+            yield rows
     finally:
         if futures:
             client.cancel(futures)

@@ -315,8 +315,10 @@ def format_table(r: dict) -> str:
              "", "", "1", f"{_fmt(rec['vehicle_steps_per_s'])} vehicle-steps/s, {_fmt(rec['wall_s'])} s wall; "
              + rec.get("what", "")), fsteps.get(key))
         for n_vehicles, v in (rec.get("vehicle_steps_per_s_by_n") or {}).items():
-            put((f"{label}, N = {n_vehicles} [vehicle-steps/s]", _fmt(v), "", "", "", "1e6 / this = us per vehicle-step"),
-                floor.ratio(1e6 / v, fls.get("campaign")) if v else None)
+            mb = (rec.get("peak_mb_by_n") or {}).get(n_vehicles)
+            put((f"{label}, N = {n_vehicles} in one process [vehicle-steps/s]", _fmt(v), "", "", "",
+                 f"{_fmt((rec.get('simulated_s_by_n') or {}).get(n_vehicles))} s simulated; peak traced memory "
+                 f"{_fmt(mb)} MB"), floor.ratio(1e6 / v, fls.get("campaign")) if v else None)
     for k, label in (("rtf_inprocess", "in-process scenario [x real time]"),):
         if r.get(k) is None:
             missing(k, label)

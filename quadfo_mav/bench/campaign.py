@@ -6,10 +6,13 @@
   The figure is the aggregate real-time factor, flights × simulated s / wall s, including the pool's
   start-up, the metrics and the tables (what a campaign waits for). Two flights per core: each core flies
   two whole flights, so the figure is not one flight's start-up.
-- ``rtf_campaign_batched``: the batched engine's own benchmark (issue 12, part 2: 1,000 flights of 80 s),
-  when it has landed: :data:`BATCHED` names it, ``measure(quick: bool) -> dict`` returning at least
-  ``flights``, ``simulated_s_per_flight``, ``dt_s`` and ``wall_s`` (optionally ``vehicle_steps_per_s_by_n``
-  ``{N: steps/s}``, ``peak_rss_mb`` and ``what``). Until then it is "not measured" with the reason.
+- ``rtf_campaign_batched``: the batched engine's campaign (issue 12, part 2): 1,000 flights of the 80 s paper
+  scenario with PTFSMC at 1 kHz, sampled mass, inertia, motor time constant, disturbance and start, split
+  over one process per core (:func:`quadfo_mav.bench.vector.campaign`); beside it the batched engine's
+  vehicle-steps per second and memory for N = 1, 64, 1024 and 8192 flights in one process
+  (:func:`quadfo_mav.bench.vector.measure`). "Not measured" with the reason where that module is missing.
+
+Both are also given in floor steps (:mod:`.floor`) by the bench: wall µs per vehicle-step / the floor.
 """
 from __future__ import annotations
 
@@ -21,8 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
-BATCHED = ("quadfo_mav.bench.batched", "measure")
-"""Where the batched engine's campaign benchmark lives (module, function)."""
+BATCHED = "quadfo_mav.bench.vector"
+"""The batched engine's benchmark module (``campaign(flights, duration_s, workers)``, ``measure(sizes, duration_s)``)."""
+BATCHED_CAMPAIGN = {False: (1000, 80.0), True: (8, 0.5)}
+"""(flights, simulated s per flight) of the batched campaign: (full, quick)."""
+BATCHED_SIZES = {False: ((1, 64, 1024, 8192), (1.0, 1.0, 0.25, 0.1)), True: ((1, 64), (0.2, 0.2))}
+"""(N flights in one batch, simulated s for each N) of the vehicle-steps/s table: enough steps for a
+stable rate at each N, no more (8192 flights x 0.1 s is 819,200 vehicle-steps)."""
 
 SCALAR = {False: (2, 80.0), True: (1, 1.0)}
 """(flights per core, simulated s per flight) of the scalar campaign: (full, quick)."""
@@ -67,21 +75,31 @@ def scalar(quick: bool) -> dict:
 
 
 def batched(quick: bool) -> tuple[dict | None, str]:
-    modname, fn = BATCHED
     try:
-        mod = importlib.import_module(modname)
+        mod = importlib.import_module(BATCHED)
     except ModuleNotFoundError as e:
-        if e.name == modname:
-            return None, f"the batched engine's benchmark ({modname}.{fn}) has not landed"
-        return None, f"{modname} does not import ({type(e).__name__}: {e})"
-    except Exception as e:
-        return None, f"{modname} does not import ({type(e).__name__}: {e})"
-    r = getattr(mod, fn)(quick=quick)
-    sim_s = r["flights"] * r["simulated_s_per_flight"]
-    out = dict(r)
-    out["rtf"] = _sig(sim_s / r["wall_s"])
-    out["vehicle_steps_per_s"] = _sig(sim_s / r["dt_s"] / r["wall_s"])
-    return out, ""
+        if e.name == BATCHED:
+            return None, f"the batched engine's benchmark ({BATCHED}) has not landed"
+        return None, f"{BATCHED} does not import ({type(e).__name__}: {e})"
+    flights, duration = BATCHED_CAMPAIGN[quick]
+    workers = os.cpu_count() or 1
+    c = mod.campaign(flights=flights, duration_s=duration, workers=workers)
+    sizes, durations = BATCHED_SIZES[quick]
+    m = mod.measure(sizes=sizes, duration_s=durations)
+    sim_s = c["flights"] * c["simulated_s"]
+    by_n = m["by_flights"]
+    return {
+        "what": f"{BATCHED}.campaign: {c['flights']} flights of the paper scenario ({c['simulated_s']:g} s), PTFSMC "
+                f"at 1 kHz, sampled parameters, split over {c['workers']} processes (one batch each)",
+        "flights": c["flights"], "simulated_s_per_flight": c["simulated_s"], "workers": c["workers"],
+        "wall_s": _sig(c["wall_s"]), "rtf": _sig(sim_s / c["wall_s"]),
+        "vehicle_steps_per_s": _sig(sim_s / 1e-3 / c["wall_s"]),
+        "diverged": c["flights"] - c["completed"],
+        "vehicle_steps_per_s_by_n": {n: _sig(r["vehicle_steps_per_s"]) for n, r in by_n.items()},
+        "peak_mb_by_n": {n: r["peak_mb"] for n, r in by_n.items()},
+        "simulated_s_by_n": {n: r["simulated_s"] for n, r in by_n.items()},
+        "source": {"campaign": c, "measure": m},
+    }, ""
 
 
 def run(ctx: dict, quick: bool) -> dict:
@@ -96,7 +114,7 @@ def run(ctx: dict, quick: bool) -> dict:
     try:
         rec, why = batched(quick)
     except Exception as e:
-        rec, why = None, f"{BATCHED[0]}.{BATCHED[1]} failed: {type(e).__name__}: {e}"
+        rec, why = None, f"{BATCHED} failed: {type(e).__name__}: {e}"
     if rec is None:
         not_measured["rtf_campaign_batched"] = why
     else:
