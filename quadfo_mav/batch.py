@@ -229,20 +229,25 @@ def _ignore_sigint() -> None:
 
 def _process_pool(engine_name: str, exp: Experiment, work: list[list[Flight]], jobs: int) -> Iterator[list[Row]]:
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
+    finished = False
     try:
         pending = {pool.submit(fly_shard, engine_name, exp, shard) for shard in work}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
                 yield f.result()
+        finished = True
     finally:
-        pool.shutdown(wait=False, cancel_futures=True)
-        stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
-        if stop is not None:
-            stop()
-        else:  # the running shards would otherwise finish first (their flights are lost anyway)
-            for p in list((getattr(pool, "_processes", None) or {}).values()):
-                p.terminate()
+        if finished:  # idle workers: let them exit (and be reaped)
+            pool.shutdown(wait=True)
+        else:  # interrupted or failed: the running shards would otherwise finish first (their flights are lost)
+            pool.shutdown(wait=False, cancel_futures=True)
+            stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+            if stop is not None:
+                stop()
+            else:
+                for p in list((getattr(pool, "_processes", None) or {}).values()):
+                    p.terminate()
 
 
 def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: str) -> Iterator[list[Row]]:
@@ -254,7 +259,12 @@ def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: 
         from distributed import as_completed
 
         for f in as_completed(futures):
-            yield f.result()
+            try:
+                rows = f.result()
+            except ImportError as e:  # raised on a worker, unpickling the task
+                raise ConfigError(f"--scheduler {address!r}: a Dask worker cannot import {e.name or 'quadfo_mav'} ({e}): "
+                                  "install the same quadfo-mav on every worker (docs/campaigns.md)") from None
+            yield rows
     finally:
         if futures:
             client.cancel(futures)
@@ -417,8 +427,10 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
                         bar.update(n)
         except KeyboardInterrupt:
             execute.close()
+            again = command + (["--scheduler", scheduler] if scheduler else ["--jobs", str(jobs)] if jobs else []) + (
+                ["--shard-size", str(shard_flights)] if shard_flights else [])
             print(f"quadfo-mav: interrupted: {len(store.rows)} of {len(every)} flights are saved in "
-                  f"{store.results_path}; resume with: {shlex.join(command)}", file=err)
+                  f"{store.results_path}; resume with: {shlex.join(again)}", file=err)
             return 130
         finally:
             execute.close()

@@ -39,6 +39,8 @@ REQUIRED_KEYS = tuple(k for ks in SECTION_KEYS.values() for k in ks)
 
 DEFAULT_REPEATS = {False: 9, True: 5}
 """Repeats of each micro-benchmark (full, quick); whole-loop runs use at most 3 (see :mod:`.loops`)."""
+FLOOR_BLOCKS = {False: (7, 0.02), True: (5, 0.01)}
+"""(blocks, seconds per block) of each floor measurement (full, quick)."""
 LOOP_REPEATS_MAX = {False: 3, True: 3}
 """Most repeats of a whole-loop measurement (each one is a whole flight)."""
 
@@ -70,6 +72,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
     not_measured: dict = {}
     details: dict = {}
     elapsed: dict = {}
+    elapsed_cpu: dict = {}
     floors: dict = {}
     ctx: dict = {}
     hs = histories(quick)
@@ -80,15 +83,16 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
             continue
         if progress:
             progress(s)
-        before = floor.measure()
-        t0 = time.perf_counter()
+        before = floor.measure(*FLOOR_BLOCKS[quick])
+        t0, c0 = time.perf_counter(), timing.cpu_s_with_children()
         try:
             res = _run_section(s, ctx, hs, reps, loop_reps, quick)
         except Exception as e:  # a section that breaks says so; the others still run
             res = {k: None for k in SECTION_KEYS[s]}
             res["not_measured"] = {k: f"section '{s}' failed: {type(e).__name__}: {e}" for k in SECTION_KEYS[s]}
         elapsed[s] = round(time.perf_counter() - t0, 2)
-        floors[s] = (before, floor.measure())
+        elapsed_cpu[s] = round(timing.cpu_s_with_children() - c0, 2)
+        floors[s] = (before, floor.measure(*FLOOR_BLOCKS[quick]))
         for k, v in res.items():
             if k == "details":
                 details[s] = v
@@ -99,6 +103,7 @@ def run_bench(only: tuple[str, ...] | None = None, quick: bool = False, repeats:
     out["not_measured"] = not_measured
     out["load_average_end"] = timing.load_average()
     out["elapsed_s"] = elapsed
+    out["elapsed_cpu_s"] = elapsed_cpu
     out["details"] = details
     by_section = {s: timing._round(0.5 * (a["us_per_step"] + b["us_per_step"]), 4) for s, (a, b) in floors.items()}
     out["floor_us"] = timing.spread(list(by_section.values()))["median"] if by_section else None
@@ -310,8 +315,10 @@ def format_table(r: dict) -> str:
              "", "", "1", f"{_fmt(rec['vehicle_steps_per_s'])} vehicle-steps/s, {_fmt(rec['wall_s'])} s wall; "
              + rec.get("what", "")), fsteps.get(key))
         for n_vehicles, v in (rec.get("vehicle_steps_per_s_by_n") or {}).items():
-            put((f"{label}, N = {n_vehicles} [vehicle-steps/s]", _fmt(v), "", "", "", "1e6 / this = us per vehicle-step"),
-                floor.ratio(1e6 / v, fls.get("campaign")) if v else None)
+            mb = (rec.get("peak_mb_by_n") or {}).get(n_vehicles)
+            put((f"{label}, N = {n_vehicles} in one process [vehicle-steps/s]", _fmt(v), "", "", "",
+                 f"{_fmt((rec.get('simulated_s_by_n') or {}).get(n_vehicles))} s simulated; peak traced memory "
+                 f"{_fmt(mb)} MB"), floor.ratio(1e6 / v, fls.get("campaign")) if v else None)
     for k, label in (("rtf_inprocess", "in-process scenario [x real time]"),):
         if r.get(k) is None:
             missing(k, label)
@@ -374,8 +381,9 @@ def format_table(r: dict) -> str:
     ]
     for row in rows:
         lines.append("  ".join(c.ljust(widths[i]) if i < k else c for i, c in enumerate(row)))
-    wall = sum((r.get("elapsed_s") or {}).values())
-    lines += ["", f"sections took {wall:.0f} s: " + ", ".join(f"{s} {v:.0f} s" for s, v in (r.get("elapsed_s") or {}).items())]
+    el, cpu = r.get("elapsed_s") or {}, r.get("elapsed_cpu_s") or {}
+    lines += ["", f"sections took {sum(el.values()):.0f} s wall, {sum(cpu.values()):.0f} s CPU (this process and its "
+              "children): " + ", ".join(f"{s} {v:.0f}/{cpu.get(s, 0):.0f} s" for s, v in el.items())]
     return "\n".join(lines)
 
 
