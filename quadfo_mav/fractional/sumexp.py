@@ -189,6 +189,15 @@ class ExpBank:
         self._parity = 0
         self._count = 0
 
+    def __setstate__(self, state: dict) -> None:
+        """After a copy or an unpickling: ``_u``, ``_z`` and ``_slots`` are views of ``_state`` (step writes
+        through them), which copy.deepcopy and pickle turn into separate arrays."""
+        self.__dict__.update(state)
+        m, nc = self._u.shape[0], self.channels
+        self._u = self._state[:m]
+        self._z = self._state[m:]
+        self._slots = (self._state[m : m + nc], self._state[m + nc :])
+
     def reset(self) -> None:
         """Forget all history (zero initial state)."""
         self._state[:] = 0.0

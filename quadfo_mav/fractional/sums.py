@@ -127,6 +127,16 @@ class ExpSum(_Split):
         self._tmp = np.zeros((k, ng * cm))
         self.reset()
 
+    def __setstate__(self, state: dict) -> None:
+        """After a copy or an unpickling: ``_flat``, ``_u``, ``_slots`` and ``_hist_flat`` are views of ``_s`` and
+        ``_hist`` (commit writes through them), which copy.deepcopy and pickle turn into separate arrays."""
+        self.__dict__.update(state)
+        k, ns = self._u.shape[0], self._slots.shape[0]
+        self._flat = self._s.reshape(-1)
+        self._u = self._s[:k]
+        self._slots = self._s[k : k + ns]
+        self._hist_flat = self._hist.reshape(-1)
+
     def reset(self) -> None:
         """Forget all history (zero initial state)."""
         self._s[:] = 0.0
