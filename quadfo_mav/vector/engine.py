@@ -44,7 +44,11 @@ from ..simulate import _NCOL, check_steps
 from ..state import SAT_ROTOR, SAT_THRUST, SAT_TILT, SAT_TORQUE, SAT_VERTICAL
 from ..timeseries import TimeSeries
 
-__all__ = ["simulate_flights", "FlightsResult"]
+__all__ = ["simulate_flights", "FlightsResult", "METRIC_COLUMNS"]
+
+METRIC_COLUMNS = (0, 2, 4, 6, 8, 10, 16, 17, 18, 19, 20, 21, 22, 23, 34, 35, 36, 37, 38, 39, 40)
+"""The columns of simulate()'s row that :func:`quadfo_mav.metrics.compute_metrics` reads (angles, positions,
+attitude setpoint, thrust, torques, saturation, σ, landed): 21 of 41, for campaigns that record only them."""
 
 _L = ERROR_LIMIT
 _PI = math.pi
@@ -836,7 +840,8 @@ class FlightsResult:
     t_s: np.ndarray | None
     """Recorded sample times (shared by all flights), or None without a record."""
     record: np.ndarray | None
-    """(samples, 41, N): simulate()'s row layout (state, command, errors, σ, landed) per recorded sample."""
+    """(samples, columns, N): the ``columns`` of simulate()'s row (state, command, errors, σ, landed)."""
+    columns: tuple[int, ...]
     recorded: np.ndarray
     """Rows of ``record`` that are valid per flight (a diverged flight keeps the samples before it)."""
     diverged_at_s: np.ndarray
@@ -852,7 +857,18 @@ class FlightsResult:
         if self.record is None:
             raise ValueError("no record: call simulate_flights(..., record_every=k)")
         m = int(self.recorded[i])
-        r = self.record[:m, :, i]
+        at = {c: j for j, c in enumerate(self.columns)}
+        rec = self.record
+
+        def cols(a: int, b: int | None = None, step: int = 1, dtype=float):
+            want = [a] if b is None else list(range(a, b, step))
+            if not all(c in at for c in want):
+                return None
+            v = rec[:m, [at[c] for c in want], i].astype(dtype)
+            return v[:, 0] if b is None else v
+
+        def zeros3(v):
+            return np.broadcast_to(0.0, (m, 3)) if v is None else v
         t = self.t_s[:m]
         ref = scenario.reference_arrays(t)
         info = dict(self.meta)
@@ -862,13 +878,13 @@ class FlightsResult:
             info["landed_at_s"] = None if math.isnan(self.landed_at_s[i]) else float(self.landed_at_s[i])
         info.update(meta or {})
         return TimeSeries(
-            t_s=t, pos_nwu_m=r[:, [6, 8, 10]], vel_nwu_m_s=r[:, [7, 9, 11]], euler_rad=r[:, [0, 2, 4]],
-            euler_rate_rad_s=r[:, [1, 3, 5]], ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"],
-            ref_acc_nwu_m_s2=ref["acc"], ref_yaw_rad=ref["yaw"], euler_sp_rad=r[:, 16:19], thrust_n=r[:, 19],
-            torque_flu_nm=r[:, 20:23], saturation=r[:, 23].astype(np.int64), ctrl_error=r[:, 28:34],
-            sigma=r[:, 34:40], rotor_speed_rad_s=r[:, 12:16], rotor_cmd_rad_s=r[:, 24:28],
+            t_s=t, pos_nwu_m=cols(6, 11, 2), vel_nwu_m_s=zeros3(cols(7, 12, 2)), euler_rad=cols(0, 5, 2),
+            euler_rate_rad_s=zeros3(cols(1, 6, 2)), ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"],
+            ref_acc_nwu_m_s2=ref["acc"], ref_yaw_rad=ref["yaw"], euler_sp_rad=cols(16, 19), thrust_n=cols(19),
+            torque_flu_nm=cols(20, 23), saturation=cols(23, dtype=np.int64), ctrl_error=cols(28, 34),
+            sigma=cols(34, 40), rotor_speed_rad_s=cols(12, 16), rotor_cmd_rad_s=cols(24, 28),
             disturbance=scenario.disturbance_array(t),
-            landed=None if self.landed_at_s is None else r[:, 40].astype(np.int64), meta=info)
+            landed=None if self.landed_at_s is None else cols(40, dtype=np.int64), meta=info)
 
 
 class _References:
@@ -960,6 +976,7 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                      sensor_noise: np.ndarray | None = None, dt_s: float = 1e-3, control_dt_s: float | None = None,
                      duration_s: float | None = None, land_detector: LandDetectorConfig | None = None,
                      escape_m: float = 1e3, record_every: int | None = None,
+                     record_columns: Sequence[int] | None = None,
                      meta: Mapping[str, Any] | None = None) -> FlightsResult:
     """Fly N flights together; flight i is ``simulate(controllers[i], Plant(plants[i]), scenario_i, ...)``.
 
@@ -974,7 +991,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     - ``noise_seed`` (N,) and ``sensor_noise`` (N, 4): each flight's seed and 1-σ noise (pos, vel, euler,
       euler rate); defaults: seed 0 and the scenario's ``sensor_noise``.
     - ``record_every``: record every k-th sample (and the last) as simulate() does; None: no record (then
-      the result carries only the outcome per flight).
+      the result carries only the outcome per flight). ``record_columns``: which of simulate()'s 41 row
+      columns to keep (default all; :data:`METRIC_COLUMNS` is what compute_metrics needs, half the memory).
     """
     wall0 = time.perf_counter()
     n_flights = len(controllers)
@@ -1027,7 +1045,13 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         rec_idx = np.arange(0, n, record_every)
         if rec_idx[-1] != n - 1:
             rec_idx = np.append(rec_idx, n - 1)
-        rec = np.empty((rec_idx.shape[0], _NCOL, N))
+        columns = tuple(range(_NCOL)) if record_columns is None else tuple(int(c) for c in record_columns)
+        rec = np.empty((rec_idx.shape[0], len(columns), N))
+        full = np.empty((_NCOL, N))
+        keep = np.asarray(columns, dtype=np.intp)
+        every_column = columns == tuple(range(_NCOL))
+    else:
+        columns = ()
     nrec = 0
 
     # --------------------------------------------------------------------------- the step, as stages
@@ -1111,9 +1135,12 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                     if not alive.any():
                         break
                 if rec is not None and (record_every == 1 or i % record_every == 0 or i == n - 1):
-                    rec[nrec, :16] = X
-                    rec[nrec, 16:40] = ctrl_row
-                    rec[nrec, 40] = landed_row
+                    row = rec[nrec] if every_column else full
+                    row[:16] = X
+                    row[16:40] = ctrl_row
+                    row[40] = landed_row
+                    if not every_column:
+                        np.take(full, keep, axis=0, out=rec[nrec])
                     nrec += 1
                 if i + 1 < n:
                     X = plant_step(P, X, omega, dscale * di[:, None])
@@ -1129,7 +1156,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     if record_every is not None and record_every > 1:
         info["recorded_every"] = record_every
     info.update(meta or {})
-    return FlightsResult(n=N, t_s=None if rec is None else rec_idx[:nrec] * dt_s, record=rec, recorded=recorded,
+    return FlightsResult(n=N, t_s=None if rec is None else rec_idx[:nrec] * dt_s, record=rec, columns=columns,
+                         recorded=recorded,
                          diverged_at_s=diverged_at, reason=reason,
                          landed_at_s=None if D is None else landed_at, wall_s=time.perf_counter() - wall0,
                          steps=n - 1, meta=info)

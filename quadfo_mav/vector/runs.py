@@ -1,0 +1,54 @@
+"""Batch-mode runs on the batched simulator: the metrics of sampled flights, as quadfo_mav.batch computes them.
+
+:func:`run_samples` is the vector engine's counterpart of ``quadfo_mav.batch._task`` for many runs at once:
+the same true vehicle, start and disturbance per sample (``batch.sample``'s dicts), the controller designed for
+the nominal vehicle and scenario, and for each run the metrics dict of
+:func:`quadfo_mav.metrics.compute_metrics` on the flight's series plus ``diverged_reason``. Flights are
+simulated ``chunk`` at a time with only the columns the metrics read (:data:`.engine.METRIC_COLUMNS`):
+21 floats per sample and flight, 13 MB per 80 s flight.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..metrics import compute_metrics
+from .engine import METRIC_COLUMNS, simulate_flights
+
+__all__ = ["run_samples", "DEFAULT_CHUNK"]
+
+DEFAULT_CHUNK = 64
+"""Flights per engine call: 64 × 13 MB of record for the 80 s paper scenario."""
+
+
+def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], chunk: int = DEFAULT_CHUNK,
+                design=None) -> list[dict[str, Any]]:
+    """Metrics of each sampled run of ``controller`` (``exp``: a :class:`quadfo_mav.experiment.Experiment`).
+
+    ``design``: the controller to fly (default ``exp.build(controller)``, the nominal design)."""
+    ctrl = exp.build(controller) if design is None else design
+    v = exp.vehicle
+    sc = exp.scenario
+    sx, sy, sz = sc.start_pos_nwu_m
+    out: list[dict[str, Any]] = []
+    for c0 in range(0, len(samples), chunk):
+        part = samples[c0:c0 + chunk]
+        n = len(part)
+        plants = [v.replace(mass_kg=v.mass_kg * s["mass"], inertia_kg_m2=tuple(i * s["inertia"] for i in v.inertia_kg_m2))
+                  for s in part]
+        starts = np.array([(sx + s["initial_error"] * math.cos(s["initial_error_dir_rad"]),
+                            sy + s["initial_error"] * math.sin(s["initial_error_dir_rad"]), sz) for s in part])
+        res = simulate_flights([ctrl] * n, plants, sc, models=[v] * n, starts_nwu_m=starts,
+                               disturbance_scale=np.array([s["disturbance"] for s in part]),
+                               noise_seed=[exp.seed] * n, dt_s=exp.dt_s, control_dt_s=exp.control_dt_s,
+                               land_detector=exp.land_detector, record_every=1, record_columns=METRIC_COLUMNS,
+                               meta={"controller": controller, "seed": exp.seed})
+        for i, s in enumerate(part):
+            sci = sc.replace(disturbance_scale=sc.disturbance_scale * s["disturbance"],
+                             start_pos_nwu_m=tuple(starts[i].tolist()))
+            m = compute_metrics(res.series(i, sci))
+            m["diverged_reason"] = res.reason[i]
+            out.append(m)
+    return out
