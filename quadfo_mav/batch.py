@@ -146,6 +146,14 @@ def _task(run: int, controller: str, s: dict[str, float]) -> tuple[int, str, dic
     return run, controller, m
 
 
+def _vector_task(controller: str, runs: list[int], samples: list[dict[str, float]]) -> list[tuple[int, str, dict]]:
+    """Runs ``runs`` of ``controller`` on the batched simulator (quadfo_mav.vector), one engine call per chunk."""
+    from .vector.runs import run_samples
+
+    assert _EXP is not None
+    return [(k, controller, m) for k, m in zip(runs, run_samples(_EXP, controller, samples))]
+
+
 # ------------------------------------------------------------------------------------------- driver
 def _pct(values: list[float], q: float) -> float | None:
     v = [x for x in values if not math.isnan(x)]  # +inf (never settled) is a value; an observed one is reported
@@ -194,27 +202,44 @@ def summary_text(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+ENGINES = ("vector", "scalar")
+"""``vector``: flights as arrays (quadfo_mav.vector), each worker one batch of runs; ``scalar``: one
+simulate() per run and controller. Same metrics (the vector engine equals simulate(), tested)."""
+
+
 def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int | None, out: Path,
-              stderr=None, stdout=None) -> int:
+              stderr=None, stdout=None, engine: str = "vector") -> int:
     err = sys.stderr if stderr is None else stderr
     so = sys.stdout if stdout is None else stdout
     vary = parse_vary(vary_items)
     samples = sample(vary, runs, exp.seed)
     out.mkdir(parents=True, exist_ok=True)
     workers = jobs or os.cpu_count() or 1
+    if engine not in ENGINES:
+        raise ConfigError(f"--engine {engine!r} is not allowed: expected one of {', '.join(ENGINES)}")
     tasks = [(k, c, samples[k]) for k in range(runs) for c in exp.controllers]
     results: dict[tuple[int, str], dict[str, Any]] = {}
     tty = bool(getattr(err, "isatty", lambda: False)())
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers, initializer=_init, initargs=(exp.spec(),)) as pool:
-        futures = [pool.submit(_task, *t) for t in tasks]
-        for i, f in enumerate(futures):
-            run, c, m = f.result()
-            results[(run, c)] = m
-            if tty:
-                err.write(f"\rbatch: {i + 1}/{len(tasks)} flights ({workers} workers, "
-                          f"{time.perf_counter() - t0:.0f} s)" + ("\n" if i + 1 == len(tasks) else ""))
-                err.flush()
+        if engine == "vector":  # each worker flies an even share of the runs of one controller as one batch
+            futures = []
+            for c in exp.controllers:
+                for part in np.array_split(np.arange(runs), min(workers, runs)):
+                    ks = part.tolist()
+                    futures.append(pool.submit(_vector_task, c, ks, [samples[k] for k in ks]))
+            for f in futures:
+                for run, c, m in f.result():
+                    results[(run, c)] = m
+        else:
+            futures = [pool.submit(_task, *t) for t in tasks]
+            for i, f in enumerate(futures):
+                run, c, m = f.result()
+                results[(run, c)] = m
+                if tty:
+                    err.write(f"\rbatch: {i + 1}/{len(tasks)} flights ({workers} workers, "
+                              f"{time.perf_counter() - t0:.0f} s)" + ("\n" if i + 1 == len(tasks) else ""))
+                    err.flush()
 
     rows = []
     for k in range(runs):

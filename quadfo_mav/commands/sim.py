@@ -48,6 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     batch.add_argument("--vary", action="append", metavar="PARAM=LO:HI",
                        help="mass, inertia, disturbance (factors) or initial_error (m); repeatable")
     batch.add_argument("--jobs", metavar="J", help="worker processes (default: all cores)")
+    batch.add_argument("--engine", default="vector", metavar="E",
+                       help="vector (default: the runs of a worker flown together as arrays) or scalar (one "
+                            "simulate() per run)")
 
 
 def _int(name: str, value: str | None, lo: int, default: int | None = None) -> int | None:
@@ -101,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
                   control_dt_s=args.control_dt, seed=seed)
     out = Path(args.out) if args.out else Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
     if batch:
-        return run_batch(exp, runs, args.vary or [], jobs, out)
+        return run_batch(exp, runs, args.vary or [], jobs, out, engine=args.engine)
     return run_single(exp, out, plots=not args.no_plots, save_every=save_every)
 
 
