@@ -136,13 +136,22 @@ Row = dict
 """One flown flight: ``{"run", "controller", "sample", "metrics"}``, ``metrics`` being
 :func:`quadfo_mav.metrics.compute_metrics` of its series plus ``diverged_reason`` (plain JSON data)."""
 
-ENGINES: dict[str, str] = {"scalar": "quadfo_mav.batch:run_shard"}
+ENGINES: dict[str, str] = {"vector": "quadfo_mav.vector.runs:run_shard", "scalar": "quadfo_mav.batch:run_shard"}
 """Engine name → ``module:function`` with the signature of :func:`run_shard`. Every engine must give the
-same rows for the same flights, whatever the shards (a campaign may be resumed with other shards)."""
+same rows for the same flights, whatever the shards (a campaign may be resumed with other shards): the vector
+engine (quadfo_mav.vector, a shard's flights as arrays) equals simulate() per flight, tested."""
 
-DEFAULT_SHARD_FLIGHTS = {"scalar": 8}
+DEFAULT_SHARD_FLIGHTS = {"scalar": 8, "vector": 128}
 """Most flights in one shard when ``--shard-size`` is not given (fewer when there are few flights per
-worker): a scalar flight of the paper scenario takes seconds, and a killed shard is flown again."""
+worker): a scalar flight of the paper scenario takes seconds, and a killed shard is flown again; the vector
+engine's cost per flight falls with the batch up to about a hundred flights (docs/performance.md)."""
+
+
+def default_engine(exp: Experiment) -> str:
+    """``vector`` where the batched simulator flies what ``exp`` asks for, else ``scalar``."""
+    from .vector.runs import unsupported
+
+    return "scalar" if unsupported(exp) else "vector"
 
 
 def flights(controllers: Sequence[str], samples: Sequence[Mapping[str, float]]) -> list[Flight]:
@@ -385,12 +394,18 @@ def resume_command(exp: Experiment, runs: int, vary: Mapping[str, tuple[float, f
 
 
 def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int | None, out: Path,
-              stderr=None, stdout=None, scheduler: str | None = None, engine_name: str = "scalar",
+              stderr=None, stdout=None, scheduler: str | None = None, engine_name: str = "vector",
               shard_flights: int | None = None) -> int:
     """Run (or resume) the campaign in ``out``; 0 when every flight is done, 130 when interrupted."""
     err = sys.stderr if stderr is None else stderr
     so = sys.stdout if stdout is None else stdout
     engine(engine_name)  # a bad name fails before anything is written
+    if engine_name == "vector":
+        from .vector.runs import unsupported
+
+        why = unsupported(exp)
+        if why:
+            raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
     vary = parse_vary(vary_items)
     samples = sample(vary, runs, exp.seed)
     every = flights(exp.controllers, samples)

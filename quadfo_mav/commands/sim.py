@@ -61,6 +61,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     batch.add_argument("--scheduler", metavar="tcp://HOST:8786",
                        help="run the shards on this Dask distributed cluster instead (docs/campaigns.md)")
     batch.add_argument("--shard-size", metavar="K", help="flights per task (default: the engine's choice)")
+    batch.add_argument("--engine", metavar="E",
+                       help="vector (the flights of a shard flown together as arrays; the default where it applies: "
+                            "torque output, perfect sensing) or scalar (one simulate() per flight)")
 
 
 def _int(name: str, value: str | None, lo: int, default: int | None = None) -> int | None:
@@ -100,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--jobs and --scheduler exclude each other: --jobs is for this machine, the cluster's "
                           "workers are started with 'dask worker'")
     if batch:
-        from ..batch import parse_vary, run_batch
+        from ..batch import default_engine, parse_vary, run_batch
 
         runs = _int("--runs", args.runs, 1, None)
         if runs is None:
@@ -120,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
                     control_dt_s=args.control_dt, seed=seed, output=args.output, sensors=p) for p in profiles]
     out = Path(args.out) if args.out else Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
     if batch:
-        return run_batch(exps[0], runs, args.vary or [], jobs, out, scheduler=args.scheduler, shard_flights=shard)
+        return run_batch(exps[0], runs, args.vary or [], jobs, out, scheduler=args.scheduler, shard_flights=shard,
+                         engine_name=args.engine or default_engine(exps[0]))
     if len(exps) == 1:
         return run_single(exps[0], out, plots=not args.no_plots, save_every=save_every)
     from ..comparison import write_comparison
