@@ -131,10 +131,10 @@ def test_robust_scores_and_penalties():
 
 def test_attitude_output_flies_behind_the_autopilot_attitude_loop(tiny):
     s = load_tuning(tiny)
-    p = make_problem(TuneArgs("ptfsmc", "attitude"), s)
-    ctrl = p.build(start_values(p.gains, p.space, "ptfsmc"))
+    p = make_problem(TuneArgs("pttsmm", "attitude"), s)
+    ctrl = p.build(start_values(p.gains, p.space, "pttsmm"))
     assert ctrl.outer_every == 2 and ctrl.outer.dt_s == 0.01 and ctrl.dt_s == 0.005
-    m = p.evaluate_one(start_values(p.gains, p.space, "ptfsmc"), [dict(mass=1, inertia=1, motor_time_constant=1,
+    m = p.evaluate_one(start_values(p.gains, p.space, "pttsmm"), [dict(mass=1, inertia=1, motor_time_constant=1,
                        disturbance=1, initial_error_m=0, initial_error_dir_rad=0, sensor_noise=0, seed=0)])
     assert m[0, objective.COL["diverged"]] == 0 and m[0, objective.COL["max_pos_err_m"]] < 1.0
 
@@ -243,3 +243,33 @@ def test_sim_flies_attitude_output_behind_the_autopilot_loop(tmp_path):
     assert main(["sim", "--output", "attitude", "--controller", "pid", "--duration", "1", "--dt", "0.002",
                  "--control-dt", "0.004", "--no-plots", "--out", str(tmp_path / "s")]) == 0
     assert json.loads((tmp_path / "s" / "metrics.json").read_text())["run"]["output"] == "attitude"
+
+
+def test_ctrl_c_stops_workers_keeps_the_checkpoint_and_the_run_resumes(tmp_path, tiny):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "c"
+    cmd = [sys.executable, "-m", "quadfo_mav.cli", "tune", "--controller", "pttsmm", "--budget", "400", "--jobs", "2",
+           "--tuning", str(tiny), "--out", str(out)]
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, env=env,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        h = out / tuner.HISTORY
+        if h.exists() and json.loads(h.read_text())["generations"]:
+            break
+        time.sleep(0.1)
+    os.killpg(p.pid, signal.SIGINT)  # Ctrl-C reaches the whole process group, workers included
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 130, err
+    assert b"run the same command again to resume" in err
+    saved = json.loads((out / tuner.HISTORY).read_text())
+    assert 5 <= saved["evaluations"] < 400
+    # resumed with a smaller budget it ends at once, at what was saved; it is the same tune
+    st = tuner.load_state(out, saved["identity"])
+    assert st is not None and st.evaluations == saved["evaluations"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
+import signal
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Protocol, Sequence
@@ -117,6 +118,7 @@ _PROBLEM: Problem | None = None
 def _init(problem: Problem) -> None:
     global _PROBLEM
     _PROBLEM = problem
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it stops the pool
 
 
 def _task(gain_set: Mapping[str, float], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
@@ -137,13 +139,27 @@ class ScalarEvaluator:
         if self._pool is None:
             rows = [self.problem.evaluate_one(g, samples) for g in gain_sets]
         else:
-            rows = list(self._pool.map(_task, gain_sets, [samples] * len(gain_sets)))
+            try:
+                rows = list(self._pool.map(_task, gain_sets, [samples] * len(gain_sets)))
+            except BaseException:  # Ctrl-C or a kill of a worker: the batch is lost, the checkpoint is not
+                self.close(abort=True)
+                raise
         return np.stack(rows) if rows else np.empty((0, len(samples), len(METRICS)))
 
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+    def close(self, abort: bool = False) -> None:
+        """Stop the workers; ``abort``: at once, without finishing the flights they are flying."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        if abort:
+            procs = list(getattr(pool, "_processes", {}).values())  # no public way to stop running tasks
+            pool.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                p.join(timeout=5)
+        else:
+            pool.shutdown(wait=True)
 
     def __enter__(self) -> "ScalarEvaluator":
         return self
