@@ -1,0 +1,117 @@
+"""quadfo-mav against a real autopilot: PX4 v1.16 SITL with its SIH quadrotor (``../shared/px4-sih``).
+
+Every flight starts a PX4 of its own (:class:`quadfo_mav.testing.autopilots.Px4Sih`, in a work directory
+under ``tmp_path``; the shared folder stays read-only) and flies ``quadfo-mav --connect`` with attitude output
+through the paper scenario (:func:`quadfo_mav.testing.px4_flight.fly_px4`). PX4 runs ``SPEED`` times faster than
+real time (``PX4_SIM_SPEED_FACTOR``); the client keeps up (it answers each sample in ~0.2 ms of wall time).
+
+Skipped only when the shared folder is not beside the repository (``$QUADFO_SHARED`` or ``../shared``); a
+folder that is there but cannot start PX4 is a failure.
+
+What is asserted, and why these bounds (measured 18 Dec 2026 on the 2-core machine with other sessions' tests
+running, load 4-7; see docs/offboard.md, "PX4 SIH"):
+
+- every controller: exit 0, PX4's own landed state ON_GROUND after the hand-over to its LAND at 50 s, disarmed,
+  never out of OFFBOARD before our LAND, no excursion failsafe;
+- the landing does not slide: on SIH's ground truth, nothing moves once PX4 says ON_GROUND (at most
+  ``GROUND_SLIDE_M``); over the last 0.2 m of the descent the vehicle moves at most ``LANDING_SLIDE_M``
+  horizontally; it never climbs more than ``LANDING_CLIMB_M`` above its height at our LAND command. PX4's
+  LAND holds its *estimated* position: EKF2's horizontal error wanders 0.2-0.5 m/s during the descent (the
+  truth moves as much in AUTO.LOITER, tried as a brake before the LAND), so 0.09-0.45 m of truth movement below
+  0.2 m was measured in 8 flights; the bound 0.6 m leaves a third of margin and still fails a flight that keeps
+  flying at the ground as the issue's PTTSMM did (2 m);
+- tracking on the estimate (EKF2's LOCAL_POSITION_NED), 10-50 s, below ``RMSE_10_50_M`` per axis: a bound that
+  catches a diverging or limit-cycling flight, not a performance claim (the figures are in the table that
+  ``python -m quadfo_mav.testing.px4_campaign`` prints).
+"""
+import asyncio
+import math
+import os
+
+import pytest
+
+from quadfo_mav.offboard.state_machine import EXIT_FAILSAFE, EXIT_LEFT_OFFBOARD, EXIT_OK
+from quadfo_mav.testing.autopilots import Px4Sih, can_realtime
+from quadfo_mav.testing.impair import Impairment
+from quadfo_mav.testing.px4_flight import cut_after, fly_px4
+
+pytestmark = pytest.mark.skipif(not Px4Sih.home().is_dir(), reason=str(Px4Sih.unavailable()))
+
+SPEED = float(os.environ.get("QUADFO_PX4_SPEED", "2"))
+"""PX4_SIM_SPEED_FACTOR of these flights. 4 is unreliable on a loaded 2-core machine: a 60 ms stall of the client
+(load 7-9) is 0.24 s of vehicle time, more than telemetry.max_missed_ticks (50 periods, 0.2 s), and 3 of 6
+flights ended in the "telemetry gap" failsafe; at 2 the same stall is 0.12 s."""
+REALTIME = 10 if can_realtime() else 0
+"""PX4, the client and the relay under SCHED_FIFO where allowed (as on a flight computer, docs/performance.md):
+at load 9-11 from other sessions, without it the client's latency p99 reached 18 ms of wall time and a PTFSMC
+flight diverged within 7 s."""
+LANDING_SLIDE_M = 0.6
+GROUND_SLIDE_M = 0.05
+LANDING_CLIMB_M = 0.2
+RMSE_10_50_M = 0.8
+
+
+def fly(tmp_path, controller, **kw):
+    return asyncio.run(fly_px4(tmp_path, controller, speed_factor=SPEED, realtime_priority=REALTIME, **kw))
+
+
+def assert_landed_cleanly(r):
+    log = r.flight_log
+    assert r.rc == EXIT_OK, r.describe() + "\n" + log[-3000:]
+    assert r.landed and r.disarmed and not r.left_offboard, r.describe()
+    assert "s: handing over to the vehicle's LAND" in log
+    t_handover = float(log.split("final descent at scenario time ")[1].split(" s")[0])
+    assert 50.0 <= t_handover < 50.02, t_handover
+    assert "excursion" not in log
+    L = r.landing
+    assert L.slide_truth_m <= LANDING_SLIDE_M and L.climb_truth_m <= LANDING_CLIMB_M, r.describe()
+    assert L.after_on_ground_truth_m <= GROUND_SLIDE_M, r.describe()
+
+
+@pytest.mark.parametrize("controller", ["ptfsmc", "pttsmm", "pid"])
+def test_every_controller_flies_the_paper_scenario_and_px4_lands_it(tmp_path, controller):
+    r = fly(tmp_path, controller)
+    print(r.describe())
+    assert_landed_cleanly(r)
+    assert max(r.rmse_cm_10_50) <= 100 * RMSE_10_50_M, r.describe()
+
+
+def test_setpoint_stream_stopping_makes_px4_leave_offboard_and_the_client_exit_4(tmp_path):
+    """The client's setpoints stop reaching PX4 (the relay cuts client→vehicle 8 s into the flight): PX4's
+    offboard-loss failsafe (COM_OF_LOSS_T) takes the vehicle out of OFFBOARD; the client, which still hears it,
+    stops commanding and exits 4 (docs/offboard.md: the vehicle left OFFBOARD)."""
+    r = fly(tmp_path, "ptfsmc", duration_s=30.0, during=cut_after(8.0, "to_vehicle"))
+    log = r.flight_log
+    assert "cut" in r.events, r.describe()
+    assert r.rc == EXIT_LEFT_OFFBOARD, r.describe() + "\n" + log[-3000:]
+    assert "left OFFBOARD" in log and r.left_offboard
+    assert "Failsafe" in r.px4_log or "failsafe" in r.px4_log, r.px4_log[-2000:]
+
+
+def test_telemetry_cut_makes_the_client_command_land_and_exit_3(tmp_path):
+    """PX4's telemetry stops reaching the client (the relay cuts vehicle→client 8 s into the flight): after
+    telemetry.stale_timeout_s the client commands LAND (failsafe.action), which still reaches PX4, and exits 3
+    once its acknowledgement is overdue. PX4 lands (its console says so; the truth ends on the ground)."""
+    r = fly(tmp_path, "ptfsmc", duration_s=30.0, during=cut_after(8.0, "to_controller"), linger_s=6.0)
+    log = r.flight_log
+    assert "cut" in r.events, r.describe()
+    assert r.rc == EXIT_FAILSAFE, r.describe() + "\n" + log[-3000:]
+    assert "telemetry lost" in log and "failsafe: land" in log
+    assert "Landing at current position" in r.px4_log.split("Armed by", 1)[1], r.px4_log[-2000:]
+    assert "Landing detected" in r.px4_log, r.px4_log[-2000:]
+    assert abs(r.truth[-1][3]) < 0.15, r.truth[-1]  # on the ground where it took off
+
+
+# Each way: 10 ms ± 4 ms of delay in vehicle time (the relay's delays are wall clock, PX4's clock runs SPEED
+# times faster) and 2 % loss.
+IMPAIRED = Impairment(delay_s=0.010 / SPEED, jitter_s=0.004 / SPEED, loss=0.02)
+IMPAIRED_RMSE_10_50_M = 0.8
+
+
+def test_impaired_link_flight_completes_and_lands(tmp_path):
+    r = fly(tmp_path, "ptfsmc", to_vehicle=IMPAIRED, to_controller=IMPAIRED, seed=3)
+    print(r.describe(), r.relay_stats)
+    assert_landed_cleanly(r)
+    assert r.relay_stats["to_controller"]["loss_ratio"] > 0.01
+    assert max(r.rmse_cm_10_50) <= 100 * IMPAIRED_RMSE_10_50_M, r.describe()
+    assert all(math.isfinite(v) for v in r.rmse_cm)
