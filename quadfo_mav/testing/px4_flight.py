@@ -275,20 +275,15 @@ def analyse(res: Px4Flight) -> None:
     L.commanded_s, L.on_ground_s = land_t, on_ground_t
     if land_t is not None:
         end = on_ground_t if on_ground_t is not None else math.inf
-        p = np.array([q for q in pos if land_t <= q[0] <= end] or [[math.nan] * 4])
-        L.drift_estimate_m = float(np.nanmax(np.hypot(p[:, 1] - p[0, 1], p[:, 2] - p[0, 2])))
-        tr = np.array([q for q in res.truth if q[0] >= land_t] or [[math.nan] * 4])
-        L.drift_truth_m = float(np.nanmax(np.hypot(tr[:, 1] - tr[0, 1], tr[:, 2] - tr[0, 2])))
-        L.climb_truth_m = float(np.nanmax(tr[:, 3]) - tr[0, 3])
-        low = np.flatnonzero(tr[:, 3] <= NEAR_GROUND_M)
-        if low.size:
-            g = tr[low[0]:]
-            L.slide_truth_m = float(np.max(np.hypot(g[:, 1] - g[0, 1], g[:, 2] - g[0, 2])))
-        elif np.isfinite(tr[0, 3]):
-            L.slide_truth_m = 0.0
+        L.drift_estimate_m = _spread_m([q for q in pos if land_t <= q[0] <= end])
+        tr = [q for q in res.truth if q[0] >= land_t]
+        L.drift_truth_m = _spread_m(tr)
+        if tr:
+            L.climb_truth_m = max(q[3] for q in tr) - tr[0][3]
+            low = [i for i, q in enumerate(tr) if q[3] <= NEAR_GROUND_M]
+            L.slide_truth_m = _spread_m(tr[low[0]:]) if low else 0.0
         if on_ground_t is not None:
-            g = np.array([q for q in res.truth if q[0] >= on_ground_t] or [[math.nan] * 4])
-            L.after_on_ground_truth_m = float(np.nanmax(np.hypot(g[:, 1] - g[0, 1], g[:, 2] - g[0, 2])))
+            L.after_on_ground_truth_m = _spread_m([q for q in res.truth if q[0] >= on_ground_t])
     mp = res.run_dir / "metrics.json"
     if mp.exists():
         ctrls = json.loads(mp.read_text()).get("controllers", {})
@@ -298,6 +293,14 @@ def analyse(res: Px4Flight) -> None:
     tp = res.run_dir / "ticks.npz"
     if tp.exists():
         res.rmse_cm_10_50 = window_rmse_cm(tp, 10.0, 50.0)
+
+
+def _spread_m(samples: list) -> float:
+    """Largest horizontal distance of (t, x, y, ...) samples from the first one; NaN without samples."""
+    if not samples:
+        return math.nan
+    p = np.asarray(samples, dtype=float)
+    return float(np.max(np.hypot(p[:, 1] - p[0, 1], p[:, 2] - p[0, 2])))
 
 
 def window_rmse_cm(ticks_npz: Path, t0_s: float, t1_s: float) -> tuple:
