@@ -67,6 +67,32 @@ def can_realtime(priority: int = 10) -> bool:
     return True
 
 
+_PRIVATE_TMP = r"""set -e
+keep="$1"; shift
+old=/run/quadfo-px4-tmp.$$
+mkdir -p "$old"
+mount --bind /tmp "$old"
+mount -t tmpfs -o mode=1777 tmpfs /tmp
+case "$keep" in /tmp/*) mkdir -p "$keep"; mount --bind "$old${keep#/tmp}" "$keep";; esac
+umount -l "$old"; rmdir "$old"
+exec "$@"
+"""
+_private_tmp: Optional[bool] = None
+
+
+def private_tmp_available() -> bool:
+    """Whether a SITL can be given a private /tmp (root, and ``unshare --mount`` works here)."""
+    global _private_tmp
+    if _private_tmp is None:
+        try:
+            _private_tmp = os.geteuid() == 0 and subprocess.run(
+                ["unshare", "--mount", "--propagation", "private", "true"], capture_output=True,
+                timeout=10).returncode == 0
+        except (OSError, subprocess.SubprocessError):
+            _private_tmp = False
+    return _private_tmp
+
+
 class _Sitl:
     """One SITL process started from ``shared/<folder>/run WORKDIR``."""
 
@@ -121,6 +147,9 @@ class _Sitl:
     def _wait_ready(self) -> None:
         """Return when the SITL can be flown; raise AutopilotUnavailable otherwise."""
 
+    def _command(self) -> list[str]:
+        return [str(self.home() / "run"), str(self.workdir)]
+
     def start(self) -> "_Sitl":
         why = self.unavailable()
         if why:
@@ -133,7 +162,7 @@ class _Sitl:
         self.workdir.mkdir(parents=True, exist_ok=True)
         rt = self.realtime_priority
         preexec = (lambda: os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))) if rt else None
-        self.proc = subprocess.Popen([str(self.home() / "run"), str(self.workdir)], env=self._environment(),
+        self.proc = subprocess.Popen(self._command(), env=self._environment(),
                                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                      stderr=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec)
         try:
@@ -195,6 +224,17 @@ class Px4Sih(_Sitl):
                 if not link.is_symlink():
                     link.symlink_to(real)
         return links
+
+    def _command(self) -> list[str]:
+        """PX4's posix build keeps its server socket and lock at fixed paths (``/tmp/px4-sock-0``,
+        ``/tmp/px4_lock-0``), so a second PX4 on the host refuses to start ("PX4 server already running") even
+        in another network namespace. Where we may (root, ``unshare``), PX4 gets a /tmp of its own in a private
+        mount namespace, with only the work directory's parent (work dir and command links) carried over."""
+        cmd = super()._command()
+        if not private_tmp_available():
+            return cmd
+        return ["unshare", "--mount", "--propagation", "private", "sh", "-c", _PRIVATE_TMP, "sh",
+                str(self.workdir.resolve().parent), *cmd]
 
     def _environment(self) -> dict[str, str]:
         env = super()._environment()
