@@ -250,12 +250,13 @@ def _process_pool(engine_name: str, exp: Experiment, work: list[list[Flight]], j
         if finished:  # idle workers: let them exit (and be reaped)
             pool.shutdown(wait=True)
         else:  # interrupted or failed: the running shards would otherwise finish first (their flights are lost)
-            pool.shutdown(wait=False, cancel_futures=True)
             stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
             if stop is not None:
                 stop()
-            else:
-                for p in list((getattr(pool, "_processes", None) or {}).values()):
+            else:  # shutdown() forgets the worker processes: take them first
+                workers = list((getattr(pool, "_processes", None) or {}).values())
+                pool.shutdown(wait=False, cancel_futures=True)
+                for p in workers:
                     p.terminate()
 
 

@@ -35,6 +35,11 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], ch
     out: list[dict[str, Any]] = []
     for c0 in range(0, len(samples), chunk):
         part = samples[c0:c0 + chunk]
+        if len(part) == 1:
+            # A batch of one is flown as two: with N = 1 the (3, N) power terms of PTTSMM have the shape of their
+            # (3, 1) exponents, and numpy then takes its contiguous SIMD pow, which rounds unlike libm's pow that
+            # simulate() and every wider batch use (measured: pttsmm run 2 of tests/test_campaign.py's sample).
+            part = [part[0], part[0]]
         n = len(part)
         plants = [v.replace(mass_kg=v.mass_kg * s["mass"], inertia_kg_m2=tuple(i * s["inertia"] for i in v.inertia_kg_m2))
                   for s in part]
@@ -45,7 +50,7 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], ch
                                noise_seed=[exp.seed] * n, dt_s=exp.dt_s, control_dt_s=exp.control_dt_s,
                                land_detector=exp.land_detector, record_every=1, record_columns=METRIC_COLUMNS,
                                meta={"controller": controller, "seed": exp.seed})
-        for i, s in enumerate(part):
+        for i, s in enumerate(part[:len(samples[c0:c0 + chunk])]):
             sci = sc.replace(disturbance_scale=sc.disturbance_scale * s["disturbance"],
                              start_pos_nwu_m=tuple(starts[i].tolist()))
             m = compute_metrics(res.series(i, sci))
