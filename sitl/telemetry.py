@@ -21,6 +21,7 @@ from quadfo_mav.mavlink.actuator_scaling import normalized_from_thrust
 from quadfo_mav.mavlink.codec import Outgoing, mavlink2 as m
 
 from .params import STREAM_RATE_PARAMS
+from .vehicle import DT_S
 
 EARTH_R = 6378137.0
 LOCKSTEP_EPOCH_US = 1767225600 * 1_000_000  # 2026-01-01T00:00:00Z
@@ -265,9 +266,8 @@ class Builders:
         n, e, d = x[6], -x[8], -x[10]
         lat, lon = self._latlon(n, e)
         alt = self._home()[2] - d
-        x0 = v._x_prev
-        dt = 1e-3
-        f_nwu = ((x[7] - x0[7]) / dt, (x[9] - x0[9]) / dt, (x[11] - x0[11]) / dt + v.params.gravity_m_s2)
+        x0 = v._x_prev  # the true specific force: the last physics step's velocity change, gravity added back
+        f_nwu = ((x[7] - x0[7]) / DT_S, (x[9] - x0[9]) / DT_S, (x[11] - x0[11]) / DT_S + v.params.gravity_m_s2)
         acc = frames.flu_to_frd(frames.rotate_world_to_body(frames.euler_to_quat((x[0], x[2], x[4])), f_nwu))
         mg = 1000.0 / 9.80665
         return m.MAVLink_hil_state_quaternion_message(
