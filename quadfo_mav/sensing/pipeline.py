@@ -22,7 +22,7 @@ import numpy as np
 
 from .estimator import POS, VEL, KalmanState, attitude_error_step, kf_init, kf_predict, kf_update
 from .profiles import GpsProfile, MocapProfile
-from .sensors import accelerometer, baro, gps, gyro, mocap, rotation_body_to_world
+from .sensors import accelerometer, baro, gauss_markov, gps, gyro, mocap, rotation_body_to_world
 
 NOISE_COLUMNS = 20
 """Standard normals drawn per flight per step: accel 3, gyro 3, attitude reference 3, attitude gyro 3, GPS 6,
@@ -70,7 +70,6 @@ def _constants(p: GpsProfile) -> dict:
     """What a step of profile ``p`` needs besides the state, computed once per profile (small-array numpy calls
     cost more than their arithmetic at N = 1)."""
     a, f, gm, bm = p.attitude, p.filter, p.gps, p.baro
-    ad = np.exp(-p.dt_s / bm.drift_time_constant_s)
     return {
         "acc_sigma": p.imu.accel_noise_m_s2_rt_hz * np.sqrt(p.estimator_rate_hz),
         "gyro_sigma": p.imu.gyro_noise_rad_s_rt_hz * np.sqrt(p.estimator_rate_hz),
@@ -82,7 +81,6 @@ def _constants(p: GpsProfile) -> dict:
         "r_pos": np.array([f.gps_pos_h_m, f.gps_pos_h_m, f.gps_pos_v_m]) ** 2,
         "r_vel": np.full(3, f.gps_vel_m_s ** 2),
         "r_baro": np.array([np.inf, np.inf, f.baro_m ** 2]),
-        "drift_a": ad, "drift_b": bm.drift_sigma_m * np.sqrt(1.0 - ad * ad),
     }
 
 
@@ -120,7 +118,7 @@ def gps_step(state: GpsState, rng: np.random.Generator, profile: GpsProfile, pos
             kf = kf_init(zp, zv, c["r_pos"], c["r_vel"], f.accel_bias_init_m_s2 ** 2)
         else:
             kf = kf_update(kf_update(kf, POS, zp, c["r_pos"]), VEL, zv, c["r_vel"])
-    drift = c["drift_a"] * state.baro_drift_m + c["drift_b"] * w[:, 19]  # sensors.gauss_markov, constants cached
+    drift = gauss_markov(state.baro_drift_m, p.baro.drift_sigma_m, p.baro.drift_time_constant_s, dt, w[:, 19])
     if state.k % c["baro_every"] == 0:
         z = np.zeros((n, 3))
         z[:, 2] = baro(pos_nwu_m[:, 2], drift, p.baro.noise_m, w[:, 18])

@@ -7,6 +7,8 @@ step of the pipeline, :mod:`quadfo_mav.sensing.pipeline`).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -57,8 +59,8 @@ def baro(height_m: np.ndarray, drift_m: np.ndarray, noise_m: float, w: np.ndarra
 def gauss_markov(x: np.ndarray, sigma: float, tau_s: float, dt_s: float, w: np.ndarray) -> np.ndarray:
     """One step of a first-order Gauss–Markov process of stationary standard deviation ``sigma`` and correlation
     time ``tau_s`` (exact discretisation)."""
-    a = np.exp(-dt_s / tau_s)
-    return a * x + sigma * np.sqrt(1.0 - a * a) * w
+    a = math.exp(-dt_s / tau_s)
+    return a * x + (sigma * math.sqrt(1.0 - a * a)) * w
 
 
 def mocap(pos_nwu_m, vel_nwu_m_s, euler_rad, rates_flu_rad_s, profile, w: np.ndarray):
