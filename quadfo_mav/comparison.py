@@ -5,7 +5,6 @@ Every figure and verdict is computed from the regimes' metrics documents (nothin
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any, Mapping
 

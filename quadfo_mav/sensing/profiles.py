@@ -8,7 +8,6 @@ from ..config import CONFIG_DIR, Choice, ConfigError, Num, load_yaml, validate, 
 
 PROFILES = ("perfect", "mocap", "gps")
 
-_POS = dict(lo=0.0, hi=100.0)
 SENSORS_SCHEMA = {
     "profile": Choice(PROFILES),
     "mocap": {
