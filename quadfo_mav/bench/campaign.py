@@ -4,8 +4,7 @@
   engine on a local process pool over every core, into a temporary directory: ``flights`` flights of the
   paper scenario with PTFSMC at 1 kHz (plant and control), mass 0.8-1.2 and disturbance 0-1.5 sampled.
   The figure is the aggregate real-time factor, flights × simulated s / wall s, including the pool's
-  start-up, the metrics and the tables (what a campaign waits for). Two flights per core: each core flies
-  two whole flights, so the figure is not one flight's start-up.
+  start-up, the metrics and the tables (what a campaign waits for). One whole 80 s flight per core.
 - ``rtf_campaign_batched``: the batched engine's campaign (issue 12, part 2): 1,000 flights of the 80 s paper
   scenario with PTFSMC at 1 kHz, sampled mass, inertia, motor time constant, disturbance and start, split
   over one process per core (:func:`quadfo_mav.bench.vector.campaign`); beside it the batched engine's
@@ -32,7 +31,7 @@ BATCHED_SIZES = {False: ((1, 64, 1024, 8192), (1.0, 1.0, 0.25, 0.1)), True: ((1,
 """(N flights in one batch, simulated s for each N) of the vehicle-steps/s table: enough steps for a
 stable rate at each N, no more (8192 flights x 0.1 s is 819,200 vehicle-steps)."""
 
-SCALAR = {False: (2, 80.0), True: (1, 1.0)}
+SCALAR = {False: (1, 80.0), True: (1, 1.0)}
 """(flights per core, simulated s per flight) of the scalar campaign: (full, quick)."""
 
 

@@ -25,6 +25,10 @@ from .control import CONTROLLERS, DT_S, _missing, build
 from .timing import spread
 
 
+LOOP_OVERHEAD_S = 20.0
+"""Simulated seconds of the constant-controller runs that measure the loop's own cost per step."""
+
+
 def _sig(x: float) -> float:
     return float(f"{x:.4g}")
 
@@ -85,7 +89,8 @@ def inprocess(ctx: dict, repeats: int, quick: bool) -> dict:
     if headline is None and "rtf_inprocess" not in not_measured:
         not_measured["rtf_inprocess"] = not_measured.get("rtf_inprocess.ptfsmc", "ptfsmc was not measured")
     try:
-        details["loop_overhead"] = _loop_overhead(vehicle, scenario, duration, repeats if not quick else 1)
+        details["loop_overhead"] = _loop_overhead(vehicle, scenario, min(duration, LOOP_OVERHEAD_S),
+                                                  repeats if not quick else 1)
     except Exception as e:
         details["loop_overhead"] = {"not_measured": f"the constant-controller run failed: {type(e).__name__}: {e}"}
     return {"rtf_inprocess": headline, "details": details, "not_measured": not_measured}
@@ -172,7 +177,7 @@ def _sitl_side(repeats: int, quick: bool) -> dict:
     runs = []
     # Each call also starts and stops a SITL and a client process (~1 s): few repeats.
     try:
-        for _ in range(1 if quick else min(repeats, 2)):
+        for _ in range(1):
             runs.append(measure_lockstep_cost(periods=periods, period_us=4000, mode="actuator"))
     except Exception as e:
         return {"not_measured": f"the SITL lockstep measurement failed to run: {type(e).__name__}: {e}"}
@@ -195,9 +200,10 @@ def _sitl_side(repeats: int, quick: bool) -> dict:
 
 LOCKSTEP_S = {False: 80.0, True: 2.0}
 """Scenario seconds flown over MAVLink in lockstep (full, quick)."""
-LATENCY_S = {False: 15.0, True: 1.0}
+LATENCY_S = {False: 10.0, True: 1.0}
 """Scenario seconds flown at real time for the latency figures (full, quick): each flight takes that long
-in wall time, twice (normal scheduler, then SCHED_FIFO); 15 s is 4,000+ control ticks, enough for a p99."""
+in wall time, twice (normal scheduler, then SCHED_FIFO); 10 s is 2,700 control ticks with take-off and
+landing, so the p99 is the 27th-worst tick."""
 
 
 def _spread_or_none(values):

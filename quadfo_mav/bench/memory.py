@@ -110,9 +110,9 @@ def child(duration_s: float, every_s: float, simulate_s: float, record_every: in
     return out
 
 
-LONG_RUN_S = 300.0
-"""Simulated seconds of the long run (full mode): 5 minutes, flat memory shows well before."""
-SIMULATE_S = 5.0
+LONG_RUN_S = 120.0
+"""Simulated seconds of the long run (full mode): 2 minutes; flat memory shows after the first tenth."""
+SIMULATE_S = 2.0
 """Simulated seconds of the tracemalloc'ed simulate() run (full mode; what it holds grows linearly)."""
 
 
