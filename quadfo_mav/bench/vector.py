@@ -44,8 +44,9 @@ def _setup(n: int, seed: int = 12):
     return exp, [ctrl] * n, plants, kw
 
 
-def rk4_floor_us(steps: int = 20000, repeats: int = 5) -> float:
-    """µs per plain-Python RK4 step (Plant.step at hover, 1 ms), median of ``repeats`` blocks."""
+def rk4_floor_us(steps: int = 20000, repeats: int = 5, clock=time.perf_counter) -> float:
+    """µs per plain-Python RK4 step (Plant.step at hover, 1 ms), median of ``repeats`` blocks (``clock``:
+    wall by default; time.process_time for CPU)."""
     from ..config import load_vehicle
     from ..plant import NO_DISTURBANCE, Plant
 
@@ -55,21 +56,21 @@ def rk4_floor_us(steps: int = 20000, repeats: int = 5) -> float:
     out = []
     for _ in range(repeats):
         x = p.initial_state((0.0, 0.0, 1.0), 0.0, w)
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(steps):
             x = p.step(x, cmd, NO_DISTURBANCE, 1e-3)
-        out.append((time.perf_counter() - t0) / steps * 1e6)
+        out.append((clock() - t0) / steps * 1e6)
     return float(np.median(out))
 
 
-def _fly(n: int, duration_s: float) -> float:
-    """Wall seconds of one batch of n flights over duration_s of the paper scenario."""
+def _fly(n: int, duration_s: float) -> tuple[float, float]:
+    """(wall, CPU) seconds of one batch of n flights over duration_s of the paper scenario."""
     from ..vector import simulate_flights
 
     exp, ctrls, plants, kw = _setup(n)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     simulate_flights(ctrls, plants, exp.scenario, duration_s=duration_s, **kw)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def _peak_mb(n: int, duration_s: float) -> float:
@@ -93,21 +94,28 @@ def measure(sizes: Sequence[int] = (1, 64, 1024, 8192), duration_s: float | Sequ
     ``duration_s``: simulated seconds per N (one value, or one per size; short runs time the same per-step
     work, steps are independent of t apart from the scenario's phases)."""
     durations = list(duration_s) if isinstance(duration_s, (list, tuple)) else [float(duration_s)] * len(sizes)
+    load0 = os.getloadavg()
     floor_before = rk4_floor_us(floor_steps)
+    floor_cpu_before = rk4_floor_us(floor_steps, clock=time.process_time)
     rows = {}
     for n, d in zip(sizes, durations):
-        wall = _fly(n, d)
+        wall, cpu = _fly(n, d)
         steps = int(round(d / 1e-3))
         vs = n * steps / wall
-        rows[str(n)] = {"flights": n, "simulated_s": d, "wall_s": round(wall, 3), "vehicle_steps_per_s": vs,
-                        "us_per_vehicle_step": 1e6 / vs, "real_time_factor_aggregate": n * d / wall,
+        rows[str(n)] = {"flights": n, "simulated_s": d, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+                        "vehicle_steps_per_s": vs, "us_per_vehicle_step": 1e6 / vs,
+                        "cpu_us_per_vehicle_step": cpu * 1e6 / (n * steps),
+                        "real_time_factor_aggregate": n * d / wall,
                         "peak_mb": round(_peak_mb(n, min(d, 0.05)), 1)}
     floor_after = rk4_floor_us(floor_steps)
+    floor_cpu_after = rk4_floor_us(floor_steps, clock=time.process_time)
     floor = 0.5 * (floor_before + floor_after)
+    floor_cpu = 0.5 * (floor_cpu_before + floor_cpu_after)
     for r in rows.values():
         r["ratio_to_rk4_floor"] = floor / r["us_per_vehicle_step"]
+        r["cpu_ratio_to_rk4_floor"] = floor_cpu / r["cpu_us_per_vehicle_step"]
     return {"rk4_floor_us": floor, "rk4_floor_us_before_after": [floor_before, floor_after],
-            "load_average": os.getloadavg(), "by_flights": rows}
+            "rk4_floor_cpu_us": floor_cpu, "load_average_start_end": [load0, os.getloadavg()], "by_flights": rows}
 
 
 def _worker(args):

@@ -153,21 +153,23 @@ def plant_step(P: PlantArrays, X: np.ndarray, cmd: np.ndarray, d: np.ndarray) ->
     Y[:12] = x + P.s6 * (k1 + 2.0 * (k2 + k3) + k4)
     Y[12:16] = w1
     low = Y[10] <= 0.0
-    if low.any():  # ground contact (rare: only flights on or below the ground pay for it)
-        idx = np.flatnonzero(low)
-        y = Y[:, idx]
+    if low.any():  # ground contact: only flights on or below the ground pay for it
+        every = bool(low.all())  # (all of them after a landing: then in place, no gather and scatter)
+        idx = slice(None) if every else np.flatnonzero(low)
+        y = Y if every else Y[:, idx]
         y[10] = 0.0
         y[11] = np.where(y[11] < 0.0, 0.0, y[11])
         lift = P.l11[idx] * y[11] + u1[0][idx] * np.cos(y[0]) * np.cos(y[2]) - P.g[idx] + d[2][idx]
         rest = lift <= 0.0
         if rest.any():
-            r = y[:, rest]
-            r[[0, 1, 2, 3, 5, 7, 9, 11]] = 0.0
-            xi = X[:, idx[rest]]
+            xi = X[:, idx]
             still = (xi[10] <= 0.0) & (xi[11] <= 0.0)
-            r[[4, 6, 8]] = np.where(still, xi[[4, 6, 8]], r[[4, 6, 8]])
-            y[:, rest] = r
-        Y[:, idx] = y
+            for j in (0, 1, 2, 3, 5, 7, 9, 11):
+                y[j] = np.where(rest, 0.0, y[j])
+            for j in (4, 6, 8):
+                y[j] = np.where(rest & still, xi[j], y[j])
+        if not every:
+            Y[:, idx] = y
     return Y
 
 
@@ -1079,28 +1081,36 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         else:
             run = np.ones(N, dtype=bool)
         all_run = bool(run.all())
-        out = update(C, meas, ref, run, all_run)
-        w, clamped = allocate(A, out["thrust"], out["torque"])
-        flags = out["flags"] | np.where(clamped, SAT_ROTOR, 0)
         row = ctrl_row
-        row[0:3] = out["euler_sp"]
-        row[3] = out["thrust"]
-        row[4:7] = out["torque"]
-        row[7] = flags
-        row[8:12] = w
-        row[12:18] = out["error"]
-        row[18:24] = out["sigma"]
-        last_thrust = out["thrust"]
-        omega = w
-        if not all_run:  # the landed: rotors idle, no command, the attitude asked is the vehicle's own
-            ld = ~run
-            row[0:3] = np.where(ld, meas[2], row[0:3])
-            row[3:8] = np.where(ld, 0.0, row[3:8])
-            row[8:12] = np.where(ld, idle, row[8:12])
-            row[12:15] = np.where(ld, meas[0] - ref["pos"], row[12:15])
-            row[15:24] = np.where(ld, 0.0, row[15:24])
-            last_thrust = np.where(ld, 0.0, last_thrust)
-            omega = np.where(ld, idle, w)
+        if not all_run and not run.any():  # all landed: no controller to step (their state is frozen)
+            row[0:3] = meas[2]
+            row[3:24] = 0.0
+            row[8:12] = idle
+            row[12:15] = meas[0] - ref["pos"]
+            last_thrust = np.zeros(N)
+            omega = idle
+        else:
+            out = update(C, meas, ref, run, all_run)
+            w, clamped = allocate(A, out["thrust"], out["torque"])
+            flags = out["flags"] | np.where(clamped, SAT_ROTOR, 0)
+            row[0:3] = out["euler_sp"]
+            row[3] = out["thrust"]
+            row[4:7] = out["torque"]
+            row[7] = flags
+            row[8:12] = w
+            row[12:18] = out["error"]
+            row[18:24] = out["sigma"]
+            last_thrust = out["thrust"]
+            omega = w
+            if not all_run:  # the landed: rotors idle, no command, the attitude asked is the vehicle's own
+                ld = ~run
+                row[0:3] = np.where(ld, meas[2], row[0:3])
+                row[3:8] = np.where(ld, 0.0, row[3:8])
+                row[8:12] = np.where(ld, idle, row[8:12])
+                row[12:15] = np.where(ld, meas[0] - ref["pos"], row[12:15])
+                row[15:24] = np.where(ld, 0.0, row[15:24])
+                last_thrust = np.where(ld, 0.0, last_thrust)
+                omega = np.where(ld, idle, w)
         if D is not None:
             landed_row[:] = ~run
 
