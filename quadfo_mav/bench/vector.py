@@ -124,14 +124,17 @@ def _worker(args):
 
     exp, ctrls, plants, kw = _setup(n)
     sub = {k: (v[lo:hi] if isinstance(v, (list, np.ndarray)) else v) for k, v in kw.items()}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = simulate_flights(ctrls[lo:hi], plants[lo:hi], exp.scenario, duration_s=duration_s, **sub)
-    return time.perf_counter() - t0, int(np.isnan(r.diverged_at_s).sum())
+    return time.perf_counter() - t0, int(np.isnan(r.diverged_at_s).sum()), time.process_time() - c0
 
 
 def campaign(flights: int = 1000, duration_s: float = 80.0, workers: int = 2, floor_steps: int = 20000) -> dict:
     """Wall time of ``flights`` PTFSMC flights of ``duration_s`` of the paper scenario, split evenly over
-    ``workers`` processes (each a batch), and the aggregate real-time factor; floor measured alongside."""
+    ``workers`` processes (each a batch), and the aggregate real-time factor; floor measured alongside.
+
+    ``wall_s`` is end to end (process start, the controller's design with its ``auto`` switching gain, the
+    simulation); ``worker_wall_s`` and ``worker_cpu_s`` the simulation alone in each worker."""
     from concurrent.futures import ProcessPoolExecutor
 
     floor_before = rk4_floor_us(floor_steps)
@@ -144,7 +147,9 @@ def campaign(flights: int = 1000, duration_s: float = 80.0, workers: int = 2, fl
     floor = 0.5 * (floor_before + rk4_floor_us(floor_steps))
     vs = flights * duration_s / 1e-3 / wall
     return {"flights": flights, "simulated_s": duration_s, "workers": len(jobs), "wall_s": round(wall, 2),
-            "worker_wall_s": [round(p[0], 2) for p in parts], "completed": sum(p[1] for p in parts),
+            "worker_wall_s": [round(p[0], 2) for p in parts], "worker_cpu_s": [round(p[2], 2) for p in parts],
+            "cpu_us_per_vehicle_step": sum(p[2] for p in parts) * 1e6 / (flights * duration_s / 1e-3),
+            "completed": sum(p[1] for p in parts),
             "real_time_factor_aggregate": flights * duration_s / wall, "vehicle_steps_per_s": vs,
             "rk4_floor_us": floor, "ratio_to_rk4_floor": floor / (1e6 / vs), "load_average": os.getloadavg()}
 
