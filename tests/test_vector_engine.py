@@ -87,3 +87,18 @@ def test_each_flight_equals_simulate(name):
             peak = max(float(np.max(np.abs(b))), 1e-300)
             assert float(np.max(np.abs(a - b))) <= REL * peak, (name, i, f)
     assert landings >= 2  # the comparison covers the land detector and the frozen controller
+
+
+def test_sensing_replaces_the_measurements():
+    """A caller's sensing function is what the controller sees: a 5 cm height bias holds the vehicle 5 cm low."""
+    exp = prepare(controllers=["pid"], duration_s=4.5)
+    c = exp.build("pid")
+    v = exp.vehicle
+
+    def biased(t, X):
+        return X[6:12:2] + np.array([[0.0], [0.0], [0.05]]), X[7:12:2], X[0:6:2], X[1:6:2], X[12] - X[13] + X[14] - X[15]
+
+    res = simulate_flights([c, c], [v, v], exp.scenario, models=[v, v], record_every=100,
+                           sensing=biased)
+    z = res.series(0, exp.scenario).pos_nwu_m[-1, 2]
+    assert abs(z - (0.6 - 0.05)) < 0.01

@@ -979,6 +979,7 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                      duration_s: float | None = None, land_detector: LandDetectorConfig | None = None,
                      escape_m: float = 1e3, record_every: int | None = None,
                      record_columns: Sequence[int] | None = None,
+                     sensing: Callable[[float, np.ndarray], tuple] | None = None,
                      meta: Mapping[str, Any] | None = None) -> FlightsResult:
     """Fly N flights together; flight i is ``simulate(controllers[i], Plant(plants[i]), scenario_i, ...)``.
 
@@ -995,6 +996,10 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     - ``record_every``: record every k-th sample (and the last) as simulate() does; None: no record (then
       the result carries only the outcome per flight). ``record_columns``: which of simulate()'s 41 row
       columns to keep (default all; :data:`METRIC_COLUMNS` is what compute_metrics needs, half the memory).
+    - ``sensing(t_s, X) -> (pos, vel, euler, euler_rate, residual)``: what the controllers and the land detector
+      see at each control tick, from the true state ``X`` (16, N); arrays (3, N) ×4 and (N,), NWU/FLU as
+      :class:`~quadfo_mav.state.VehicleState`. Default: the truth plus each flight's seeded white noise. The
+      seam for a sensor model and estimator (a function with a leading flight axis wraps with ``.T``).
     """
     wall0 = time.perf_counter()
     n_flights = len(controllers)
@@ -1064,6 +1069,10 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
             w = noise.next()
             pos, vel, eul, rate = pos + w[0:3], vel + w[3:6], eul + w[6:9], rate + w[9:12]
         return pos, vel, eul, rate, X[12] - X[13] + X[14] - X[15]
+
+    if sensing is not None:
+        def sense(t: float) -> tuple:  # noqa: F811 (the caller's sensor and estimator replace the default)
+            return sensing(t, X)
 
     def control_tick(t: float) -> None:
         nonlocal omega, last_thrust
