@@ -102,3 +102,20 @@ def test_sensing_replaces_the_measurements():
                            sensing=biased)
     z = res.series(0, exp.scenario).pos_nwu_m[-1, 2]
     assert abs(z - (0.6 - 0.05)) < 0.01
+
+
+def test_flights_of_different_designs_in_one_call():
+    """Per-flight α (another operator design) and another controller kind in the same call: each flight still
+    equals simulate(), in the caller's order."""
+    exp = prepare(controllers=["ptfsmc", "pid"], duration_s=1.0)
+    v, sc = exp.vehicle, exp.scenario
+    g = exp.gains["ptfsmc"]
+    g2 = {**g, "position": {**g["position"], "alpha": 0.5}}
+    ctrls = [exp.build("ptfsmc"), exp.build("pid"),
+             build_controller("ptfsmc", v, exp.dt_s, gains=g2, disturbance=sc.disturbance, duration_s=sc.duration_s)]
+    res = simulate_flights([copy.deepcopy(c) for c in ctrls], [v] * 3, sc, models=[v] * 3, record_every=1,
+                           land_detector=exp.land_detector)
+    for i, c in enumerate(ctrls):
+        ref = simulate(c, Plant(v), sc, alloc_params=v, land_detector=exp.land_detector).series
+        assert np.array_equal(res.series(i, sc).torque_flu_nm, ref.torque_flu_nm), i
+    assert not np.array_equal(res.series(0, sc).torque_flu_nm, res.series(2, sc).torque_flu_nm)

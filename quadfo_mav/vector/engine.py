@@ -972,6 +972,31 @@ def _group_key(c) -> tuple:
     raise TypeError(f"no batched form of controller {type(c).__name__}")
 
 
+def _merge(parts: list, n: int, wall: float) -> FlightsResult:
+    """One FlightsResult (flights in the caller's order) from the results of flight subsets ``(indices, r)``."""
+    r0 = parts[0][1]
+    rec = None if r0.record is None else np.empty(r0.record.shape[:2] + (n,))
+    recorded = np.zeros(n, dtype=np.int64)
+    div = np.full(n, np.nan)
+    landed = None if r0.landed_at_s is None else np.full(n, np.nan)
+    reason = [""] * n
+    t_s = r0.t_s
+    for idx, r in parts:
+        if rec is not None:
+            m = r.record.shape[0]
+            rec[:m, :, idx] = r.record
+            if r.t_s is not None and len(r.t_s) > len(t_s):
+                t_s = r.t_s
+        recorded[idx] = r.recorded
+        div[idx] = r.diverged_at_s
+        if landed is not None:
+            landed[idx] = r.landed_at_s
+        for j, i in enumerate(idx):
+            reason[i] = r.reason[j]
+    return FlightsResult(n=n, t_s=t_s, record=rec, columns=r0.columns, recorded=recorded, diverged_at_s=div,
+                         reason=reason, landed_at_s=landed, wall_s=wall, steps=r0.steps, meta=r0.meta)
+
+
 def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams], scenario: Scenario, *,
                      models: Sequence[VehicleParams] | None = None, starts_nwu_m: np.ndarray | None = None,
                      disturbance_scale: np.ndarray | None = None, noise_seed: Sequence[int] | None = None,
@@ -985,8 +1010,9 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
 
     - ``controllers``: N scalar controllers (the same object may repeat) whose gains and design the flights
       use: PTFSMC, PTTSMM or CascadePID, all of one kind, built for ``control_dt_s``. Per-flight gains =
-      per-flight controllers (e.g. ``build_controller(name, model, dt, gains_i)``). PTFSMC flights must share
-      the fractional method and α (the operator design), PTTSMM/PID the step; everything else may differ.
+      per-flight controllers (e.g. ``build_controller(name, model, dt, gains_i)``). Flights are flown in one
+      batch per design (kind; for PTFSMC the fractional method, options and α; the step), results merged in
+      the caller's order: gains other than α cost nothing, each distinct α is a batch of its own.
     - ``plants``: the N true vehicles; ``models`` the controllers' idea of them (allocation, land detector
       thrust; default: each controller's ``vehicle``).
     - ``starts_nwu_m`` (N, 3): each flight's start (default the scenario's), as ``scenario.replace(start_pos_nwu_m)``.
@@ -1005,9 +1031,22 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     n_flights = len(controllers)
     if len(plants) != n_flights:
         raise ValueError(f"{len(plants)} plants for {n_flights} controllers")
-    kinds = {_group_key(c) for c in controllers}
-    if len(kinds) != 1:
-        raise ValueError(f"one batch flies one controller design; got {sorted(map(str, kinds))}")
+    keys = [_group_key(c) for c in controllers]
+    if len(set(keys)) > 1:  # one batch per controller design (kind, fractional design, step), merged back
+        per_flight = dict(models=models, starts_nwu_m=starts_nwu_m, disturbance_scale=disturbance_scale,
+                          noise_seed=noise_seed, sensor_noise=sensor_noise)
+        common = dict(dt_s=dt_s, control_dt_s=control_dt_s, duration_s=duration_s, land_detector=land_detector,
+                      escape_m=escape_m, record_every=record_every, record_columns=record_columns, meta=meta)
+        if sensing is not None:
+            raise ValueError("a sensing function needs one controller design per call (it sees all N flights)")
+        parts = []
+        for key in dict.fromkeys(keys):
+            idx = [i for i, k in enumerate(keys) if k == key]
+            sub = {k: (None if v is None else [v[i] for i in idx] if isinstance(v, (list, tuple))
+                       else np.asarray(v)[idx]) for k, v in per_flight.items()}
+            parts.append((idx, simulate_flights([controllers[i] for i in idx], [plants[i] for i in idx], scenario,
+                                                **sub, **common)))
+        return _merge(parts, n_flights, time.perf_counter() - wall0)
     ctl_type = type(controllers[0])
     make_arrays, update = CONTROLLER_ARRAYS[ctl_type]
     duration = scenario.duration_s if duration_s is None else duration_s
