@@ -119,3 +119,23 @@ def test_flights_of_different_designs_in_one_call():
         ref = simulate(c, Plant(v), sc, alloc_params=v, land_detector=exp.land_detector).series
         assert np.array_equal(res.series(i, sc).torque_flu_nm, ref.torque_flu_nm), i
     assert not np.array_equal(res.series(0, sc).torque_flu_nm, res.series(2, sc).torque_flu_nm)
+
+
+@pytest.mark.parametrize("name", ["ptfsmc", "pttsmm", "pid"])
+def test_slower_controller_noise_and_thinned_record(name):
+    """Control every 4 ms (command filter sub-steps), sensor noise with two seeds, every 7th sample recorded."""
+    exp = prepare(controllers=[name], duration_s=1.0, control_dt_s=0.004)
+    noise = {"pos_m": 0.001, "vel_m_s": 0.001, "euler_rad": 0.001, "euler_rate_rad_s": 0.001}
+    sc = exp.scenario.replace(sensor_noise=noise)
+    v = exp.vehicle
+    c = exp.build(name)
+    plants = [v, v.replace(mass_kg=2.2)]
+    res = simulate_flights([c, c], plants, sc, models=[v, v], noise_seed=[3, 4], control_dt_s=0.004,
+                           record_every=7, land_detector=exp.land_detector)
+    for i, seed in enumerate((3, 4)):
+        ref = simulate(copy.deepcopy(c), Plant(plants[i]), sc, control_dt_s=0.004, seed=seed, alloc_params=v,
+                       record_every=7, land_detector=exp.land_detector).series
+        got = res.series(i, sc)
+        for f in FIELDS:
+            a, b = getattr(got, f).astype(float), getattr(ref, f).astype(float)
+            assert float(np.max(np.abs(a - b))) <= REL * max(float(np.max(np.abs(b))), 1e-300), (i, f)

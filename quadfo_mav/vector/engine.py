@@ -941,9 +941,8 @@ class _References:
 class _Noise:
     """Each flight's seeded white noise, drawn as simulate() draws it (same stream, in blocks)."""
 
-    BLOCK = 1024
-
     def __init__(self, seeds: Sequence[int], scale: np.ndarray):
+        self.BLOCK = max(16, min(1024, (1 << 20) // max(1, len(seeds))))  # ≤ 8 MB of drawn noise at a time
         self.rngs = [np.random.default_rng(int(s)) for s in seeds]
         self.scale = scale  # (N, 12)
         self.noisy = bool(np.any(scale > 0.0))
