@@ -14,9 +14,12 @@ One step, in this order (:func:`simulate_flights` composes it once, before the l
     every plant step:   plant (rotor lag, RK4 with the gyroscopic term and drag, ground contact)
 
 The array functions follow the scalar code's order of operations term by term, so that each flight's
-arithmetic is the reference's: the only exception is the fractional operator history (a sum of ~75 decaying
-exponentials per channel), which the scalar bank computes with BLAS matrix products whose summation order
-cannot be reproduced; rounding there is the only source of difference (see the equality test).
+arithmetic is the reference's, bit for bit; the PTFSMC operator bank runs the scalar bank's own matrices
+through the same BLAS products (:class:`OperatorSumArrays`). Nothing looser would do: the PTFSMC closed loop
+amplifies any rounding difference (summing the history in another order moved rotor commands by 2.5e-2
+within 5 s). Controllers of landed flights are not stepped (their state is held at the reset), as in
+simulate(). Not matched: when a flight diverges, the time reported can differ from simulate()'s (it checks
+every 100 samples and at non-finite rotor commands; the scalar loop also stops at a math error).
 
 Sensing: ``sense`` adds each flight's own seeded white noise to the true state (the seam for an estimator:
 any function ``(X, t, tick) -> (pos, vel, euler, rate, residual)`` arrays can replace it).
@@ -683,7 +686,7 @@ class PIDArrays:
         self.started[idx] = False
 
 
-def _hypot_exact(vx, vy, near: np.ndarray | None = None):
+def _hypot_exact(vx, vy):
     """math.hypot per flight (CPython's own algorithm, which numpy's hypot may miss by an ulp)."""
     return _col([math.hypot(a, b) for a, b in zip(vx.tolist(), vy.tolist())])
 
