@@ -139,3 +139,17 @@ def test_slower_controller_noise_and_thinned_record(name):
         for f in FIELDS:
             a, b = getattr(got, f).astype(float), getattr(ref, f).astype(float)
             assert float(np.max(np.abs(a - b))) <= REL * max(float(np.max(np.abs(b))), 1e-300), (i, f)
+
+
+def test_oustaloup_operators():
+    """The paper's Oustaloup filters (Caputo starts, two states per σ channel) batch bit for bit as well."""
+    exp = prepare(controllers=["ptfsmc"], duration_s=1.0, fractional_method="oustaloup")
+    v, sc, c = exp.vehicle, exp.scenario, exp.build("ptfsmc")
+    plants = [v, v.replace(mass_kg=2.3)]
+    res = simulate_flights([c, c], plants, sc, models=[v, v], record_every=1, land_detector=exp.land_detector)
+    for i, pv in enumerate(plants):
+        ref = simulate(copy.deepcopy(c), Plant(pv), sc, alloc_params=v, land_detector=exp.land_detector).series
+        got = res.series(i, sc)
+        for f in ("torque_flu_nm", "sigma", "pos_nwu_m"):
+            b = getattr(ref, f)
+            assert float(np.max(np.abs(getattr(got, f) - b))) <= REL * float(np.max(np.abs(b))), (i, f)

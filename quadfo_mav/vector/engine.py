@@ -337,9 +337,11 @@ class OperatorSumArrays:
         self.ng = ng = t._hist.shape[0]
         self.cm = cm = C // ng  # columns per group
         self.tm = tm = t._pq_slot[0].shape[1] // (2 * ng)  # terms per column
-        # per group g and slot parity p: its history row W[p, g] and its update matrix on its own slot rows
+        # per slot parity: the history matrix (both rows) and the update matrix over every slot row. A group's
+        # own slot rows alone would skip exact zeros of the dot products, which OpenBLAS then rounds
+        # differently for 2 rows (oustaloup: 1e-10 after 2 s), although not for 4 (sumexp)
         self.W = [np.ascontiguousarray(t._w_slot[p]) for p in (0, 1)]
-        self.PQ = [[np.ascontiguousarray(t._pq_slot[p][:, 2 * tm * g:2 * tm * (g + 1)]) for g in range(ng)]
+        self.PQ = [[np.ascontiguousarray(t._pq_slot[p]) for g in range(ng)]
                    for p in (0, 1)]
         self.decay = np.repeat(t._decay, B, axis=1)[None]  # (1, k, C·B)
         rows, cols = np.unravel_index(np.asarray(t._put_slot), t._s.shape)  # (2, inputs) each
@@ -446,7 +448,7 @@ class OperatorSumArrays:
             def update(b, p, sel):
                 for g in range(self.ng):
                     cs = slice(g * cm * B, (g + 1) * cm * B)
-                    rows = slice(k + 2 * tm * g, k + 2 * tm * (g + 1))
+                    rows = slice(k, k + 2 * tm * self.ng)
                     if sel is None:
                         np.dot(self.PQ[p][g], S[b, rows, cs], out=tmp[b, g])
                     else:
