@@ -87,3 +87,69 @@ def test_each_flight_equals_simulate(name):
             peak = max(float(np.max(np.abs(b))), 1e-300)
             assert float(np.max(np.abs(a - b))) <= REL * peak, (name, i, f)
     assert landings >= 2  # the comparison covers the land detector and the frozen controller
+
+
+def test_sensing_replaces_the_measurements():
+    """A caller's sensing function is what the controller sees: a 5 cm height bias holds the vehicle 5 cm low."""
+    exp = prepare(controllers=["pid"], duration_s=4.5)
+    c = exp.build("pid")
+    v = exp.vehicle
+
+    def biased(t, X):
+        return X[6:12:2] + np.array([[0.0], [0.0], [0.05]]), X[7:12:2], X[0:6:2], X[1:6:2], X[12] - X[13] + X[14] - X[15]
+
+    res = simulate_flights([c, c], [v, v], exp.scenario, models=[v, v], record_every=100,
+                           sensing=biased)
+    z = res.series(0, exp.scenario).pos_nwu_m[-1, 2]
+    assert abs(z - (0.6 - 0.05)) < 0.01
+
+
+def test_flights_of_different_designs_in_one_call():
+    """Per-flight α (another operator design) and another controller kind in the same call: each flight still
+    equals simulate(), in the caller's order."""
+    exp = prepare(controllers=["ptfsmc", "pid"], duration_s=1.0)
+    v, sc = exp.vehicle, exp.scenario
+    g = exp.gains["ptfsmc"]
+    g2 = {**g, "position": {**g["position"], "alpha": 0.5}}
+    ctrls = [exp.build("ptfsmc"), exp.build("pid"),
+             build_controller("ptfsmc", v, exp.dt_s, gains=g2, disturbance=sc.disturbance, duration_s=sc.duration_s)]
+    res = simulate_flights([copy.deepcopy(c) for c in ctrls], [v] * 3, sc, models=[v] * 3, record_every=1,
+                           land_detector=exp.land_detector)
+    for i, c in enumerate(ctrls):
+        ref = simulate(c, Plant(v), sc, alloc_params=v, land_detector=exp.land_detector).series
+        assert np.array_equal(res.series(i, sc).torque_flu_nm, ref.torque_flu_nm), i
+    assert not np.array_equal(res.series(0, sc).torque_flu_nm, res.series(2, sc).torque_flu_nm)
+
+
+@pytest.mark.parametrize("name", ["ptfsmc", "pttsmm", "pid"])
+def test_slower_controller_noise_and_thinned_record(name):
+    """Control every 4 ms (command filter sub-steps), sensor noise with two seeds, every 7th sample recorded."""
+    exp = prepare(controllers=[name], duration_s=1.0, control_dt_s=0.004)
+    noise = {"pos_m": 0.001, "vel_m_s": 0.001, "euler_rad": 0.001, "euler_rate_rad_s": 0.001}
+    sc = exp.scenario.replace(sensor_noise=noise)
+    v = exp.vehicle
+    c = exp.build(name)
+    plants = [v, v.replace(mass_kg=2.2)]
+    res = simulate_flights([c, c], plants, sc, models=[v, v], noise_seed=[3, 4], control_dt_s=0.004,
+                           record_every=7, land_detector=exp.land_detector)
+    for i, seed in enumerate((3, 4)):
+        ref = simulate(copy.deepcopy(c), Plant(plants[i]), sc, control_dt_s=0.004, seed=seed, alloc_params=v,
+                       record_every=7, land_detector=exp.land_detector).series
+        got = res.series(i, sc)
+        for f in FIELDS:
+            a, b = getattr(got, f).astype(float), getattr(ref, f).astype(float)
+            assert float(np.max(np.abs(a - b))) <= REL * max(float(np.max(np.abs(b))), 1e-300), (i, f)
+
+
+def test_oustaloup_operators():
+    """The paper's Oustaloup filters (Caputo starts, two states per σ channel) batch bit for bit as well."""
+    exp = prepare(controllers=["ptfsmc"], duration_s=1.0, fractional_method="oustaloup")
+    v, sc, c = exp.vehicle, exp.scenario, exp.build("ptfsmc")
+    plants = [v, v.replace(mass_kg=2.3)]
+    res = simulate_flights([c, c], plants, sc, models=[v, v], record_every=1, land_detector=exp.land_detector)
+    for i, pv in enumerate(plants):
+        ref = simulate(copy.deepcopy(c), Plant(pv), sc, alloc_params=v, land_detector=exp.land_detector).series
+        got = res.series(i, sc)
+        for f in ("torque_flu_nm", "sigma", "pos_nwu_m"):
+            b = getattr(ref, f)
+            assert float(np.max(np.abs(getattr(got, f) - b))) <= REL * float(np.max(np.abs(b))), (i, f)

@@ -14,9 +14,12 @@ One step, in this order (:func:`simulate_flights` composes it once, before the l
     every plant step:   plant (rotor lag, RK4 with the gyroscopic term and drag, ground contact)
 
 The array functions follow the scalar code's order of operations term by term, so that each flight's
-arithmetic is the reference's: the only exception is the fractional operator history (a sum of ~75 decaying
-exponentials per channel), which the scalar bank computes with BLAS matrix products whose summation order
-cannot be reproduced; rounding there is the only source of difference (see the equality test).
+arithmetic is the reference's, bit for bit; the PTFSMC operator bank runs the scalar bank's own matrices
+through the same BLAS products (:class:`OperatorSumArrays`). Nothing looser would do: the PTFSMC closed loop
+amplifies any rounding difference (summing the history in another order moved rotor commands by 2.5e-2
+within 5 s). Controllers of landed flights are not stepped (their state is held at the reset), as in
+simulate(). Not matched: when a flight diverges, the time reported can differ from simulate()'s (it checks
+every 100 samples and at non-finite rotor commands; the scalar loop also stops at a math error).
 
 Sensing: ``sense`` adds each flight's own seeded white noise to the true state (the seam for an estimator:
 any function ``(X, t, tick) -> (pos, vel, euler, rate, residual)`` arrays can replace it).
@@ -153,21 +156,23 @@ def plant_step(P: PlantArrays, X: np.ndarray, cmd: np.ndarray, d: np.ndarray) ->
     Y[:12] = x + P.s6 * (k1 + 2.0 * (k2 + k3) + k4)
     Y[12:16] = w1
     low = Y[10] <= 0.0
-    if low.any():  # ground contact (rare: only flights on or below the ground pay for it)
-        idx = np.flatnonzero(low)
-        y = Y[:, idx]
+    if low.any():  # ground contact: only flights on or below the ground pay for it
+        every = bool(low.all())  # (all of them after a landing: then in place, no gather and scatter)
+        idx = slice(None) if every else np.flatnonzero(low)
+        y = Y if every else Y[:, idx]
         y[10] = 0.0
         y[11] = np.where(y[11] < 0.0, 0.0, y[11])
         lift = P.l11[idx] * y[11] + u1[0][idx] * np.cos(y[0]) * np.cos(y[2]) - P.g[idx] + d[2][idx]
         rest = lift <= 0.0
         if rest.any():
-            r = y[:, rest]
-            r[[0, 1, 2, 3, 5, 7, 9, 11]] = 0.0
-            xi = X[:, idx[rest]]
+            xi = X[:, idx]
             still = (xi[10] <= 0.0) & (xi[11] <= 0.0)
-            r[[4, 6, 8]] = np.where(still, xi[[4, 6, 8]], r[[4, 6, 8]])
-            y[:, rest] = r
-        Y[:, idx] = y
+            for j in (0, 1, 2, 3, 5, 7, 9, 11):
+                y[j] = np.where(rest, 0.0, y[j])
+            for j in (4, 6, 8):
+                y[j] = np.where(rest & still, xi[j], y[j])
+        if not every:
+            Y[:, idx] = y
     return Y
 
 
@@ -332,9 +337,11 @@ class OperatorSumArrays:
         self.ng = ng = t._hist.shape[0]
         self.cm = cm = C // ng  # columns per group
         self.tm = tm = t._pq_slot[0].shape[1] // (2 * ng)  # terms per column
-        # per group g and slot parity p: its history row W[p, g] and its update matrix on its own slot rows
+        # per slot parity: the history matrix (both rows) and the update matrix over every slot row. A group's
+        # own slot rows alone would skip exact zeros of the dot products, which OpenBLAS then rounds
+        # differently for 2 rows (oustaloup: 1e-10 after 2 s), although not for 4 (sumexp)
         self.W = [np.ascontiguousarray(t._w_slot[p]) for p in (0, 1)]
-        self.PQ = [[np.ascontiguousarray(t._pq_slot[p][:, 2 * tm * g:2 * tm * (g + 1)]) for g in range(ng)]
+        self.PQ = [[np.ascontiguousarray(t._pq_slot[p]) for g in range(ng)]
                    for p in (0, 1)]
         self.decay = np.repeat(t._decay, B, axis=1)[None]  # (1, k, C·B)
         rows, cols = np.unravel_index(np.asarray(t._put_slot), t._s.shape)  # (2, inputs) each
@@ -441,7 +448,7 @@ class OperatorSumArrays:
             def update(b, p, sel):
                 for g in range(self.ng):
                     cs = slice(g * cm * B, (g + 1) * cm * B)
-                    rows = slice(k + 2 * tm * g, k + 2 * tm * (g + 1))
+                    rows = slice(k, k + 2 * tm * self.ng)
                     if sel is None:
                         np.dot(self.PQ[p][g], S[b, rows, cs], out=tmp[b, g])
                     else:
@@ -681,7 +688,7 @@ class PIDArrays:
         self.started[idx] = False
 
 
-def _hypot_exact(vx, vy, near: np.ndarray | None = None):
+def _hypot_exact(vx, vy):
     """math.hypot per flight (CPython's own algorithm, which numpy's hypot may miss by an ulp)."""
     return _col([math.hypot(a, b) for a, b in zip(vx.tolist(), vy.tolist())])
 
@@ -939,9 +946,8 @@ class _References:
 class _Noise:
     """Each flight's seeded white noise, drawn as simulate() draws it (same stream, in blocks)."""
 
-    BLOCK = 1024
-
     def __init__(self, seeds: Sequence[int], scale: np.ndarray):
+        self.BLOCK = max(16, min(1024, (1 << 20) // max(1, len(seeds))))  # ≤ 8 MB of drawn noise at a time
         self.rngs = [np.random.default_rng(int(s)) for s in seeds]
         self.scale = scale  # (N, 12)
         self.noisy = bool(np.any(scale > 0.0))
@@ -970,6 +976,31 @@ def _group_key(c) -> tuple:
     raise TypeError(f"no batched form of controller {type(c).__name__}")
 
 
+def _merge(parts: list, n: int, wall: float) -> FlightsResult:
+    """One FlightsResult (flights in the caller's order) from the results of flight subsets ``(indices, r)``."""
+    r0 = parts[0][1]
+    rec = None if r0.record is None else np.empty(r0.record.shape[:2] + (n,))
+    recorded = np.zeros(n, dtype=np.int64)
+    div = np.full(n, np.nan)
+    landed = None if r0.landed_at_s is None else np.full(n, np.nan)
+    reason = [""] * n
+    t_s = r0.t_s
+    for idx, r in parts:
+        if rec is not None:
+            m = r.record.shape[0]
+            rec[:m, :, idx] = r.record
+            if r.t_s is not None and len(r.t_s) > len(t_s):
+                t_s = r.t_s
+        recorded[idx] = r.recorded
+        div[idx] = r.diverged_at_s
+        if landed is not None:
+            landed[idx] = r.landed_at_s
+        for j, i in enumerate(idx):
+            reason[i] = r.reason[j]
+    return FlightsResult(n=n, t_s=t_s, record=rec, columns=r0.columns, recorded=recorded, diverged_at_s=div,
+                         reason=reason, landed_at_s=landed, wall_s=wall, steps=r0.steps, meta=r0.meta)
+
+
 def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams], scenario: Scenario, *,
                      models: Sequence[VehicleParams] | None = None, starts_nwu_m: np.ndarray | None = None,
                      disturbance_scale: np.ndarray | None = None, noise_seed: Sequence[int] | None = None,
@@ -977,13 +1008,15 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                      duration_s: float | None = None, land_detector: LandDetectorConfig | None = None,
                      escape_m: float = 1e3, record_every: int | None = None,
                      record_columns: Sequence[int] | None = None,
+                     sensing: Callable[[float, np.ndarray], tuple] | None = None,
                      meta: Mapping[str, Any] | None = None) -> FlightsResult:
     """Fly N flights together; flight i is ``simulate(controllers[i], Plant(plants[i]), scenario_i, ...)``.
 
     - ``controllers``: N scalar controllers (the same object may repeat) whose gains and design the flights
       use: PTFSMC, PTTSMM or CascadePID, all of one kind, built for ``control_dt_s``. Per-flight gains =
-      per-flight controllers (e.g. ``build_controller(name, model, dt, gains_i)``). PTFSMC flights must share
-      the fractional method and α (the operator design), PTTSMM/PID the step; everything else may differ.
+      per-flight controllers (e.g. ``build_controller(name, model, dt, gains_i)``). Flights are flown in one
+      batch per design (kind; for PTFSMC the fractional method, options and α; the step), results merged in
+      the caller's order: gains other than α cost nothing, each distinct α is a batch of its own.
     - ``plants``: the N true vehicles; ``models`` the controllers' idea of them (allocation, land detector
       thrust; default: each controller's ``vehicle``).
     - ``starts_nwu_m`` (N, 3): each flight's start (default the scenario's), as ``scenario.replace(start_pos_nwu_m)``.
@@ -993,14 +1026,31 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     - ``record_every``: record every k-th sample (and the last) as simulate() does; None: no record (then
       the result carries only the outcome per flight). ``record_columns``: which of simulate()'s 41 row
       columns to keep (default all; :data:`METRIC_COLUMNS` is what compute_metrics needs, half the memory).
+    - ``sensing(t_s, X) -> (pos, vel, euler, euler_rate, residual)``: what the controllers and the land detector
+      see at each control tick, from the true state ``X`` (16, N); arrays (3, N) ×4 and (N,), NWU/FLU as
+      :class:`~quadfo_mav.state.VehicleState`. Default: the truth plus each flight's seeded white noise. The
+      seam for a sensor model and estimator (a function with a leading flight axis wraps with ``.T``).
     """
     wall0 = time.perf_counter()
     n_flights = len(controllers)
     if len(plants) != n_flights:
         raise ValueError(f"{len(plants)} plants for {n_flights} controllers")
-    kinds = {_group_key(c) for c in controllers}
-    if len(kinds) != 1:
-        raise ValueError(f"one batch flies one controller design; got {sorted(map(str, kinds))}")
+    keys = [_group_key(c) for c in controllers]
+    if len(set(keys)) > 1:  # one batch per controller design (kind, fractional design, step), merged back
+        per_flight = dict(models=models, starts_nwu_m=starts_nwu_m, disturbance_scale=disturbance_scale,
+                          noise_seed=noise_seed, sensor_noise=sensor_noise)
+        common = dict(dt_s=dt_s, control_dt_s=control_dt_s, duration_s=duration_s, land_detector=land_detector,
+                      escape_m=escape_m, record_every=record_every, record_columns=record_columns, meta=meta)
+        if sensing is not None:
+            raise ValueError("a sensing function needs one controller design per call (it sees all N flights)")
+        parts = []
+        for key in dict.fromkeys(keys):
+            idx = [i for i, k in enumerate(keys) if k == key]
+            sub = {k: (None if v is None else [v[i] for i in idx] if isinstance(v, (list, tuple))
+                       else np.asarray(v)[idx]) for k, v in per_flight.items()}
+            parts.append((idx, simulate_flights([controllers[i] for i in idx], [plants[i] for i in idx], scenario,
+                                                **sub, **common)))
+        return _merge(parts, n_flights, time.perf_counter() - wall0)
     ctl_type = type(controllers[0])
     make_arrays, update = CONTROLLER_ARRAYS[ctl_type]
     duration = scenario.duration_s if duration_s is None else duration_s
@@ -1063,6 +1113,10 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
             pos, vel, eul, rate = pos + w[0:3], vel + w[3:6], eul + w[6:9], rate + w[9:12]
         return pos, vel, eul, rate, X[12] - X[13] + X[14] - X[15]
 
+    if sensing is not None:
+        def sense(t: float) -> tuple:  # noqa: F811 (the caller's sensor and estimator replace the default)
+            return sensing(t, X)
+
     def control_tick(t: float) -> None:
         nonlocal omega, last_thrust
         meas = sense(t)
@@ -1079,28 +1133,36 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         else:
             run = np.ones(N, dtype=bool)
         all_run = bool(run.all())
-        out = update(C, meas, ref, run, all_run)
-        w, clamped = allocate(A, out["thrust"], out["torque"])
-        flags = out["flags"] | np.where(clamped, SAT_ROTOR, 0)
         row = ctrl_row
-        row[0:3] = out["euler_sp"]
-        row[3] = out["thrust"]
-        row[4:7] = out["torque"]
-        row[7] = flags
-        row[8:12] = w
-        row[12:18] = out["error"]
-        row[18:24] = out["sigma"]
-        last_thrust = out["thrust"]
-        omega = w
-        if not all_run:  # the landed: rotors idle, no command, the attitude asked is the vehicle's own
-            ld = ~run
-            row[0:3] = np.where(ld, meas[2], row[0:3])
-            row[3:8] = np.where(ld, 0.0, row[3:8])
-            row[8:12] = np.where(ld, idle, row[8:12])
-            row[12:15] = np.where(ld, meas[0] - ref["pos"], row[12:15])
-            row[15:24] = np.where(ld, 0.0, row[15:24])
-            last_thrust = np.where(ld, 0.0, last_thrust)
-            omega = np.where(ld, idle, w)
+        if not all_run and not run.any():  # all landed: no controller to step (their state is frozen)
+            row[0:3] = meas[2]
+            row[3:24] = 0.0
+            row[8:12] = idle
+            row[12:15] = meas[0] - ref["pos"]
+            last_thrust = np.zeros(N)
+            omega = idle
+        else:
+            out = update(C, meas, ref, run, all_run)
+            w, clamped = allocate(A, out["thrust"], out["torque"])
+            flags = out["flags"] | np.where(clamped, SAT_ROTOR, 0)
+            row[0:3] = out["euler_sp"]
+            row[3] = out["thrust"]
+            row[4:7] = out["torque"]
+            row[7] = flags
+            row[8:12] = w
+            row[12:18] = out["error"]
+            row[18:24] = out["sigma"]
+            last_thrust = out["thrust"]
+            omega = w
+            if not all_run:  # the landed: rotors idle, no command, the attitude asked is the vehicle's own
+                ld = ~run
+                row[0:3] = np.where(ld, meas[2], row[0:3])
+                row[3:8] = np.where(ld, 0.0, row[3:8])
+                row[8:12] = np.where(ld, idle, row[8:12])
+                row[12:15] = np.where(ld, meas[0] - ref["pos"], row[12:15])
+                row[15:24] = np.where(ld, 0.0, row[15:24])
+                last_thrust = np.where(ld, 0.0, last_thrust)
+                omega = np.where(ld, idle, w)
         if D is not None:
             landed_row[:] = ~run
 
