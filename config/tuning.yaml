@@ -8,7 +8,7 @@ flight:                     # the flight every evaluation flies (the gains' own 
                             #   the disturbance jumps at 10 s. The full 80 s costs 4x as much per evaluation with
                             #   the scalar engine (about 3 s per flight per core at 1 kHz); 0 = the scenario's own
   dt_s: 0.002               # s, plant step (RK4; the 20-50 ms motor lag is integrated exactly)
-  control_dt_s: 0.004       # s, controller period: 250 Hz, the offboard client's default rate (config/offboard.yaml)
+  control_dt_s: 0.004       # s, controller period when the sample gives none (sample.control_dt_s below)
   autopilot_attitude_dt_s: 0.002   # s, --output attitude: the autopilot's attitude loop period (the SITL's 500 Hz)
 
 held_out:                   # the report's comparison of starting and tuned gains, on samples the tuner never saw
@@ -16,10 +16,14 @@ held_out:                   # the report's comparison of starting and tuned gain
   seed_offset: 1000003      # the held-out sample is drawn with seed + this (a different stream from the tuning sample)
   duration_s: 0.0           # s; 0 = the scenario's full length (80 s for paper)
   dt_s: 0.001               # s; quadfo-mav sim's default
-  control_dt_s: 0.004       # s; as flown over MAVLink (250 Hz)
+  control_dt_s: 0.004       # s; when the sample gives none (the held-out sample cycles through sample.control_dt_s too)
 
 sample:                     # the Monte-Carlo sample each gain set is scored over (drawn once per tune, seeded)
   size: 4                   # flights per evaluation (the same flights for every gain set: common random numbers)
+  control_dt_s: [0.004, 0.002]   # s; flight k flies item k mod 2: 250 Hz (fly's default rate) and 500 Hz.
+                            #   Why: PTFSMC gains tuned at 250 Hz only flew at 250 Hz and diverged in quadfo-mav sim
+                            #   at 500 Hz and 1 kHz (x, y flew off within 10 s; measured 18 Dec 2026). 1 kHz (sim's
+                            #   default) needs flight.dt_s 0.001, twice the cost per flight
   mass: [0.85, 1.15]        # factor on the plant's mass (uniform); the controller is designed for the nominal vehicle
   inertia: [0.8, 1.2]       # factor on the plant's moments of inertia (one factor for all three)
   motor_time_constant: [0.75, 1.5]   # factor on the motor time constant
@@ -36,8 +40,11 @@ objective:                  # per flight: a weighted sum of SPEC §8 metrics, ea
   weights:
     iae_pos: 1.0            # per m: position IAE (x + y + z) / duration = mean |error| summed over the axes
     iae_att: 1.0            # per rad: attitude IAE (phi, theta, psi, airborne) / duration; against the setpoint
-    tv_torque: 0.005        # per (full scale/s): torque total variation, each axis over the vehicle's full-scale
-                            #   torque, per second (chattering); the tuned presets: PTFSMC ~3, PTTSMM ~20, PID ~0.04
+    tv_torque: 0.001        # per (full scale/s): torque total variation, each axis over the vehicle's full-scale
+                            #   torque, per second (chattering); today's presets with the sample's noise: PTFSMC
+                            #   ~40, PTTSMM ~57, PID ~3 at 250 Hz. Not 0.005: with it chattering outweighed
+                            #   tracking, and the tuned PTFSMC traded RMSE x 6.8 -> 17.6 cm (nominal, noise-free)
+                            #   for a third of the torque variation
     saturation: 0.5         # per fraction of the flight with any saturation flag set (tilt, thrust, torque, rotor)
   divergence_penalty: 10.0  # added for a flight that diverged or left excursion_m, times (1 + fraction of the flight
                             #   lost): ~100x the score of a good flight, and earlier failures score worse

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TINY = {  # a flight of 3 s at 5 ms / 10 ms: tens of ms per flight
     "flight": {"duration_s": 3.0, "dt_s": 0.005, "control_dt_s": 0.01, "autopilot_attitude_dt_s": 0.005},
     "held_out": {"size": 2, "duration_s": 3.0, "dt_s": 0.005, "control_dt_s": 0.01},
-    "sample": {"size": 2},
+    "sample": {"size": 2, "control_dt_s": []},
     "optimiser": {"popsize": 4, "sigma0": 0.2},
 }
 
@@ -273,3 +273,22 @@ def test_ctrl_c_stops_workers_keeps_the_checkpoint_and_the_run_resumes(tmp_path,
     # resumed with a smaller budget it ends at once, at what was saved; it is the same tune
     st = tuner.load_state(out, saved["identity"])
     assert st is not None and st.evaluations == saved["evaluations"]
+
+
+def test_samples_cycle_through_the_controller_rates_and_each_is_flown_at_its_own(tiny):
+    s = load_tuning(tiny)
+    s["sample"]["control_dt_s"] = (0.01, 0.005)
+    from quadfo_mav.tuning import sample as sampling
+
+    draw = sampling.draw(s["sample"], 3, 0)
+    assert [d["control_dt_s"] for d in draw] == [0.01, 0.005, 0.01]
+    p = make_problem(TuneArgs("pid"), s)
+    built = []
+    real_build = p.build
+    object.__setattr__(p, "build", lambda g, cdt=None: built.append(cdt) or real_build(g, cdt))
+    m = p.evaluate_one(start_values(p.gains, p.space, "pid"), draw)
+    assert built == [0.01, 0.005] and np.all(m[:, objective.COL["diverged"]] == 0)
+    with pytest.raises(ConfigError, match=r"'sample.control_dt_s' = 0.003 .*multiple of flight.dt_s"):
+        bad = Path(str(tiny) + ".bad.yaml")
+        bad.write_text(yaml.safe_dump({**TINY, "sample": {"control_dt_s": [0.003]}}))
+        load_tuning(bad)

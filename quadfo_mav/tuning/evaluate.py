@@ -64,11 +64,18 @@ class Problem:
     def gains_for(self, gain_set: Mapping[str, float]) -> dict[str, Any]:
         return apply(self.gains, self.space, gain_set)
 
-    def build(self, gain_set: Mapping[str, float]):
-        """The controller for the nominal vehicle and scenario, wrapped for attitude output; its period is the
-        simulation's control period (``attitude_dt_s`` with attitude output, the autopilot loop's)."""
+    def control_dt_of(self, s: Mapping[str, Any]) -> float:
+        """The controller period of sample ``s``: its own ``control_dt_s`` when it has one (the sample cycles
+        through ``sample.control_dt_s``), else the flight's."""
+        return float(s.get("control_dt_s") or self.control_dt_s)
+
+    def build(self, gain_set: Mapping[str, float], control_dt_s: float | None = None):
+        """The controller for the nominal vehicle and scenario at ``control_dt_s`` (default the flight's),
+        wrapped for attitude output (then the simulation steps it every ``attitude_dt_s``, the autopilot
+        loop's period, and it runs its own law every ``control_dt_s / attitude_dt_s`` steps)."""
+        cdt = self.control_dt_s if control_dt_s is None else control_dt_s
         g = self.gains_for(gain_set)
-        ctrl = build_controller(self.controller, self.vehicle, self.control_dt_s, gains=g,
+        ctrl = build_controller(self.controller, self.vehicle, cdt, gains=g,
                                 fractional_method=self.fractional_method, disturbance=self.scenario.disturbance,
                                 duration_s=self.scenario.duration_s)
         if self.output != "attitude":
@@ -76,34 +83,32 @@ class Problem:
         from ..controllers.autopilot_attitude import AutopilotAttitude
         from ..controllers.pid import AttitudeLoop
 
-        every = int(round(self.control_dt_s / self.attitude_dt_s))
+        every = int(round(cdt / self.attitude_dt_s))
         return AutopilotAttitude(ctrl, AttitudeLoop(self.vehicle, self.attitude_dt_s, self.autopilot_gains), every)
 
-    @property
-    def sim_control_dt_s(self) -> float:
-        return self.attitude_dt_s if self.output == "attitude" else self.control_dt_s
-
     def fly(self, controller, s: Mapping[str, Any]) -> np.ndarray:
-        """One flight of ``controller`` (fresh or reset) on sample ``s``: its METRICS row."""
+        """One flight of ``controller`` (fresh or reset, built for this sample's control period) on sample
+        ``s``: its METRICS row."""
+        sim_cdt = self.attitude_dt_s if self.output == "attitude" else self.control_dt_of(s)
         res = simulate(controller, Plant(sampling.plant_vehicle(self.vehicle, s)),
                        sampling.flight_scenario(self.scenario, s, self.noise_profile), dt_s=self.dt_s,
-                       control_dt_s=self.sim_control_dt_s, seed=int(s["seed"]), alloc_params=self.vehicle,
+                       control_dt_s=sim_cdt, seed=int(s["seed"]), alloc_params=self.vehicle,
                        escape_m=100.0, land_detector=self.land_detector)
         return flight_metrics(compute_metrics(res.series), self.vehicle.torque_max_flu_nm,
                               self.scenario.duration_s, res.diverged_at_s is not None)
 
     def evaluate_one(self, gain_set: Mapping[str, float], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
-        """``[len(samples), len(METRICS)]`` for one gain set (the controller built once, copied per flight)."""
+        """``[len(samples), len(METRICS)]`` for one gain set (the controller built once per control period,
+        copied per flight)."""
         out = np.empty((len(samples), len(METRICS)))
-        try:
-            proto = self.build(gain_set)
-        except (ValueError, ArithmeticError) as e:  # gains the law cannot be built with: a failed flight
-            out[:] = failed_row(self.scenario.duration_s)
-            return out
+        protos: dict[float, Any] = {}
         for k, s in enumerate(samples):
+            cdt = self.control_dt_of(s)
             try:
-                out[k] = self.fly(copy.deepcopy(proto), s)
-            except (ValueError, ArithmeticError):
+                if cdt not in protos:
+                    protos[cdt] = self.build(gain_set, cdt)
+                out[k] = self.fly(copy.deepcopy(protos[cdt]), s)
+            except (ValueError, ArithmeticError):  # gains the law cannot be built or flown with: a failed flight
                 out[k] = failed_row(self.scenario.duration_s)
         return out
 

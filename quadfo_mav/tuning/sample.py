@@ -4,7 +4,8 @@ Keys of a sample (factors are on the nominal value; the controller is always des
 and scenario, as in ``quadfo-mav sim --runs``): ``mass``, ``inertia`` (all three moments), ``motor_time_constant``,
 ``disturbance`` (every disturbance of the scenario), ``initial_error_m`` and ``initial_error_dir_rad`` (a
 horizontal start offset), ``sensor_noise`` (factor on the settings' white-noise profile) and ``seed`` (of that
-noise). Plain floats and ints, so any engine (the scalar ``simulate`` here, a batched one) can read them.
+noise); with ``sample.control_dt_s`` set, also ``control_dt_s`` (sample k flies the k-th period of that list,
+cyclically: a gain set is scored at every controller rate it will fly at). Plain floats and ints, so any engine (the scalar ``simulate`` here, a batched one) can read them.
 """
 from __future__ import annotations
 
@@ -22,14 +23,17 @@ FACTORS = ("mass", "inertia", "motor_time_constant", "disturbance", "initial_err
 def draw(sample_cfg: Mapping[str, Any], size: int, seed: int) -> list[dict[str, float]]:
     """``size`` samples from the ranges of ``sample_cfg`` (the ``sample`` section of config/tuning.yaml)."""
     rng = np.random.default_rng(seed)
+    rates = list(sample_cfg.get("control_dt_s") or ())
     out = []
-    for _ in range(size):
+    for i in range(size):
         s: dict[str, Any] = {}
         for k in FACTORS:
             lo, hi = sample_cfg[k]
             s[k] = float(rng.uniform(lo, hi)) if hi > lo else float(lo)
         s["initial_error_dir_rad"] = float(rng.uniform(0.0, 2.0 * math.pi))
         s["seed"] = int(rng.integers(0, 2**31 - 1))
+        if rates:
+            s["control_dt_s"] = float(rates[i % len(rates)])
         out.append(s)
     return out
 

@@ -28,6 +28,26 @@ class Range:
         return None if lo is None or hi is None or lo > hi else (lo, hi)
 
 
+class RateList:
+    """Schema item: a list (maybe empty) of controller periods in s."""
+
+    item = Num(0.0, 0.1, lo_open=True, unit="s")
+
+    def describe(self) -> str:
+        return f"a list of controller periods, each {self.item.describe()}"
+
+    def check(self, value: Any):
+        if not isinstance(value, (list, tuple)) or len(value) > 16:
+            return None
+        out = tuple(self.item.check(v) for v in value)
+        return None if any(v is None for v in out) else out
+
+
+def _multiple(a: float, b: float) -> bool:
+    r = a / b
+    return round(r) >= 1 and abs(r - round(r)) <= 1e-9 * r
+
+
 _FACTOR = Range(Num(0.0, 20.0, lo_open=True))
 TUNING_SCHEMA = {
     "flight": {"scenario": Text(), "duration_s": _S, "dt_s": _DT, "control_dt_s": Num(0.0, 0.1, lo_open=True, unit="s"),
@@ -36,6 +56,7 @@ TUNING_SCHEMA = {
                  "duration_s": _S, "dt_s": _DT, "control_dt_s": Num(0.0, 0.1, lo_open=True, unit="s")},
     "sample": {
         "size": Num(1, 100000, integer=True),
+        "control_dt_s": RateList(),
         "mass": _FACTOR, "inertia": _FACTOR, "motor_time_constant": _FACTOR,
         "disturbance": Range(Num(0.0, 100.0)),
         "initial_error_m": Range(Num(0.0, 100.0, unit="m")),
@@ -77,5 +98,11 @@ def load_tuning(path: Path | str | None = None) -> dict[str, Any]:
     if abs(r - round(r)) > 1e-9 * r or round(r) < 1:
         raise ConfigError(f"{source}: key 'held_out.control_dt_s' = {h['control_dt_s']!r} is not allowed: must be a "
                           f"whole multiple of held_out.dt_s = {h['dt_s']!r}")
+    for k, cdt in enumerate(out["sample"]["control_dt_s"]):
+        for where, d in (("flight.dt_s", f["dt_s"]), ("held_out.dt_s", h["dt_s"]), ("flight.autopilot_attitude_dt_s",
+                                                                                     f["autopilot_attitude_dt_s"])):
+            if not _multiple(cdt, d):
+                raise ConfigError(f"{source}: key 'sample.control_dt_s' = {cdt!r} (item {k}) is not allowed: must be "
+                                  f"a whole multiple of {where} = {d!r}")
     out["source"] = source
     return out
