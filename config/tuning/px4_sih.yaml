@@ -20,3 +20,6 @@ sample:
     vel_m_s: 0.05
     euler_rad: 0.002
     euler_rate_rad_s: 0.02
+
+held_out:
+  dt_s: 0.002               # the autopilot loop's step (flight.autopilot_attitude_dt_s); half the cost of 1 ms

@@ -6,12 +6,13 @@ the outer controller (PTFSMC, PTTSMM or the cascade PID) runs every ``outer_ever
 ``euler_sp_rad`` and ``thrust_n`` are held in between; the autopilot's attitude P + rate PID
 (:class:`~quadfo_mav.controllers.pid.AttitudeLoop`, PX4's gains of ``config/controllers/pid.yaml``, as the
 SITL's :mod:`sitl.flight_control` uses them) runs at every call and produces the torques. The outer
-controller's torques are discarded, as on the real link. Not modelled: the thrust normalisation of the link
+controller's torques are discarded, as on the real link, and so is its torque-saturation flag (the flags of
+the command are the outer loop's tilt, thrust and vertical ones and the autopilot loop's torque one). Not modelled: the thrust normalisation of the link
 (the thrust in N is handed on as is) and the link's delay.
 """
 from __future__ import annotations
 
-from ..state import Command, ControlOutput, Reference, VehicleState
+from ..state import SAT_TORQUE, Command, ControlOutput, Reference, VehicleState
 from .pid import AttitudeLoop
 
 __all__ = ["AutopilotAttitude"]
@@ -41,5 +42,6 @@ class AutopilotAttitude:
         self._k += 1
         out = self._held
         sp: Command = out.command
-        cmd = self.inner.update(state, sp.euler_sp_rad, sp.thrust_n, ref.yaw_rate_rad_s, sp.saturation)
+        # the outer controller's own torque law is not flown: its torque saturation is not this command's
+        cmd = self.inner.update(state, sp.euler_sp_rad, sp.thrust_n, ref.yaw_rate_rad_s, sp.saturation & ~SAT_TORQUE)
         return ControlOutput(cmd, out.error, out.sigma)

@@ -226,9 +226,11 @@ def sensing_regime(sample_cfg: Mapping[str, Any]) -> str:
 
 def _sample_words(sample_cfg: Mapping[str, Any]) -> str:
     r = lambda k: f"{sample_cfg[k][0]:g}..{sample_cfg[k][1]:g}"  # noqa: E731
+    rates = sample_cfg.get("control_dt_s") or ()
     return (f"mass x {r('mass')}, inertia x {r('inertia')}, motor time constant x {r('motor_time_constant')}, "
-            f"disturbance x {r('disturbance')}, start offset {r('initial_error_m')} m; sensing: "
-            + sensing_regime(sample_cfg))
+            f"disturbance x {r('disturbance')}, start offset {r('initial_error_m')} m"
+            + (f"; controller at {' / '.join(f'{1 / x:g}' for x in rates)} Hz, in turn" if rates else "")
+            + "; sensing: " + sensing_regime(sample_cfg))
 
 
 def _g(v: Any) -> str:
