@@ -93,9 +93,10 @@ def evaluate_held_out(problem: Problem, gain_sets: Sequence[Mapping[str, float]]
 
 def tune_one(a: TuneArgs, progress: Callable[[int, int, int], Callable[[int, float], None]] | None = None,
              evaluator_factory: Callable[[Problem], Evaluator] | None = None, held_out: bool = True,
-             engine: str = "scalar") -> dict[str, Any]:
-    """Run (or resume) one tune into ``a.out``; returns the facts written to preset.yaml's provenance."""
-    settings = load_tuning(a.tuning_file)
+             engine: str = "scalar", settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Run (or resume) one tune into ``a.out``; returns the facts written to preset.yaml's provenance.
+    ``settings``: config/tuning.yaml as loaded (default: load it with ``a.tuning_file``)."""
+    settings = load_tuning(a.tuning_file) if settings is None else settings
     problem = make_problem(a, settings)
     start = start_values(problem.gains, problem.space, f"config/controllers/{a.controller}.yaml")
     samples = sampling.draw(settings["sample"], settings["sample"]["size"], a.seed)
@@ -278,9 +279,10 @@ def compare(base: TuneArgs, controllers: Sequence[str], progress=None, evaluator
     """Tune each controller with the same budget, objective, sample and seed into ``base.out/<name>``, then fly
     all tuned presets on one held-out sample; write ``comparison.md`` and ``comparison.json``."""
     results = {}
+    settings = load_tuning(base.tuning_file)  # read once: every controller gets the same, whatever happens to the file
     for name in controllers:
         a = replace(base, controller=name, out=base.out / name)
-        results[name] = tune_one(a, progress, evaluator_factory, engine=engine)
+        results[name] = tune_one(a, progress, evaluator_factory, engine=engine, settings=settings)
     lines = _comparison_lines(base, results)
     (base.out / "comparison.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     (base.out / "comparison.json").write_text(json.dumps(_plain(results), indent=1) + "\n", encoding="utf-8")
