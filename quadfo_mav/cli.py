@@ -1,8 +1,8 @@
 """The ``quadfo-mav`` command line: a thin dispatcher to one module per subcommand.
 
 ``quadfo-mav [--connect URL] ...`` flies a vehicle (the bundled SITL when no URL is given); the other
-subcommands are ``sim``, ``replay``, ``report`` and ``bench``. Each lives in
-``quadfo_mav/commands/<name>.py`` with ``add_arguments(parser)`` and ``run(args) -> exit code``.
+subcommands are ``sim``, ``replay``, ``report``, ``bench`` and ``campaign-px4``. Each lives in
+``quadfo_mav/commands/<name>.py`` (``-`` read as ``_``) with ``add_arguments(parser)`` and ``run(args) -> exit code``.
 """
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ SUBCOMMANDS = {
     "replay": "re-feed a recorded flight through the controller and compare the setpoints bit for bit",
     "report": "(re)draw the plots and report.md of a run directory",
     "bench": "measure speed: fractional operators, controllers, plant, whole loops",
+    "campaign-px4": "fly each controller N times against PX4 SIH (shared folder) and tabulate exit, landing, RMSE",
 }
 
 
@@ -29,7 +30,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, help_text in SUBCOMMANDS.items():
-        module = importlib.import_module(f"quadfo_mav.commands.{name}")
+        module = importlib.import_module(f"quadfo_mav.commands.{name.replace('-', '_')}")
         p = sub.add_parser(name, help=help_text, description=help_text)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)

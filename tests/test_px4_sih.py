@@ -13,13 +13,9 @@ running, load 4-7; see docs/offboard.md, "PX4 SIH"):
 
 - every controller: exit 0, PX4's own landed state ON_GROUND after the hand-over to its LAND at 50 s, disarmed,
   never out of OFFBOARD before our LAND, no excursion failsafe;
-- the landing does not slide: on SIH's ground truth, nothing moves once PX4 says ON_GROUND (at most
-  ``GROUND_SLIDE_M``); over the last 0.2 m of the descent the vehicle moves at most ``LANDING_SLIDE_M``
-  horizontally; it never climbs more than ``LANDING_CLIMB_M`` above its height at our LAND command. PX4's
-  LAND holds its *estimated* position: EKF2's horizontal error wanders 0.2-0.5 m/s during the descent (the
-  truth moves as much in AUTO.LOITER, tried as a brake before the LAND), so 0.09-0.45 m of truth movement below
-  0.2 m was measured in 8 flights; the bound 0.6 m leaves a third of margin and still fails a flight that keeps
-  flying at the ground as the issue's PTTSMM did (2 m);
+- the landing does not slide (:meth:`~quadfo_mav.testing.px4_flight.Px4Flight.landing_problems`; the bounds
+  and their reasons are in ``quadfo_mav/testing/px4_flight.py``): on SIH's ground truth nothing moves once PX4
+  says ON_GROUND, the last 0.2 m of the descent move at most 0.6 m horizontally, no climb after our LAND;
 - tracking on the estimate (EKF2's LOCAL_POSITION_NED), 10-50 s, below ``RMSE_10_50_M`` per axis: a bound that
   catches a diverging or limit-cycling flight, not a performance claim (the figures are in the table that
   ``python -m quadfo_mav.testing.px4_campaign`` prints).
@@ -45,9 +41,6 @@ REALTIME = 10 if can_realtime() else 0
 """PX4, the client and the relay under SCHED_FIFO where allowed (as on a flight computer, docs/performance.md):
 at load 9-11 from other sessions, without it the client's latency p99 reached 18 ms of wall time and a PTFSMC
 flight diverged within 7 s."""
-LANDING_SLIDE_M = 0.6
-GROUND_SLIDE_M = 0.05
-LANDING_CLIMB_M = 0.2
 RMSE_10_50_M = 0.8
 
 
@@ -63,9 +56,7 @@ def assert_landed_cleanly(r):
     t_handover = float(log.split("final descent at scenario time ")[1].split(" s")[0])
     assert 50.0 <= t_handover < 50.02, t_handover
     assert "excursion" not in log
-    L = r.landing
-    assert L.slide_truth_m <= LANDING_SLIDE_M and L.climb_truth_m <= LANDING_CLIMB_M, r.describe()
-    assert L.after_on_ground_truth_m <= GROUND_SLIDE_M, r.describe()
+    assert not r.landing_problems(), (r.landing_problems(), r.describe())
 
 
 @pytest.mark.parametrize("controller", ["ptfsmc", "pttsmm", "pid"])
@@ -115,3 +106,16 @@ def test_impaired_link_flight_completes_and_lands(tmp_path):
     assert r.relay_stats["to_controller"]["loss_ratio"] > 0.01
     assert max(r.rmse_cm_10_50) <= 100 * IMPAIRED_RMSE_10_50_M, r.describe()
     assert all(math.isfinite(v) for v in r.rmse_cm)
+
+
+@pytest.mark.slow
+def test_ten_of_ten_clean_landings_per_controller(tmp_path):
+    """Issue 11 part 4 on PX4 SIH: 10 flights per controller (about 20 min at SPEED 2), every one exits 0, lands
+    (PX4's ON_GROUND), disarms, without an excursion or a slide (the bounds above). The same campaign as
+    ``quadfo-mav campaign-px4 --flights 10``, whose table this prints."""
+    from quadfo_mav.commands.campaign_px4 import CONTROLLERS, campaign, table
+
+    records = asyncio.run(campaign(tmp_path, CONTROLLERS, 10, SPEED, REALTIME, "paper", say=print))
+    print(table(records, CONTROLLERS))
+    bad = [r for r in records if not r["clean_landing"]]
+    assert not bad, bad

@@ -51,6 +51,15 @@ from .impair import Impairment, ImpairmentRelay
 VEHICLE = (1, 1)
 TRUTH_PORT = 19410
 NEAR_GROUND_M = 0.2
+# A clean landing (tests/test_px4_sih.py, quadfo-mav campaign-px4). PX4's LAND holds its *estimated* position:
+# EKF2's horizontal error wanders 0.2-0.5 m/s during the descent (the truth moved as much in AUTO.LOITER, tried
+# as a brake before the LAND), and 0.03-0.45 m of truth movement over the last 0.2 m was measured; 0.6 m keeps a
+# third of margin and still fails a vehicle that flies on at the ground, as PTTSMM did in issue 11 (2 m).
+LANDING_SLIDE_M = 0.6
+GROUND_SLIDE_M = 0.05
+"""Truth movement once PX4 says ON_GROUND: none (0.00 m in every flight measured)."""
+LANDING_CLIMB_M = 0.2
+"""Truth climb above the height at the LAND command (a bounce or a climb-back; 0.00-0.04 m measured)."""
 _EARTH_M_PER_DEG = 6371000.0 * math.pi / 180.0
 
 
@@ -112,6 +121,26 @@ class Px4Flight:
     def summary(self) -> dict:
         p = self.run_dir / "summary.json"
         return json.loads(p.read_text()) if p.exists() else {}
+
+    def landing_problems(self) -> list[str]:
+        """Why this flight is not a clean, completed landing (empty: it is)."""
+        L, log = self.landing, self.flight_log
+        why = []
+        if self.rc != 0:
+            why.append(f"exit {self.rc}")
+        if not (self.landed and self.disarmed):
+            why.append(f"landed {self.landed}, disarmed {self.disarmed}")
+        if self.left_offboard:
+            why.append("left OFFBOARD before our LAND")
+        if "excursion" in log:
+            why.append("excursion failsafe")
+        if not L.slide_truth_m <= LANDING_SLIDE_M:
+            why.append(f"moved {L.slide_truth_m:.2f} m over the last {NEAR_GROUND_M:g} m (limit {LANDING_SLIDE_M:g})")
+        if not L.after_on_ground_truth_m <= GROUND_SLIDE_M:
+            why.append(f"slid {L.after_on_ground_truth_m:.2f} m on the ground (limit {GROUND_SLIDE_M:g})")
+        if not L.climb_truth_m <= LANDING_CLIMB_M:
+            why.append(f"climbed {L.climb_truth_m:.2f} m after the LAND command (limit {LANDING_CLIMB_M:g})")
+        return why
 
     def describe(self) -> str:
         """One line for an assertion message or a table."""
