@@ -125,13 +125,16 @@ def test_short_impaired_flight_completes(short_pair):
     _check_flight(imp)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "borderline, not fixed: since F6 the impaired flight completes with the controller stepped once per control "
-    "period of vehicle time, at 1.97-2.33x the clean RMSE over 4 runs (0.42 m clean, 0.83-0.98 m impaired, mostly "
-    "x): the 100 ms round trip, not the step; see docs/robustness.md F6"))
 def test_short_impaired_rmse_within_2x_of_clean(short_pair):
+    """20 % loss, 50 ± 20 ms and reordering each way cost at most 2x the clean flight's position RMSE.
+
+    Measured 18 Dec 2026 (8 pairs, load 13-14 from other sessions): clean 0.426-0.439 m, impaired 0.434-0.636 m,
+    ratio 1.01-1.45 (median 1.07). It was 1.97-2.33 when F6 was fixed (docs/robustness.md), before the
+    attitude-output position gains (config/controllers/*.yaml, attitude_output) took the position loop's
+    crossover away from the attitude loop's lag; 2.0 keeps 38 % above the largest ratio measured since."""
     clean, imp = short_pair
-    assert imp.rc == 0 and _ratio(clean, imp) <= 2.0
+    assert clean.rc == 0 and imp.rc == 0, (clean.rc, imp.rc, imp.controller_stderr[-500:])
+    assert _ratio(clean, imp) <= 2.0, (clean.position_rmse_m, imp.position_rmse_m)
 
 
 # ------------------------------------------------------------------------------------------------ the cut (default)
