@@ -1,8 +1,8 @@
 """The ``quadfo-mav`` command line: a thin dispatcher to one module per subcommand.
 
 ``quadfo-mav [--connect URL] ...`` flies a vehicle (the bundled SITL when no URL is given); the other
-subcommands are ``sim``, ``replay``, ``report``, ``tune`` and ``bench``. Each lives in
-``quadfo_mav/commands/<name>.py`` with ``add_arguments(parser)`` and ``run(args) -> exit code``.
+subcommands are ``sim``, ``replay``, ``report``, ``tune``, ``bench`` and ``campaign-px4``. Each lives in
+``quadfo_mav/commands/<name>.py`` (``-`` read as ``_``) with ``add_arguments(parser)`` and ``run(args) -> exit code``.
 """
 from __future__ import annotations
 
@@ -19,6 +19,7 @@ SUBCOMMANDS = {
     "report": "(re)draw the plots and report.md of a run directory",
     "tune": "tune a controller's gains for a vehicle (CMA-ES over Monte-Carlo flights) into a --config preset",
     "bench": "measure speed: fractional operators, controllers, plant, whole loops",
+    "campaign-px4": "fly each controller N times against PX4 SIH (shared folder) and tabulate exit, landing, RMSE",
 }
 
 
@@ -30,7 +31,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, help_text in SUBCOMMANDS.items():
-        module = importlib.import_module(f"quadfo_mav.commands.{name}")
+        module = importlib.import_module(f"quadfo_mav.commands.{name.replace('-', '_')}")
         p = sub.add_parser(name, help=help_text, description=help_text)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
