@@ -125,7 +125,10 @@ class FakeVehicle:
             if c == px4.MAV_CMD_SET_MESSAGE_INTERVAL:
                 if int(msg.param1) == m.MAVLINK_MSG_ID_ATTITUDE and msg.param2 > 0:
                     self.period_ms = max(1, int(round(msg.param2 / 1000)))
-                self._ack(c, px4.MAV_RESULT_ACCEPTED)
+                if int(msg.param1) in (m.MAVLINK_MSG_ID_SYS_STATUS, m.MAVLINK_MSG_ID_GPS_RAW_INT) and msg.param2 > 0:
+                    self._ack(c, px4.MAV_RESULT_UNSUPPORTED)  # streams it never sends: says so
+                else:
+                    self._ack(c, px4.MAV_RESULT_ACCEPTED)
             elif c == px4.MAV_CMD_DO_SET_MODE:
                 mode = px4.custom_mode(int(msg.param2), int(msg.param3))
                 if mode == OFFBOARD and self.stream_ms < 1000:

@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from quadfo_mav.config import load_vehicle
+from quadfo_mav.config import deep_merge, load_vehicle
 from quadfo_mav.mavlink import px4
 from quadfo_mav.mavlink.codec import Codec, mavlink2 as m
 from quadfo_mav.offboard.pilot import Pilot, PilotSetup
@@ -57,7 +57,8 @@ def frame(t_ms):
 
 class Run:
     def __init__(self, output="torque", lockstep=False, ctrl=None, rate=250.0, offboard=None):
-        settings = load_offboard(overrides=offboard)
+        # the fake vehicle below accepts every stream but sends only ATTITUDE and LOCAL_POSITION_NED
+        settings = load_offboard(overrides=deep_merge({"telemetry": {"status_hz": 0.0}}, offboard or {}))
         self.p = Pilot(PilotSetup(output=output, rate_hz=rate, duration_s=2.0, hover_thrust=0.5, lockstep=lockstep),
                        settings, VEHICLE, ctrl or Stub(), load_scenario("paper"))
         self.now = 0.0

@@ -6,7 +6,7 @@ from hypothesis import given, settings, strategies as st
 from quadfo_mav.mavlink import px4
 from quadfo_mav.offboard.state_machine import (
     EXIT_FAILED, EXIT_FAILSAFE, EXIT_INTERRUPTED, EXIT_LEFT_OFFBOARD, EXIT_OK, Finish, FlightSequence, Log, Phase,
-    SendCommand, SequenceConfig, Stream, VehicleStatus)
+    RequestParam, SelectRate, SendCommand, SequenceConfig, Stream, UseHoverThrust, VehicleStatus)
 
 OFFBOARD = px4.custom_mode(px4.MAIN_OFFBOARD)
 POSCTL = px4.custom_mode(px4.MAIN_POSCTL)
@@ -434,3 +434,104 @@ def test_prestream_judges_the_vehicle_rate_from_its_stamps_when_given():
         d.seq.on_tick(d.t, d.now, vehicle_rate_hz=125.0)
         d._keep(d.seq.take())
     assert d.finish.code == EXIT_FAILED and "--rate 125" in d.finish.reason
+
+
+# ---------------------------------------------------------------- issue 14: readiness, rate selection, hover thrust
+AP_HB = dict(autopilot=3, mode=0)  # ArduPilot, STABILIZE
+PREARM, AHRS = 0x10000000, 0x200000
+
+
+def ap_hb(d, armed=False):
+    st = VehicleStatus(px4.MAV_TYPE_QUADROTOR, 3, 1 | (128 if armed else 0), 0, px4.MAV_STATE_STANDBY)
+    return d._keep(d.seq.on_heartbeat(st, d.now))
+
+
+def to_ready_wait(d):
+    ap_hb(d)
+    for _ in RATES:
+        d.ack(px4.MAV_CMD_SET_MESSAGE_INTERVAL)
+    assert d.seq.phase == Phase.POSITION
+
+
+def test_ready_wait_holds_until_gps_ekf_and_prearm_pass_and_says_what_is_missing():
+    """A cold-started ArduPilot streams a position before its EKF uses GPS: wait (with progress) for all of it."""
+    d = Driver(ready_timeout_s=120.0, ready_progress_s=5.0)
+    to_ready_wait(d)
+    d._keep(d.seq.on_sys_status(PREARM | AHRS, 0, d.now))
+    d._keep(d.seq.on_gps(1, 4, d.now))
+    d._keep(d.seq.on_statustext(px4.MAV_SEVERITY_CRITICAL, "PreArm: Need Position Estimate", d.now))
+    d.tick()
+    assert d.seq.phase == Phase.POSITION and d.seq.stream == Stream.NONE
+    d.wait(5.1)
+    progress = [a.text for a in d.actions if isinstance(a, Log) and a.text.startswith("waiting for the vehicle")]
+    assert progress and "GPS fix type 1" in progress[-1] and "EKF" in progress[-1] \
+        and "PreArm: Need Position Estimate" in progress[-1]
+    d._keep(d.seq.on_gps(3, 10, d.now))
+    d._keep(d.seq.on_sys_status(PREARM | AHRS, AHRS, d.now))
+    d.tick()
+    assert d.seq.phase == Phase.POSITION  # pre-arm checks still failing
+    d._keep(d.seq.on_sys_status(PREARM | AHRS, PREARM | AHRS, d.now))
+    assert d.seq.phase == Phase.PRESTREAM and d.finish is None
+
+
+def test_ready_wait_times_out_naming_the_failed_prearm_check_and_never_arms():
+    d = Driver(ready_timeout_s=90.0, rate_requests=((1, 500000.0),) + RATES)
+    ap_hb(d)
+    for _ in range(3):
+        d.ack(px4.MAV_CMD_SET_MESSAGE_INTERVAL)
+    d.tick()  # a position, but the vehicle agreed to send SYS_STATUS: wait for it
+    assert d.seq.phase == Phase.POSITION
+    d._keep(d.seq.on_sys_status(PREARM, 0, d.now))
+    d._keep(d.seq.on_statustext(px4.MAV_SEVERITY_CRITICAL, "PreArm: Compass not calibrated", d.now))
+    d.wait(89.0)
+    assert d.finish is None
+    d.wait(1.2)
+    assert d.finish.code == EXIT_FAILED and "PreArm: Compass not calibrated" in d.finish.reason
+    assert not [c for c in d.commands() if c.command == px4.MAV_CMD_COMPONENT_ARM_DISARM]
+
+
+def test_a_vehicle_streaming_slower_than_configured_gets_the_controller_at_its_rate():
+    d = Driver(control_rate_hz=250.0, select_rate=True, rate_min_hz=50.0)
+    d.to_prestream()
+    for _ in range(210):
+        d.t += 0.005
+        d.seq.on_tick(d.t, d.now, vehicle_rate_hz=200.0)
+        d._keep(d.seq.take())
+    sel = [a for a in d.actions if isinstance(a, SelectRate)]
+    assert [a.rate_hz for a in sel] == [200.0] and d.seq.phase == Phase.PRESTREAM  # streams 1 s again
+    for _ in range(210):
+        d.t += 0.005
+        d.seq.on_tick(d.t, d.now, vehicle_rate_hz=200.0)
+        d._keep(d.seq.take())
+    assert d.seq.phase == Phase.OFFBOARD and d.finish is None and len(sel) == 1
+    d = Driver(control_rate_hz=250.0, select_rate=True, rate_min_hz=50.0)  # below the floor: as before
+    d.to_prestream()
+    for _ in range(60):
+        d.t += 0.025
+        d.seq.on_tick(d.t, d.now, vehicle_rate_hz=40.0)
+        d._keep(d.seq.take())
+    assert d.finish.code == EXIT_FAILED and "--rate 40" in d.finish.reason
+
+
+def test_hover_thrust_is_read_from_the_vehicle_before_the_flight():
+    d = Driver(hover_param="auto")
+    to_ready_wait(d)
+    req = [a for a in d.actions if isinstance(a, RequestParam)]
+    assert [r.name for r in req] == ["MOT_THST_HOVER"]
+    d.wait(0.6)
+    assert [a.attempt for a in d.actions if isinstance(a, RequestParam)] == [0, 1]  # retried
+    d.tick()
+    d._keep(d.seq.on_param("MOT_THST_HOVER", 0.39, d.now))
+    use = [a for a in d.actions if isinstance(a, UseHoverThrust)]
+    assert use == [UseHoverThrust(0.39, "MOT_THST_HOVER")] and d.seq.hover_thrust == 0.39
+
+
+def test_an_unanswered_hover_thrust_read_delays_offboard_2_s_of_vehicle_time_then_flies_the_configured_one():
+    d = Driver(hover_param="MPC_THR_HOVER")
+    d.to_prestream()
+    d.tick(n=251)  # 1 s: PRESTREAM would be over
+    assert d.seq.phase == Phase.PRESTREAM
+    d.tick(n=500)
+    assert d.seq.phase == Phase.OFFBOARD
+    assert any(isinstance(a, Log) and "no PARAM_VALUE MPC_THR_HOVER" in a.text for a in d.actions)
+    assert not [a for a in d.actions if isinstance(a, UseHoverThrust)]

@@ -125,6 +125,14 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
     if bundled:
         if not user_hover:
             hover = default_hover_thrust(vehicle)  # the bundled SITL's own model (quadfo_mav/mavlink/actuator_scaling)
+        tk = {k: v for k, v in (("hold_until_liftoff", False), ("ramp_s", 0.0))
+              if k not in (user.get("takeoff", {}) or {})}
+        if tk:
+            # the bundled vehicle has no ARMING_DELAY, no spool-up and no EKF: it leaves the ground within 0.1 s
+            # (nothing winds up: first-step overshoot 0.2-1.5 % for PTFSMC/PTTSMM, issue 14), and its flight
+            # reproduces quadfo-mav sim's, which flies the scenario's first step as it is
+            settings = offboard_from_dict(deep_merge(settings.raw, {"takeoff": tk}),
+                                          "config/offboard.yaml (embedded SITL)")
         if "tick_on" not in user.get("telemetry", {}):
             # the SITL's lockstep frame carries ATTITUDE then LOCAL_POSITION_NED of one stamp (docs/sitl.md):
             # step on the pair, not on the attitude with the previous period's position

@@ -444,8 +444,12 @@ class Pilot:
         self._ctl_stamp_us, self._ctl_local = stamp, local
         lift = self.liftoff
         grounded = not lift.airborne and not lift.update(t, state.pos_nwu_m[2], self.seq.landed_state)
-        if lift.liftoff_t_s == t and self.takeoff_config.hold_until_liftoff:
+        lifted = lift.liftoff_t_s == t and self.takeoff_config.hold_until_liftoff
+        if lifted:
             self._say("info", f"liftoff at scenario time {t:.3f} s: the controller's integrators start")
+        # attitude output: reset before every step on the ground (the vehicle's attitude loop flies); torque output:
+        # our attitude loop must run, so the controller runs on and is reset once, at liftoff
+        reset = (grounded and not self.torque_mode) or (lifted and self.torque_mode)
         if self._ramp_pending and lift.airborne:
             self._ramp_pending = False
             T = self.takeoff_config.ramp_s
@@ -458,9 +462,9 @@ class Pilot:
                 c["ticks_held"] += missed
                 if missed > c["ticks_held_longest_run"]:
                     c["ticks_held_longest_run"] = missed
-            if grounded:
-                self.controller.reset()  # hold integral and fractional states at their start (:mod:`.takeoff`)
-            elif missed > 0 and held is not None:
+            if reset:
+                self.controller.reset()  # integral and fractional states at their start (:mod:`.takeoff`)
+            elif missed > 0 and held is not None and not grounded:
                 # fixed-step controllers: one step per control period of vehicle time; the periods no sample
                 # answered run on the held state (zero-order hold) with the reference of their own time
                 for i in range(1, missed + 1):

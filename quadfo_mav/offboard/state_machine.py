@@ -140,6 +140,8 @@ class SelectRate:
 
 Action = SendCommand | Log | Finish | RequestParam | UseHoverThrust | SelectRate
 
+MSG_SYS_STATUS, MSG_GPS_RAW_INT = 1, 24
+_STATUS_NAMES = {MSG_SYS_STATUS: "SYS_STATUS", MSG_GPS_RAW_INT: "GPS_RAW_INT"}
 MAV_SYS_STATUS_AHRS = 0x200000
 MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
 GPS_FIX_3D = 3
@@ -258,6 +260,8 @@ class FlightSequence:
     _precheck_position: bool = False
     _sys_present: int = 0
     _sys_health: int = 0
+    _status_expected: set = field(default_factory=set)
+    """SYS_STATUS / GPS_RAW_INT whose stream the vehicle accepted to send and that did not come yet."""
     _gps: tuple[int, int] | None = None
     """(fix type, satellites) of the last GPS_RAW_INT."""
     _prearm_text: str = ""
@@ -400,12 +404,14 @@ class FlightSequence:
     def on_sys_status(self, present: int, health: int, now: float) -> list:
         """SYS_STATUS: which sensors/subsystems the vehicle reports, and which of them are healthy."""
         self._sys_present, self._sys_health = int(present), int(health)
+        self._status_expected.discard(MSG_SYS_STATUS)
         if self.phase == Phase.POSITION:
             self._check_ready(now)
         return self._drain()
 
     def on_gps(self, fix_type: int, satellites: int, now: float) -> list:
         self._gps = (int(fix_type), int(satellites))
+        self._status_expected.discard(MSG_GPS_RAW_INT)
         if self.phase == Phase.POSITION:
             self._check_ready(now)
         return self._drain()
@@ -500,6 +506,8 @@ class FlightSequence:
         self._pending = None
         ph = self.phase
         if ph == Phase.REQUEST_RATES:
+            if accepted and int(p.cmd.params[0]) in _STATUS_NAMES:
+                self._status_expected.add(int(p.cmd.params[0]))  # readiness waits for its first sample
             if not accepted:
                 self._log(f"{label}: refused (result {result}); continuing, the rate check will tell", "warning")
             self._next_rate(now)
@@ -732,6 +740,8 @@ class FlightSequence:
         out = []
         if not self._precheck_position:
             out.append("no attitude and position telemetry")
+        for msgid in sorted(self._status_expected):
+            out.append(f"no {_STATUS_NAMES[msgid]} yet")
         gps, need = self._gps, self.cfg.ready_gps_fix_min
         if gps is not None and need and gps[0] < need:
             out.append(f"GPS fix type {gps[0]} (needs {need}: 3D), {gps[1]} satellites")

@@ -9,15 +9,16 @@ winds up against the ground and releases it all at liftoff: on ArduCopter SITL t
 against the 0.6 m step (issue 14).
 
 PX4's position controller does the same thing for the same reason: while its land detector says the vehicle
-is landed, or during the takeoff spool-up, ``PositionControl::resetIntegral()`` is called every cycle. Here the
-pilot resets the controller before each step (:meth:`reset`: integrators, fractional memories and filters at
-their initial state) until :class:`LiftoffDetector` sees the vehicle rise ``liftoff_height_m`` above where it
+is landed, or during the takeoff spool-up, ``PositionControl::resetIntegral()`` is called every cycle. Here,
+with attitude output (the autopilot flies the attitude), the pilot resets the controller before each step
+(``reset()``: integrators, fractional memories and filters at their initial state) until :class:`LiftoffDetector` sees the vehicle rise ``liftoff_height_m`` above where it
 armed and, if the vehicle reports its landed state (EXTENDED_SYS_STATE), no longer on the ground. The second
 condition is PX4's (its land detector is conservative). On ArduCopter SITL neither is enough with a few
 centimetres: its height estimate reads 5-13 cm for about 1.2 s while the vehicle is still held level on the
 ground (the attitude asked for is not followed), then the vehicle leaves at once (1.1 m/s upwards within 0.2
 s); hence ``liftoff_height_m`` 0.15 m by default. The controller's output while held is its proportional/feed-forward response, which is what lifts the
-vehicle, and its states start at liftoff.
+vehicle, and its states start at liftoff. With torque output the controller *is* the attitude loop, which must
+run on the ground and just above it: there it runs on and is reset once, at liftoff.
 
 Until liftoff the horizontal reference is where the vehicle armed (a vehicle on the ground cannot move across,
 and a tilt asked for there would be released at liftoff as a lurch), the vertical one the scenario's. From
