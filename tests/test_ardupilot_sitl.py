@@ -13,8 +13,7 @@ reads MOT_THST_HOVER, arms, holds the controller until liftoff and ramps to the 
 - someone else (a second MAVLink connection on TCP 5760) switches the vehicle to LOITER: the client stops
   commanding at once and exits 4.
 
-The simulation runs ``ARDUPILOT_SPEEDUP`` times faster than real time (default 4; the client keeps up there:
-its telemetry→setpoint p99 stays a few ms of wall time on an idle 2-core machine). Skipped, saying why, only when
+The simulation runs ``ARDUPILOT_SPEEDUP`` times faster than real time (default 2, see :data:`SPEEDUP`). Skipped, saying why, only when
 the shared folder is absent. Run it inside a network namespace of your own: the SITL's ports are fixed.
 """
 from __future__ import annotations
@@ -37,7 +36,10 @@ from quadfo_mav.testing.impair import ImpairmentRelay
 pytestmark = pytest.mark.skipif(ArduPilotSitl.unavailable() is not None,
                                 reason=f"ArduCopter SITL: {ArduPilotSitl.unavailable()}")
 
-SPEEDUP = float(os.environ.get("ARDUPILOT_SPEEDUP", "4"))
+SPEEDUP = float(os.environ.get("ARDUPILOT_SPEEDUP", "2"))
+"""2 by default: at 4x on a loaded machine (load average 18 on 2 cores) the client's wall-clock latency (p99 5 ms)
+became 20 ms of vehicle time and PTFSMC/PTTSMM, whose attitude-output position loops are underdamped behind
+ArduPilot's attitude loop, diverged (excursion failsafe); at 4x on an idle machine they flew (exit 0)."""
 RELAY_SPEEDUP = min(SPEEDUP, 2.0)
 """Through the relay (Python, in this process) a stall of 62 ms of wall time at 4x is 250 ms of vehicle time
 without a sample: the client's telemetry-gap failsafe, rightly (measured on a loaded machine). Slower there."""
