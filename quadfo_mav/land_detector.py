@@ -8,8 +8,10 @@ disarms. :class:`LandDetector` decides "landed"; the shells act on it:
 
 - :func:`quadfo_mav.simulate.simulate`: rotors to idle, the controller ``reset()`` once and then not stepped
   (frozen) while landed, the time series' ``landed`` column set;
-- the offboard client (:mod:`quadfo_mav.offboard.pilot`): the scenario stops there, the flight sequence lands
-  and disarms the vehicle as it does at the scenario's end.
+- the offboard client (:mod:`quadfo_mav.offboard.pilot`), with ``landing.handover: controller``: the scenario
+  stops there, the flight sequence lands and disarms the vehicle as it does at the scenario's end. By default
+  (``landing.handover: autopilot``) the client hands the final descent to the vehicle's own LAND instead and
+  ends on the vehicle's landed state (docs/offboard.md, Landing), so this detector does not come into play.
 
 Landed = all of these held continuously for ``hold_s`` (``config/land_detector.yaml``, units in the names):
 

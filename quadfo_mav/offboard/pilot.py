@@ -21,6 +21,9 @@ reproduces every setpoint bit for bit (:mod:`.replay`):
 - each setpoint carries the vehicle stamp of the state it answers (the SITL's lockstep needs exactly that);
 - the scenario starts at the first sample after the vehicle armed, at the position (and heading) the vehicle
   has then, and its time is the vehicle time since then;
+- a scenario that ends on the ground has its final descent handed over to the vehicle's LAND
+  (``landing.handover: autopilot``, :meth:`~quadfo_mav.scenario.Scenario.final_descent_s`): from that time on the
+  reference is held at its pre-descent value until the vehicle accepts the LAND;
 - with a land detector (:mod:`quadfo_mav.land_detector`), checked at every sample of the flight on the state, the
   reference and the thrust the controller demanded last: a landed vehicle ends the scenario there (the sequence
   streams idle setpoints, lands and disarms, as at the scenario's end) instead of being pushed into the ground;
