@@ -523,7 +523,7 @@ def test_hover_thrust_is_read_from_the_vehicle_before_the_flight():
     d.tick()
     d._keep(d.seq.on_param("MOT_THST_HOVER", 0.39, d.now))
     use = [a for a in d.actions if isinstance(a, UseHoverThrust)]
-    assert use == [UseHoverThrust(0.39, "MOT_THST_HOVER")] and d.seq.hover_thrust == 0.39
+    assert use == [UseHoverThrust(0.39, "MOT_THST_HOVER", adapt=True)] and d.seq.hover_thrust == 0.39
 
 
 def test_an_unanswered_hover_thrust_read_delays_offboard_2_s_of_vehicle_time_then_flies_the_configured_one():

@@ -37,6 +37,9 @@ class Autopilot:
     offboard_custom_modes: tuple[int, ...]
     hover_thrust_param: str
     """The parameter holding the autopilot's hover-thrust estimate (normalised thrust that holds a hover)."""
+    hover_thrust_learned: bool
+    """Whether that estimate is learned while a companion commands thrust; if not, the client estimates it online
+    from the value read (:mod:`.thrust_model`, ``adapt``)."""
 
     def is_offboard(self, custom_mode: int) -> bool:
         return int(custom_mode) in self.offboard_custom_modes
@@ -56,6 +59,7 @@ PX4 = Autopilot(
     hold_mode_params=(float(px4.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(px4.MAIN_AUTO), float(px4.SUB_AUTO_LOITER)),
     offboard_custom_modes=(px4.custom_mode(px4.MAIN_OFFBOARD, 0),),
     hover_thrust_param="MPC_THR_HOVER",
+    hover_thrust_learned=True,  # mc_hover_thrust_estimator runs in every multicopter mode
 )
 
 ARDUPILOT = Autopilot(
@@ -64,6 +68,7 @@ ARDUPILOT = Autopilot(
     hold_mode_params=(float(px4.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 5.0, 0.0),
     offboard_custom_modes=(4, 20),
     hover_thrust_param="MOT_THST_HOVER",
+    hover_thrust_learned=False,  # MOT_HOVER_LEARN learns only while ArduPilot's own altitude controller flies
 )
 
 AUTOPILOTS = {px4.MAV_AUTOPILOT_PX4: PX4, MAV_AUTOPILOT_ARDUPILOTMEGA: ARDUPILOT}

@@ -32,6 +32,7 @@ reference, command, controller internals, the normalised setpoint.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -195,8 +196,10 @@ class Pilot:
                     self.target[0], self.target[1], a.name.encode(), -1))
                 self._say("info", f"sent: read parameter {a.name}" + (f" (retry {a.attempt})" if a.attempt else ""))
             elif isinstance(a, UseHoverThrust):
-                self.thrust = ThrustModel(self.settings.thrust_model(a.value), self.vehicle.mass_kg,
-                                          self.vehicle.gravity_m_s2)
+                cfg = self.settings.thrust_model(a.value)
+                if a.adapt and not cfg.adapt:
+                    cfg = dataclasses.replace(cfg, adapt=True)
+                self.thrust = ThrustModel(cfg, self.vehicle.mass_kg, self.vehicle.gravity_m_s2)
                 self.hover_source = a.source
             elif isinstance(a, SelectRate):
                 self._select_rate(a.rate_hz)

@@ -129,6 +129,8 @@ class UseHoverThrust:
 
     value: float
     source: str
+    adapt: bool = False
+    """The vehicle does not learn it under a companion's thrust: estimate it online, starting from ``value``."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -428,8 +430,11 @@ class FlightSequence:
         lo, hi = self.cfg.hover_range
         if lo <= value <= hi:
             self.hover_thrust = float(value)
-            self._log(f"hover thrust from the vehicle: {name} = {value:.4g}")
-            self._emit(UseHoverThrust(float(value), name))
+            adapt = self.autopilot is not None and not self.autopilot.hover_thrust_learned
+            self._log(f"hover thrust from the vehicle: {name} = {value:.4g}"
+                      + ("; estimated online from there (the vehicle does not learn it while we command thrust)"
+                         if adapt else ""))
+            self._emit(UseHoverThrust(float(value), name, adapt))
         else:
             self._log(f"hover thrust: the vehicle's {name} = {value:g} is outside [{lo:g}, {hi:g}]; flying the "
                       f"configured thrust_model.hover_thrust", "warning")
