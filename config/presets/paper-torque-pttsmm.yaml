@@ -1,22 +1,22 @@
 # quadfo-mav tune preset: pttsmm, --output torque, vehicle config/vehicle.yaml.
 # Use with --config (quadfo-mav sim / fly).
-# Budget 60 evaluations (51 used, 204 flights of 20 s, scalar engine, 273.8 s wall); score 0.5737 -> 0.3665 on the tuning sample.
+# Budget 34 evaluations (31 used, 124 flights of 20 s, scalar engine, 210.7 s wall); score 0.2398 -> 0.1957 on the tuning sample.
 pttsmm:
   attitude:
-    Tc: 2.3219
-    Td: 1.8244
-    q: 0.55638
-    qs: 0.23289
+    Tc: 1.3273
+    Td: 1.1133
+    q: 0.61174
+    qs: 0.53427
     k: auto
-    eps: 0.10286
+    eps: 0.020208
     sign_boundary: 0.0
   position:
-    Tc: 4.2711
-    Td: 2.7999
-    q: 0.61373
-    qs: 0.41944
+    Tc: 2.4163
+    Td: 3.0888
+    q: 0.3629
+    qs: 0.45808
     k: auto
-    eps: 0.11975
+    eps: 0.043281
     sign_boundary: 0.0
 provenance:
   tool: quadfo-mav tune
@@ -25,19 +25,19 @@ provenance:
   output: torque
   vehicle: config/vehicle.yaml
   seed: 0
-  budget: 60
-  evaluations: 51
-  generations: 5
+  budget: 34
+  evaluations: 31
+  generations: 3
   popsize: 10
   flights_per_evaluation: 4
-  flights: 204
-  wall_s: 273.8
+  flights: 124
+  wall_s: 210.7
   jobs: 2
   objective:
     weights:
       iae_pos: 1.0
       iae_att: 1.0
-      tv_torque: 0.005
+      tv_torque: 0.001
       saturation: 0.5
     divergence_penalty: 10.0
     excursion_m: 2.0
@@ -51,6 +51,9 @@ provenance:
     autopilot_attitude_dt_s: 0.002
   sample:
     size: 4
+    control_dt_s:
+    - 0.004
+    - 0.002
     mass:
     - 0.85
     - 1.15
@@ -87,19 +90,19 @@ provenance:
     attitude.qs: 0.5
     attitude.eps: 0.01
   tuned_gains:
-    position.Tc: 4.2711
-    position.Td: 2.7999
-    position.q: 0.61373
-    position.qs: 0.41944
-    position.eps: 0.11975
-    attitude.Tc: 2.3219
-    attitude.Td: 1.8244
-    attitude.q: 0.55638
-    attitude.qs: 0.23289
-    attitude.eps: 0.10286
-  start_score: 0.5737308957597346
-  best_score: 0.3664864782047478
-  best_found_at_evaluation: 50
+    position.Tc: 2.4163
+    position.Td: 3.0888
+    position.q: 0.3629
+    position.qs: 0.45808
+    position.eps: 0.043281
+    attitude.Tc: 1.3273
+    attitude.Td: 1.1133
+    attitude.q: 0.61174
+    attitude.qs: 0.53427
+    attitude.eps: 0.020208
+  start_score: 0.239761574269391
+  best_score: 0.19567677935066657
+  best_found_at_evaluation: 6
   held_out:
     size: 8
     seed: 1000003
@@ -107,23 +110,23 @@ provenance:
     dt_s: 0.001
     control_dt_s: 0.004
     start:
-      score: 0.370305644551454
-      mean_cost: 0.30749721793918133
-      worst_cost: 0.4623065974344362
-      iae_pos_per_s_m: 0.09568315195579302
-      iae_att_per_s_rad: 0.006610535775807955
-      tv_torque_fs_per_s: 32.06008104151607
-      saturation_fraction: 0.08980625000000003
-      max_pos_err_m: 0.5924636254620266
+      score: 0.22271461067554604
+      mean_cost: 0.16109247459084475
+      worst_cost: 0.27140359501176775
+      iae_pos_per_s_m: 0.09055381077820376
+      iae_att_per_s_rad: 0.004959442852922713
+      tv_torque_fs_per_s: 45.7995334597182
+      saturation_fraction: 0.03955937500000012
+      max_pos_err_m: 0.5996137869246982
       failed: 0
     tuned:
-      score: 0.2745877215575847
-      mean_cost: 0.23437619288367287
-      worst_cost: 0.3612919810362051
-      iae_pos_per_s_m: 0.09143399345119646
-      iae_att_per_s_rad: 0.012968830937942178
-      tv_torque_fs_per_s: 25.986548698906844
-      saturation_fraction: 8.124999999999932e-05
-      max_pos_err_m: 0.6007970965624394
+      score: 0.13853600358988188
+      mean_cost: 0.11349086901950524
+      worst_cost: 0.16602011845168244
+      iae_pos_per_s_m: 0.05640562101867537
+      iae_att_per_s_rad: 0.009704342191357674
+      tv_torque_fs_per_s: 46.463718309472185
+      saturation_fraction: 0.0018343750000000152
+      max_pos_err_m: 0.6002913949588446
       failed: 0
     tuned_beats_start: true

@@ -222,7 +222,8 @@ def sensing_regime(sample_cfg: Mapping[str, Any]) -> str:
         return "perfect measurements (no sensor noise)"
     return (f"white sensor noise at {lo:g}..{hi:g} x (1 sigma) position {prof['pos_m']:g} m, velocity "
             f"{prof['vel_m_s']:g} m/s, angles {prof['euler_rad']:g} rad, rates {prof['euler_rate_rad_s']:g} rad/s "
-            "(motion-capture grade; not GPS/EKF-grade)")
+            + ("(motion-capture grade; not GPS/EKF-grade)" if hi * prof["pos_m"] < 0.01 else
+               "(white, uncorrelated: not the slow wander of a GPS/EKF estimate)"))
 
 
 def _sample_words(sample_cfg: Mapping[str, Any]) -> str:
@@ -336,5 +337,8 @@ def _comparison_lines(base: TuneArgs, results: Mapping[str, Mapping[str, Any]]) 
                      f"{t['iae_pos_per_s_m']:.4g} | {t['iae_att_per_s_rad']:.4g} | {t['tv_torque_fs_per_s']:.4g} | "
                      f"{t['saturation_fraction']:.3g} | {t['failed']} |")
     lines += ["", f"Verdicts (held-out figures, in this sensing regime only: {sensing_regime(any_r['sample'])}):", ""]
+    if base.output == "attitude":
+        lines += ["(Attitude output: the torques, and so the chattering figures, are the autopilot attitude loop's, "
+                  "driven by each controller's attitude setpoint.)", ""]
     lines += [f"- {v}" for v in verdicts(results)]
     return lines
