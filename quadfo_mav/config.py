@@ -227,7 +227,8 @@ def load_overrides(path: Path | str | None) -> dict[str, dict[str, Any]]:
     data = load_yaml(path)
     for key, value in data.items():
         if key not in OVERRIDE_SECTIONS:
-            raise ConfigError(f"{path}: unknown section '{key}'; allowed sections: {', '.join(OVERRIDE_SECTIONS)}")
+            raise ConfigError(f"{path}: unknown section '{_printable(str(key))}' (an unknown key at the top level); "
+                              f"allowed sections: {', '.join(OVERRIDE_SECTIONS)}")
         if not isinstance(value, dict):
             raise ConfigError(f"{path}: section '{key}' must be a mapping of keys to values, got {value!r}")
     if "provenance" in data:

@@ -7,6 +7,7 @@ section with its own loader, for the controller output the preset was tuned for.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -36,6 +37,13 @@ def provenance_schema() -> dict[str, Any]:
     }
 
 
+@lru_cache(maxsize=None)
+def _bundled_space(controller: str, output: str) -> dict[str, Num]:
+    """The bundled search space as a schema of gain → range (read once: presets are checked often)."""
+    from .space import load_space
+    return {p.key: Num(p.lo, p.hi, unit=p.unit) for p in load_space(controller, output)}
+
+
 def check_provenance(data: Any, source: str) -> dict[str, Any]:
     """A preset's ``provenance`` section, validated (keys may be missing; none may be unknown or wrong)."""
     if not isinstance(data, Mapping):
@@ -43,10 +51,7 @@ def check_provenance(data: Any, source: str) -> dict[str, Any]:
     gains = {k: data.get(k) for k in ("start_gains", "tuned_gains") if k in data}
     out = validate({k: v for k, v in data.items() if k not in gains}, provenance_schema(), source, "provenance.",
                    required=False)
-    space = None
-    if "controller" in out and "output" in out:
-        from .space import load_space
-        space = {p.key: Num(p.lo, p.hi, unit=p.unit) for p in load_space(out["controller"], out["output"])}
+    space = _bundled_space(out["controller"], out["output"]) if "controller" in out and "output" in out else None
     for k, g in gains.items():
         if not isinstance(g, Mapping):
             raise ConfigError(f"{source}: key 'provenance.{k}' = {g!r} is not allowed: expected a mapping of gain to value")
