@@ -96,7 +96,7 @@ def test_ctrl_c_saves_exits_130_and_says_how_to_resume(tmp_path, reference):
     proc = _start(out, "--jobs", "2", "--shard-size", "1")
     _wait_for_lines(proc, out / RESULTS, 1)
     os.kill(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=30)
+    _, err = proc.communicate(timeout=120)  # not a timing: a generous bound for a loaded machine
     assert proc.returncode == 130, err
     last = err.strip().splitlines()[-1]
     assert last.startswith("quadfo-mav: interrupted: ") and f"of {2 * RUNS} flights are saved" in last
