@@ -25,8 +25,11 @@ from pathlib import Path
 
 BATCHED = "quadfo_mav.bench.vector"
 """The batched engine's benchmark module (``campaign(flights, duration_s, workers)``, ``measure(sizes, duration_s)``)."""
-BATCHED_CAMPAIGN = {False: (1000, 80.0), True: (8, 0.5)}
-"""(flights, simulated s per flight) of the batched campaign: (full, quick)."""
+BATCHED_CAMPAIGN = {False: (1000, 8.0), True: (8, 0.5)}
+"""(flights, simulated s per flight) of the batched campaign: (full, quick). The full bench flies the first 8 s
+of the paper scenario, a tenth, so that it fits its 3 minutes (the whole 80 s campaign takes about 330 s of
+CPU on 2 idle cores, docs/performance.md); the aggregate rate per vehicle-step is the figure, and
+``quadfo_mav.bench.vector.campaign(flights=1000, duration_s=80.0)`` measures the whole one."""
 BATCHED_SIZES = {False: ((1, 64, 1024, 8192), (1.0, 1.0, 0.25, 0.1)), True: ((1, 64), (0.2, 0.2))}
 """(N flights in one batch, simulated s for each N) of the vehicle-steps/s table: enough steps for a
 stable rate at each N, no more (8192 flights x 0.1 s is 819,200 vehicle-steps)."""
