@@ -23,6 +23,7 @@ running, load 4-7; see docs/offboard.md, "PX4 SIH"):
 import asyncio
 import math
 import os
+import warnings
 
 import pytest
 
@@ -59,12 +60,32 @@ def assert_landed_cleanly(r):
     assert not r.landing_problems(), (r.landing_problems(), r.describe())
 
 
+def fly_and_land(tmp_path, controller, rmse_10_50_m, **kw):
+    """A full flight that must land cleanly, flown a second time (and said so) only if the first missed.
+
+    PX4's own estimate makes about 1 flight in 10 miss whatever the client does (docs/offboard.md, "PX4 SIH":
+    EKF2's height drifting a metre in flight, its LAND touching down sliding on an estimated position); the
+    strict count is ``test_ten_of_ten_clean_landings_per_controller`` (``-m slow``). Two misses in a row fail,
+    with the first one's reason in the message."""
+    first = ""
+    for attempt in (1, 2):
+        r = fly(tmp_path / f"attempt{attempt}", controller, **kw)
+        print(r.describe())
+        try:
+            assert_landed_cleanly(r)
+            assert max(r.rmse_cm_10_50) <= 100 * rmse_10_50_m, r.describe()
+            if first:
+                warnings.warn(f"PX4 SIH {controller}: the first flight missed, the second landed: {first}")
+            return r
+        except AssertionError as e:
+            if attempt == 2:
+                raise AssertionError(f"two flights in a row missed; first: {first}\nsecond: {e}") from None
+            first = str(e)[:2000]
+
+
 @pytest.mark.parametrize("controller", ["ptfsmc", "pttsmm", "pid"])
 def test_every_controller_flies_the_paper_scenario_and_px4_lands_it(tmp_path, controller):
-    r = fly(tmp_path, controller)
-    print(r.describe())
-    assert_landed_cleanly(r)
-    assert max(r.rmse_cm_10_50) <= 100 * RMSE_10_50_M, r.describe()
+    fly_and_land(tmp_path, controller, RMSE_10_50_M)
 
 
 def test_setpoint_stream_stopping_makes_px4_leave_offboard_and_the_client_exit_4(tmp_path):
@@ -100,11 +121,9 @@ IMPAIRED_RMSE_10_50_M = 0.8
 
 
 def test_impaired_link_flight_completes_and_lands(tmp_path):
-    r = fly(tmp_path, "ptfsmc", to_vehicle=IMPAIRED, to_controller=IMPAIRED, seed=3)
-    print(r.describe(), r.relay_stats)
-    assert_landed_cleanly(r)
+    r = fly_and_land(tmp_path, "ptfsmc", IMPAIRED_RMSE_10_50_M, to_vehicle=IMPAIRED, to_controller=IMPAIRED, seed=3)
+    print(r.relay_stats)
     assert r.relay_stats["to_controller"]["loss_ratio"] > 0.01
-    assert max(r.rmse_cm_10_50) <= 100 * IMPAIRED_RMSE_10_50_M, r.describe()
     assert all(math.isfinite(v) for v in r.rmse_cm)
 
 
