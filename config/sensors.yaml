@@ -16,24 +16,32 @@ gps:                    # GPS-grade: IMU + GPS + barometer fused by a loosely co
                               #   steps the SITL carries the estimate forward by the true motion, as EKF2's output
                               #   predictor does with the IMU at its full rate)
   imu:
-    accel_noise_m_s2_rt_hz: 0.004   # m/s²/√Hz; accelerometer white noise density (ICM-20602 class: 100 µg/√Hz)
+    accel_noise_m_s2_rt_hz: [0.032, 0.108, 0.089]  # m/s²/√Hz per body axis FLU x, y, z: PX4 SIH v1.16's IMU (sih.cpp
+                                    #   reconstruct_sensors_signals, armed: noiseGauss3f(0.5, 1.7, 1.4) m/s² per sample at
+                                    #   its 250 Hz loop, i.e. sigma/√250). Not isotropic: y is 3.4x x (measured in EKF2's
+                                    #   velocity jitter: y/x 3.1, z/x 2.5, docs/sensing.md)
     accel_bias_sigma_m_s2: 0.03     # m/s²; turn-on bias, 1 sigma per axis, constant over a flight (ours)
-    gyro_noise_rad_s_rt_hz: 0.0003  # rad/s/√Hz; gyro white noise density (ICM-20602 class: 0.004 °/s/√Hz ~ 7e-5;
-                                    #   ours x4 for vibration)
+    gyro_noise_rad_s_rt_hz: [0.0089, 0.0044, 0.0019]  # rad/s/√Hz per body axis (roll, pitch, yaw rate): PX4 SIH v1.16
+                                    #   (noiseGauss3f(0.14, 0.07, 0.03) rad/s per 250 Hz sample; EKF2's roll/pitch/yaw
+                                    #   jitter measured 2.0 : 1 : 0.49)
     gyro_bias_sigma_rad_s: 0.002    # rad/s; turn-on gyro bias per axis, left in the published rates (ours)
   attitude:                   # the attitude filter in its small-angle error form: δθ' = −(δθ − n_ref)/τ + b_g + w_g
     tilt_time_constant_s: 4.0       # s; roll/pitch correction time (tuned to PX4 SIH EKF2's roll/pitch error τ 2.4-5.7 s)
     heading_time_constant_s: 6.0    # s; yaw correction time (measured: PX4 SIH yaw error τ 6.1 s)
     tilt_reference_noise_rad: 0.02  # rad; accelerometer-tilt reference noise per sample at the filter rate (ours)
     heading_reference_noise_rad: 0.05  # rad; magnetometer heading noise per sample (ours)
-    residual_gyro_bias_rad_s: 0.008 # rad/s; 1 sigma per axis of the bias the attitude filter integrates (tuned so the
-                                    #   tilt error is 13-17 mrad RMS like PX4 SIH's 13-18 mrad)
+    residual_gyro_bias_rad_s: [0.002, 0.002, 0.015]  # rad/s; 1 sigma per axis (roll, pitch, yaw) of the bias the
+                                    #   attitude filter integrates. Roll/pitch: ours, small (SIH's gyro has no bias, sih.cpp;
+                                    #   EKF2's estimate of it wanders a little). Yaw: tuned to PX4 SIH's yaw error, 45-146
+                                    #   mrad RMS and mostly a flight-long offset (EKF2's mechanism not identified; it does
+                                    #   not drive the position error, docs/sensing.md)
   gps:
-    rate_hz: 10                     # Hz; PX4 SIH's simulated GPS (issue 11: 5-10 Hz)
-    pos_noise_h_m: 0.2              # m; white, per axis (PX4 SIH README: 0.2 m horizontal)
-    pos_noise_v_m: 0.5              # m; white (PX4 SIH README: 0.5 m vertical)
-    vel_noise_h_m_s: 0.06           # m/s; white, per axis (PX4 SIH README: velocity noise 0.06-0.16 m/s)
-    vel_noise_v_m_s: 0.16           # m/s; white (ditto, upper end for the vertical)
+    rate_hz: 8                      # Hz; PX4 SIH v1.16's SensorGpsSim (125 ms; GPS_RAW_INT measured 8.06 Hz)
+    pos_noise_m: [0.2, 0.135, 0.5]  # m; white, per world axis N, W, up: SensorGpsSim adds 0.2 m as an angle to latitude
+                                    #   and longitude alike, so east gets 0.2 cos(47.4°) = 0.135 m (GPS_RAW_INT - truth
+                                    #   measured 0.19-0.20 / 0.136-0.139 / 0.49-0.52 m over 3 flights)
+    vel_noise_m_s: [0.06, 0.077, 0.158]  # m/s; white, per world axis: SensorGpsSim noiseGauss3f(0.06, 0.077, 0.158)
+                                    #   (measured N 0.053-0.064, W 0.074-0.083)
   baro:
     rate_hz: 50                     # Hz; ours (PX4 SIH's barometer runs at 50 Hz... we assume the same)
     noise_m: 0.1                    # m; white altitude noise (ours; a BMP388 class sensor: ~0.1 m RMS)
@@ -44,7 +52,9 @@ gps:                    # GPS-grade: IMU + GPS + barometer fused by a loosely co
     accel_process_noise_m_s2_rt_hz: 0.035  # m/s²/√Hz; EKF2_ACC_NOISE 0.35 m/s² at EKF2's 100 Hz: 0.35·√0.01
     accel_bias_process_noise_m_s3_rt_hz: 0.0003  # m/s³/√Hz; EKF2_ACC_B_NOISE 0.003 at 100 Hz: 0.003·√0.01
     accel_bias_init_m_s2: 0.2       # m/s²; initial bias uncertainty (EKF2_ABL_LIM 0.4 / 2)
-    gps_pos_h_m: 1.0                # m; tuned (docs/sensing.md); EKF2_GPS_P_NOISE is 0.5, a floor under the receiver's eph
+    gps_pos_h_m: 0.5                # m; EKF2_GPS_P_NOISE (EKF2 itself takes max(it, eph) = 0.9 m with SIH's GPS; with
+                                    #   0.9 / 0.4 these 3-state filters, which lack EKF2's tilt-velocity coupling, wander
+                                    #   ~2x PX4's y error: docs/sensing.md)
     gps_pos_v_m: 0.75               # m; EKF2 uses 1.5 x EKF2_GPS_P_NOISE vertically
-    gps_vel_m_s: 0.6                # m/s; tuned (docs/sensing.md); EKF2_GPS_V_NOISE is 0.3, a floor under the receiver's sAcc
+    gps_vel_m_s: 0.3                # m/s; EKF2_GPS_V_NOISE (EKF2 takes max(it, sAcc) = 0.4 m/s with SIH's GPS, see above)
     baro_m: 1.0                     # m; tuned (docs/sensing.md); EKF2_BARO_NOISE is 3.5

@@ -19,11 +19,16 @@ def test_bundled_profiles_load_and_the_command_line_wins():
     assert s.profile == "perfect"
     assert load_sensors(profile="gps").profile == "gps"
     assert load_sensors({"profile": "mocap"}).profile == "mocap"
-    assert s.gps.gps.pos_noise_h_m == 0.2 and s.gps.gps.pos_noise_v_m == 0.5  # issue 11's figures
+    assert s.gps.gps.pos_noise_m[0] == 0.2 and s.gps.gps.pos_noise_m[2] == 0.5  # issue 11's figures
+    # PX4 SIH's IMU is anisotropic in body axes (docs/sensing.md): y noisier than x, roll rate than pitch rate
+    assert s.gps.imu.accel_noise_m_s2_rt_hz[1] > 3 * s.gps.imu.accel_noise_m_s2_rt_hz[0]
+    assert s.gps.imu.gyro_noise_rad_s_rt_hz[0] > 1.9 * s.gps.imu.gyro_noise_rad_s_rt_hz[1]
 
 
 @pytest.mark.parametrize("override, match", [
-    ({"gps": {"gps": {"pos_noise_h_m": -1}}}, r"key 'gps.gps.pos_noise_h_m' = -1 is not allowed: expected a number in \[0, 100\] m"),
+    ({"gps": {"gps": {"pos_noise_m": [0.2, -1, 0.5]}}},
+     r"key 'gps.gps.pos_noise_m' = \[0.2, -1, 0.5\] is not allowed: expected a list of 3 numbers, each a number in \[0, 100\] m"),
+    ({"gps": {"imu": {"accel_noise_m_s2_rt_hz": 0.1}}}, r"key 'gps.imu.accel_noise_m_s2_rt_hz' = 0.1 is not allowed"),
     ({"profile": "lidar"}, r"key 'profile' = 'lidar' is not allowed: expected one of 'perfect', 'mocap', 'gps'"),
     ({"mocap": {"pos_noise": 0.1}}, r"unknown key 'mocap.pos_noise'"),
     ({"gps": {"estimator_rate_hz": 5}}, r"must not exceed gps.estimator_rate_hz"),
@@ -60,8 +65,9 @@ def _hover_batch(n, seconds, seed=3):
 
 
 def test_gps_estimate_error_is_tens_of_centimetres_and_low_frequency():
-    """Seeded batch of 16 hovers, 45 s: the error is PX4-SIH-like (docs/sensing.md: EKF2 9-13 cm horizontal,
-    29 cm vertical, τ 3-7 s), far below the raw GPS noise and far slower than its 10 Hz samples."""
+    """Seeded batch of 16 hovers, 45 s: the error is PX4-SIH-like, within a factor of 2 of EKF2's medians on
+    each axis (docs/sensing.md: 9 / 22 / 30 cm, τ 3-7 s), y larger than x as in every PX4 SIH flight (its IMU is
+    noisier along body y), and far slower than the GPS samples."""
     t, est, pos = _hover_batch(16, 45.0)
     keep = t > 5.0
     rms, tau = [], []
@@ -70,8 +76,9 @@ def test_gps_estimate_error_is_tens_of_centimetres_and_low_frequency():
         rms.append([e[a]["rms"] for a in "xyz"])
         tau.append([e[a]["tau_s"] or np.inf for a in "xyz"])
     rms, tau = np.median(rms, axis=0), np.median(tau, axis=0)
-    assert 0.03 < rms[0] < 0.2 and 0.03 < rms[1] < 0.2, rms
-    assert 0.1 < rms[2] < 0.6, rms
+    assert 0.046 < rms[0] < 0.184 and 0.111 < rms[1] < 0.444, rms
+    assert rms[1] > 1.5 * rms[0], rms
+    assert 0.15 < rms[2] < 0.6, rms
     assert (tau > 1.0).all(), tau
 
 

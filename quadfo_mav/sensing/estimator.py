@@ -73,7 +73,7 @@ def kf_update(s: KalmanState, index: int, z: np.ndarray, var: np.ndarray, valid:
 
 
 def attitude_error_step(err_rad: np.ndarray, residual_bias_rad_s: np.ndarray, tau_s: np.ndarray, ref_noise_rad: np.ndarray,
-                        gyro_sigma_rad_s: float, dt_s: float, w_ref: np.ndarray, w_gyro: np.ndarray) -> np.ndarray:
+                        gyro_sigma_rad_s: np.ndarray, dt_s: float, w_ref: np.ndarray, w_gyro: np.ndarray) -> np.ndarray:
     """One step of the complementary filter's error: δθ ← δθ + dt (b + σ_g w_g − (δθ − σ_ref w_ref) / τ).
-    Shapes (N, 3); ``tau_s`` and ``ref_noise_rad`` (3,) (roll, pitch, yaw)."""
+    Shapes (N, 3); ``tau_s``, ``ref_noise_rad`` and ``gyro_sigma_rad_s`` (3,) (roll, pitch, yaw)."""
     return err_rad + dt_s * (residual_bias_rad_s + gyro_sigma_rad_s * w_gyro - (err_rad - ref_noise_rad * w_ref) / tau_s)

@@ -58,7 +58,7 @@ def gps_init(rng: np.random.Generator, n: int, profile: GpsProfile) -> GpsState:
     p = profile
     b = rng.standard_normal((n, 9))
     return GpsState(0, p.imu.accel_bias_sigma_m_s2 * b[:, :3], p.imu.gyro_bias_sigma_rad_s * b[:, 3:6],
-                    p.attitude.residual_gyro_bias_rad_s * b[:, 6:9], np.zeros(n), np.zeros((n, 3)), None)
+                    np.array(p.attitude.residual_gyro_bias_rad_s) * b[:, 6:9], np.zeros(n), np.zeros((n, 3)), None)
 
 
 def _every(rate_hz: float, est_hz: float) -> int:
@@ -71,13 +71,13 @@ def _constants(p: GpsProfile) -> dict:
     cost more than their arithmetic at N = 1)."""
     a, f, gm, bm = p.attitude, p.filter, p.gps, p.baro
     return {
-        "acc_sigma": p.imu.accel_noise_m_s2_rt_hz * np.sqrt(p.estimator_rate_hz),
-        "gyro_sigma": p.imu.gyro_noise_rad_s_rt_hz * np.sqrt(p.estimator_rate_hz),
+        "acc_sigma": np.array(p.imu.accel_noise_m_s2_rt_hz) * np.sqrt(p.estimator_rate_hz),
+        "gyro_sigma": np.array(p.imu.gyro_noise_rad_s_rt_hz) * np.sqrt(p.estimator_rate_hz),
         "tau": np.array([a.tilt_time_constant_s, a.tilt_time_constant_s, a.heading_time_constant_s]),
         "ref": np.array([a.tilt_reference_noise_rad, a.tilt_reference_noise_rad, a.heading_reference_noise_rad]),
         "gps_every": _every(gm.rate_hz, p.estimator_rate_hz), "baro_every": _every(bm.rate_hz, p.estimator_rate_hz),
-        "gps_pos_sigma": np.array([gm.pos_noise_h_m, gm.pos_noise_h_m, gm.pos_noise_v_m]),
-        "gps_vel_sigma": np.array([gm.vel_noise_h_m_s, gm.vel_noise_h_m_s, gm.vel_noise_v_m_s]),
+        "gps_pos_sigma": np.array(gm.pos_noise_m),
+        "gps_vel_sigma": np.array(gm.vel_noise_m_s),
         "r_pos": np.array([f.gps_pos_h_m, f.gps_pos_h_m, f.gps_pos_v_m]) ** 2,
         "r_vel": np.full(3, f.gps_vel_m_s ** 2),
         "r_baro": np.array([np.inf, np.inf, f.baro_m ** 2]),

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
-from ..config import CONFIG_DIR, Choice, ConfigError, Num, load_yaml, validate, with_overrides
+from ..config import CONFIG_DIR, Choice, ConfigError, Num, Vec, load_yaml, validate, with_overrides
 
 PROFILES = ("perfect", "mocap", "gps")
 
@@ -19,9 +19,9 @@ SENSORS_SCHEMA = {
     "gps": {
         "estimator_rate_hz": Num(1.0, 1000.0, unit="Hz"),
         "imu": {
-            "accel_noise_m_s2_rt_hz": Num(0.0, 1.0, unit="m/s²/√Hz"),
+            "accel_noise_m_s2_rt_hz": Vec(3, Num(0.0, 1.0, unit="m/s²/√Hz")),
             "accel_bias_sigma_m_s2": Num(0.0, 5.0, unit="m/s²"),
-            "gyro_noise_rad_s_rt_hz": Num(0.0, 1.0, unit="rad/s/√Hz"),
+            "gyro_noise_rad_s_rt_hz": Vec(3, Num(0.0, 1.0, unit="rad/s/√Hz")),
             "gyro_bias_sigma_rad_s": Num(0.0, 1.0, unit="rad/s"),
         },
         "attitude": {
@@ -29,14 +29,12 @@ SENSORS_SCHEMA = {
             "heading_time_constant_s": Num(0.0, 1000.0, lo_open=True, unit="s"),
             "tilt_reference_noise_rad": Num(0.0, 1.0, unit="rad"),
             "heading_reference_noise_rad": Num(0.0, 3.0, unit="rad"),
-            "residual_gyro_bias_rad_s": Num(0.0, 1.0, unit="rad/s"),
+            "residual_gyro_bias_rad_s": Vec(3, Num(0.0, 1.0, unit="rad/s")),
         },
         "gps": {
             "rate_hz": Num(0.1, 100.0, unit="Hz"),
-            "pos_noise_h_m": Num(0.0, 100.0, unit="m"),
-            "pos_noise_v_m": Num(0.0, 100.0, unit="m"),
-            "vel_noise_h_m_s": Num(0.0, 10.0, unit="m/s"),
-            "vel_noise_v_m_s": Num(0.0, 10.0, unit="m/s"),
+            "pos_noise_m": Vec(3, Num(0.0, 100.0, unit="m")),
+            "vel_noise_m_s": Vec(3, Num(0.0, 10.0, unit="m/s")),
         },
         "baro": {
             "rate_hz": Num(0.1, 1000.0, unit="Hz"),
@@ -67,9 +65,11 @@ class MocapProfile:
 
 @dataclass(frozen=True)
 class ImuModel:
-    accel_noise_m_s2_rt_hz: float
+    accel_noise_m_s2_rt_hz: tuple[float, float, float]
+    """White noise density per body axis (FLU x, y, z)."""
     accel_bias_sigma_m_s2: float
-    gyro_noise_rad_s_rt_hz: float
+    gyro_noise_rad_s_rt_hz: tuple[float, float, float]
+    """White noise density per body axis (roll, pitch, yaw rates)."""
     gyro_bias_sigma_rad_s: float
 
 
@@ -79,16 +79,16 @@ class AttitudeModel:
     heading_time_constant_s: float
     tilt_reference_noise_rad: float
     heading_reference_noise_rad: float
-    residual_gyro_bias_rad_s: float
+    residual_gyro_bias_rad_s: tuple[float, float, float]
+    """1 sigma per axis (roll, pitch, yaw) of the bias the attitude filter integrates."""
 
 
 @dataclass(frozen=True)
 class GpsModel:
     rate_hz: float
-    pos_noise_h_m: float
-    pos_noise_v_m: float
-    vel_noise_h_m_s: float
-    vel_noise_v_m_s: float
+    pos_noise_m: tuple[float, float, float]
+    """White noise per world axis (NWU x, y, z)."""
+    vel_noise_m_s: tuple[float, float, float]
 
 
 @dataclass(frozen=True)

@@ -33,21 +33,22 @@ def rotation_body_to_world(euler_rad: np.ndarray) -> np.ndarray:
     return r
 
 
-def accelerometer(acc_world_m_s2: np.ndarray, rot_b2w: np.ndarray, bias_m_s2: np.ndarray, noise_sigma_m_s2: float,
+def accelerometer(acc_world_m_s2: np.ndarray, rot_b2w: np.ndarray, bias_m_s2: np.ndarray, noise_sigma_m_s2: np.ndarray,
                   w: np.ndarray, gravity_m_s2: float) -> np.ndarray:
-    """(N, 3) measured specific force in the body frame: Rᵀ(a + g ẑ) + bias + σ w."""
+    """(N, 3) measured specific force in the body frame: Rᵀ(a + g ẑ) + bias + σ w, σ (3,) per body axis (a
+    simulator's IMU need not be isotropic: PX4 SIH's is not, docs/sensing.md)."""
     f_world = acc_world_m_s2 + gravity_m_s2 * UP
     return (f_world[:, None, :] @ rot_b2w)[:, 0, :] + bias_m_s2 + noise_sigma_m_s2 * w
 
 
-def gyro(rates_flu_rad_s: np.ndarray, bias_rad_s: np.ndarray, noise_sigma_rad_s: float, w: np.ndarray) -> np.ndarray:
-    """(N, 3) measured body rates: true + bias + σ w."""
+def gyro(rates_flu_rad_s: np.ndarray, bias_rad_s: np.ndarray, noise_sigma_rad_s: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(N, 3) measured body rates: true + bias + σ w, σ (3,) per body axis."""
     return rates_flu_rad_s + bias_rad_s + noise_sigma_rad_s * w
 
 
 def gps(pos_nwu_m: np.ndarray, vel_nwu_m_s: np.ndarray, pos_sigma_m: np.ndarray, vel_sigma_m_s: np.ndarray,
         w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 3) GPS position and velocity with white noise; ``w`` (N, 6); sigmas (3,) per axis (h, h, v)."""
+    """(N, 3) GPS position and velocity with white noise; ``w`` (N, 6); sigmas (3,) per world axis."""
     return pos_nwu_m + pos_sigma_m * w[:, :3], vel_nwu_m_s + vel_sigma_m_s * w[:, 3:6]
 
 
