@@ -25,6 +25,9 @@ gps:                    # GPS-grade: IMU + GPS + barometer fused by a loosely co
                                     #   (noiseGauss3f(0.14, 0.07, 0.03) rad/s per 250 Hz sample; EKF2's roll/pitch/yaw
                                     #   jitter measured 2.0 : 1 : 0.49)
     gyro_bias_sigma_rad_s: 0.002    # rad/s; turn-on gyro bias per axis, left in the published rates (ours)
+    published_rate_noise_rad_s: [0.04, 0.02, 0.0085]  # rad/s per published sample (roll, pitch, yaw rate): what PX4
+                                    #   SIH's ATTITUDE rates carry (measured sample to sample), its gyro after PX4's
+                                    #   low-pass filter; the raw density above would be 0.089/0.044/0.019 at 100 Hz
   attitude:                   # the attitude filter in its small-angle error form: δθ' = −(δθ − n_ref)/τ + b_g + w_g
     tilt_time_constant_s: 4.0       # s; roll/pitch correction time (tuned to PX4 SIH EKF2's roll/pitch error τ 2.4-5.7 s)
     heading_time_constant_s: 6.0    # s; yaw correction time (measured: PX4 SIH yaw error τ 6.1 s)
@@ -45,8 +48,9 @@ gps:                    # GPS-grade: IMU + GPS + barometer fused by a loosely co
   baro:
     rate_hz: 50                     # Hz; ours (PX4 SIH's barometer runs at 50 Hz... we assume the same)
     noise_m: 0.1                    # m; white altitude noise (ours; a BMP388 class sensor: ~0.1 m RMS)
-    drift_sigma_m: 0.5              # m; 1 sigma of the slow drift, a Gauss-Markov process (tuned; PX4 README: z reads
-                                    #   0.3-0.5 m below the start after landing)
+    drift_sigma_m: 0.35             # m; 1 sigma of the slow drift, a Gauss-Markov process (tuned: with SIH's IMU noise in,
+                                    #   0.35 m gives PX4 SIH's z error on PX4's own recorded trajectories, docs/sensing.md;
+                                    #   SIH's own baro has no drift, so this stands for EKF2's height error we do not model)
     drift_time_constant_s: 30.0     # s; correlation time of the drift (ours: weather/thermal drift is slower still)
   filter:                     # the Kalman filter's own tuning (what it assumes, not what the sensors do)
     accel_process_noise_m_s2_rt_hz: 0.035  # m/s²/√Hz; EKF2_ACC_NOISE 0.35 m/s² at EKF2's 100 Hz: 0.35·√0.01

@@ -7,7 +7,7 @@ Every step draws one (N, :data:`NOISE_COLUMNS`) block of standard normals from t
 ``gps`` step, at the profile's ``estimator_rate_hz`` (dt):
 
 1. IMU: accelerometer (bias + white noise) from the true acceleration over the last step; gyro rates (bias +
-   white noise) for the published rates.
+   white noise of the autopilot's low-passed gyro) for the published rates.
 2. Attitude: the complementary filter's error (:func:`~.estimator.attitude_error_step`); estimate = truth + δθ.
 3. Prediction: the measured specific force rotated by the *estimated* attitude, gravity removed.
 4. GPS (every 1/rate_hz): position and velocity fused; the first fix initialises the filter.
@@ -73,6 +73,7 @@ def _constants(p: GpsProfile) -> dict:
     return {
         "acc_sigma": np.array(p.imu.accel_noise_m_s2_rt_hz) * np.sqrt(p.estimator_rate_hz),
         "gyro_sigma": np.array(p.imu.gyro_noise_rad_s_rt_hz) * np.sqrt(p.estimator_rate_hz),
+        "rate_sigma": np.array(p.imu.published_rate_noise_rad_s),
         "tau": np.array([a.tilt_time_constant_s, a.tilt_time_constant_s, a.heading_time_constant_s]),
         "ref": np.array([a.tilt_reference_noise_rad, a.tilt_reference_noise_rad, a.heading_reference_noise_rad]),
         "gps_every": _every(gm.rate_hz, p.estimator_rate_hz), "baro_every": _every(bm.rate_hz, p.estimator_rate_hz),
@@ -99,7 +100,7 @@ def gps_step(state: GpsState, rng: np.random.Generator, profile: GpsProfile, pos
     w = rng.standard_normal((n, NOISE_COLUMNS))
     rot = rotation_body_to_world(euler_rad)
     f_meas = accelerometer(acc_nwu_m_s2, rot, state.accel_bias_m_s2, c["acc_sigma"], w[:, 0:3], gravity_m_s2)
-    rates = gyro(rates_flu_rad_s, state.gyro_bias_rad_s, c["gyro_sigma"], w[:, 3:6])
+    rates = gyro(rates_flu_rad_s, state.gyro_bias_rad_s, c["rate_sigma"], w[:, 3:6])
     att_err = attitude_error_step(state.att_err_rad, state.att_bias_rad_s, c["tau"], c["ref"], c["gyro_sigma"], dt,
                                   w[:, 6:9], w[:, 9:12])
     euler_est = euler_rad + att_err

@@ -23,6 +23,7 @@ SENSORS_SCHEMA = {
             "accel_bias_sigma_m_s2": Num(0.0, 5.0, unit="m/s²"),
             "gyro_noise_rad_s_rt_hz": Vec(3, Num(0.0, 1.0, unit="rad/s/√Hz")),
             "gyro_bias_sigma_rad_s": Num(0.0, 1.0, unit="rad/s"),
+            "published_rate_noise_rad_s": Vec(3, Num(0.0, 10.0, unit="rad/s")),
         },
         "attitude": {
             "tilt_time_constant_s": Num(0.0, 1000.0, lo_open=True, unit="s"),
@@ -71,6 +72,8 @@ class ImuModel:
     gyro_noise_rad_s_rt_hz: tuple[float, float, float]
     """White noise density per body axis (roll, pitch, yaw rates)."""
     gyro_bias_sigma_rad_s: float
+    published_rate_noise_rad_s: tuple[float, float, float]
+    """White noise per published sample on the body rates (the autopilot publishes its low-passed gyro)."""
 
 
 @dataclass(frozen=True)
