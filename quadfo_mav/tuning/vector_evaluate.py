@@ -1,0 +1,224 @@
+"""The tuning evaluator on the batched simulator (:mod:`quadfo_mav.vector`): a generation's G × S flights as a
+few :func:`~quadfo_mav.vector.engine.simulate_flights` calls instead of G × S ``simulate()`` runs.
+
+Same seam and same numbers as :class:`.evaluate.ScalarEvaluator` (``tests/test_tune_vector.py`` checks them
+against each other): every flight is ``Problem.fly``'s flight (the sample's plant, start, disturbance, noise
+and seed; the controller built for the nominal vehicle at the sample's own controller period; escape at
+100 m; the land detector), and each flight's metrics row comes from the same
+:func:`~quadfo_mav.metrics.compute_metrics` and :func:`.objective.flight_metrics`.
+
+What the engine takes per flight and what it does not:
+
+- mass, inertia and motor time constant: per flight (the plant vehicle; the lag is per-flight in the engine);
+- disturbance scale, start offset, sensor-noise level and noise seed: per flight;
+- the controller period (``sample.control_dt_s`` cycles 250 / 500 Hz): one per engine call, so the flights
+  are split by period first;
+- the controller design: the engine itself runs one batch per design (kind, step and, for PTFSMC, the
+  fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed").
+
+A batch of one is flown as two, as :mod:`quadfo_mav.vector.runs` does: at N = 1 numpy takes a SIMD pow for
+PTTSMM's (3, 1) power terms, which rounds unlike libm's.
+
+Work is spread over ``jobs`` processes: per controller period, the flights are cut into ``jobs`` tasks at
+gain-set boundaries, each task flown ``chunk`` flights per engine call (memory: the record of
+:data:`~quadfo_mav.vector.engine.METRIC_COLUMNS`, 21 floats per sample and flight).
+"""
+from __future__ import annotations
+
+import math
+import signal
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..metrics import compute_metrics
+from . import sample as sampling
+from .evaluate import Problem, failed_row
+from .objective import METRICS, flight_metrics
+from .space import start_values
+
+__all__ = ["VectorEvaluator", "unsupported", "choose_evaluator", "ENGINES"]
+
+ENGINES = ("auto", "vector", "scalar")
+"""``--engine`` of ``quadfo-mav tune``: auto is the vector engine wherever it can fly the problem."""
+
+DEFAULT_CHUNK = 64
+"""Flights per engine call: 64 × 6.7 MB of record for an 80 s flight at dt 2 ms."""
+
+
+def unsupported(problem: Problem) -> str | None:
+    """Why the batched simulator cannot fly ``problem``'s flights as ``Problem.fly`` does (None: it can)."""
+    if problem.output != "torque":
+        return (f"output {problem.output!r} (the vector engine has no model of the autopilot's attitude loop; "
+                "it flies the controllers' own torque law only)")
+    from ..vector.engine import CONTROLLER_ARRAYS
+
+    try:
+        c = problem.build(start_values(problem.gains, problem.space, problem.controller))
+    except (ValueError, ArithmeticError) as e:
+        return f"the starting gains do not build ({e})"
+    if type(c) not in CONTROLLER_ARRAYS:
+        return f"controller {type(c).__name__} (no batched form)"
+    ops = getattr(c, "_ops", None)
+    if ops is not None and not hasattr(ops, "_w_slot"):
+        return f"fractional method {c.fractional_method!r} (the vector engine has sumexp and oustaloup)"
+    return None
+
+
+def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[Mapping[str, float], Mapping[str, Any]]],
+                chunk: int = DEFAULT_CHUNK) -> np.ndarray:
+    """METRICS rows ``[len(flights), len(METRICS)]`` of ``(gain_set, sample)`` flights, all at ``control_dt_s``."""
+    from ..vector.engine import METRIC_COLUMNS, _group_key, simulate_flights
+
+    out = np.empty((len(flights), len(METRICS)))
+    dur = problem.scenario.duration_s
+    built: dict[int, Any] = {}
+    ok: list[int] = []
+    for i, (g, _) in enumerate(flights):
+        k = id(g)
+        if k not in built:
+            try:
+                built[k] = problem.build(g, control_dt_s)
+            except (ValueError, ArithmeticError):  # gains the law cannot be built with: a failed flight, as simulate
+                built[k] = None
+        if built[k] is None:
+            out[i] = failed_row(dur)
+        else:
+            ok.append(i)
+    v = problem.vehicle
+    prof = problem.noise_profile
+    for c0 in range(0, len(ok), chunk):
+        part = ok[c0:c0 + chunk]
+        ctrls = [built[id(flights[i][0])] for i in part]
+        keys = [_group_key(c) for c in ctrls]
+        fly = list(part)
+        for j, key in enumerate(keys):  # a design flown alone is flown twice (numpy's N = 1 pow; module docstring)
+            if keys.count(key) == 1:
+                fly.append(part[j])
+        ctrls = [built[id(flights[i][0])] for i in fly]
+        samples = [flights[i][1] for i in fly]
+        scen = [sampling.flight_scenario(problem.scenario, s, prof) for s in samples]
+        n = len(fly)
+        res = simulate_flights(
+            ctrls, [sampling.plant_vehicle(v, s) for s in samples], problem.scenario, models=[v] * n,
+            starts_nwu_m=np.array([sc.start_pos_nwu_m for sc in scen]),
+            disturbance_scale=np.array([float(s["disturbance"]) for s in samples]),
+            noise_seed=[int(s["seed"]) for s in samples],
+            sensor_noise=np.array([[sc.sensor_noise[k] for k in ("pos_m", "vel_m_s", "euler_rad", "euler_rate_rad_s")]
+                                   for sc in scen]),
+            dt_s=problem.dt_s, control_dt_s=control_dt_s, land_detector=problem.land_detector, escape_m=100.0,
+            record_every=1, record_columns=METRIC_COLUMNS)
+        for j, i in enumerate(part):
+            m = compute_metrics(res.series(j, scen[j]))
+            out[i] = flight_metrics(m, v.torque_max_flu_nm, dur, not math.isnan(res.diverged_at_s[j]))
+    return out
+
+
+_PROBLEM: Problem | None = None
+
+
+def _init(problem: Problem) -> None:
+    global _PROBLEM
+    _PROBLEM = problem
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it stops the pool
+
+
+def _task(control_dt_s: float, flights, chunk: int) -> np.ndarray:
+    assert _PROBLEM is not None
+    return fly_flights(_PROBLEM, control_dt_s, flights, chunk)
+
+
+def _split(items: list, parts: int, boundary) -> list[list]:
+    """``items`` cut into at most ``parts`` contiguous, near-equal pieces, cutting only where ``boundary(i)``
+    (the first item of a gain set)."""
+    cuts = [i for i in range(1, len(items)) if boundary(i)]
+    out, start = [], 0
+    for k in range(1, parts):
+        want = round(k * len(items) / parts)
+        best = min((c for c in cuts if c > start), key=lambda c: abs(c - want), default=None)
+        if best is None or best >= len(items):
+            break
+        out.append(items[start:best])
+        start = best
+    out.append(items[start:])
+    return [p for p in out if p]
+
+
+class VectorEvaluator:
+    """The evaluator on the batched simulator, over ``jobs`` worker processes (1: in this process). A context
+    manager; the pool lives until :meth:`close`."""
+
+    def __init__(self, problem: Problem, jobs: int = 1, chunk: int = DEFAULT_CHUNK):
+        why = unsupported(problem)
+        if why:
+            raise ValueError(f"the vector engine cannot fly {why}")
+        self.problem, self.jobs, self.chunk = problem, max(1, int(jobs)), int(chunk)
+        self._pool = (ProcessPoolExecutor(max_workers=self.jobs, initializer=_init, initargs=(problem,))
+                      if self.jobs > 1 else None)
+
+    def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
+        G, S = len(gain_sets), len(samples)
+        out = np.empty((G, S, len(METRICS)))
+        by_rate: dict[float, list[tuple[int, int]]] = {}
+        for g in range(G):
+            for s, smp in enumerate(samples):
+                by_rate.setdefault(self.problem.control_dt_of(smp), []).append((g, s))
+        tasks = []  # (control_dt_s, [(g, s)])
+        for cdt, idx in by_rate.items():
+            for part in _split(idx, self.jobs, lambda i, idx=idx: idx[i][0] != idx[i - 1][0]):
+                tasks.append((cdt, part))
+        gs = [dict(g) for g in gain_sets]
+        payload = [(cdt, [(gs[g], samples[s]) for g, s in part]) for cdt, part in tasks]
+        if self._pool is None:
+            rows = [fly_flights(self.problem, cdt, fl, self.chunk) for cdt, fl in payload]
+        else:
+            try:
+                rows = list(self._pool.map(_task, [p[0] for p in payload], [p[1] for p in payload],
+                                           [self.chunk] * len(payload)))
+            except BaseException:  # Ctrl-C or a killed worker: the batch is lost, the checkpoint is not
+                self.close(abort=True)
+                raise
+        for (_, part), r in zip(tasks, rows):
+            for (g, s), row in zip(part, r):
+                out[g, s] = row
+        return out
+
+    def close(self, abort: bool = False) -> None:
+        """Stop the workers; ``abort``: at once, without finishing the flights they are flying."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        if abort:
+            procs = list(getattr(pool, "_processes", {}).values())  # no public way to stop running tasks
+            pool.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                p.join(timeout=5)
+        else:
+            pool.shutdown(wait=True)
+
+    def __enter__(self) -> "VectorEvaluator":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def choose_evaluator(problem: Problem, engine: str, jobs: int):
+    """``(evaluator, engine name, one-line message)`` for ``--engine`` ``engine`` (:data:`ENGINES`): auto is the
+    vector engine wherever :func:`unsupported` has no objection, else the scalar one; vector refuses a
+    problem it cannot fly (ConfigError) rather than fly another."""
+    from ..config import ConfigError
+    from .evaluate import ScalarEvaluator
+
+    if engine not in ENGINES:
+        raise ConfigError(f"--engine {engine!r} is not allowed: expected one of {', '.join(ENGINES)}")
+    why = None if engine == "scalar" else unsupported(problem)
+    if engine == "vector" and why:
+        raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
+    if engine == "scalar" or why:
+        note = "" if engine == "scalar" else f" (the vector engine cannot fly {why})"
+        return ScalarEvaluator(problem, jobs), "scalar", f"tune: scalar evaluator, {jobs} worker(s){note}"
+    return VectorEvaluator(problem, jobs), "vector", f"tune: vector evaluator (batched simulator), {jobs} worker(s)"

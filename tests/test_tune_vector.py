@@ -1,0 +1,65 @@
+"""quadfo-mav tune on the batched simulator: the vector evaluator returns the scalar evaluator's metrics."""
+import numpy as np
+import pytest
+
+from quadfo_mav.config import ConfigError
+from quadfo_mav.tuning import sample as sampling
+from quadfo_mav.tuning.evaluate import ScalarEvaluator
+from quadfo_mav.tuning.session import TuneArgs, make_problem
+from quadfo_mav.tuning.settings import load_tuning
+from quadfo_mav.tuning.space import denormalise, normalise, start_values
+from quadfo_mav.tuning.vector_evaluate import VectorEvaluator, choose_evaluator, unsupported
+
+
+def _problem(controller, output="torque", duration_s=2.0):
+    settings = load_tuning()
+    settings["flight"] = dict(settings["flight"], duration_s=duration_s)
+    return make_problem(TuneArgs(controller, output=output), settings), settings
+
+
+def _gain_sets(problem, n, seed=3):
+    """The starting gains and ``n - 1`` random neighbours (another α for PTFSMC: its own engine batch)."""
+    start = start_values(problem.gains, problem.space, problem.controller)
+    u0 = normalise(problem.space, start)
+    rng = np.random.default_rng(seed)
+    return [start] + [denormalise(problem.space, np.clip(u0 + rng.normal(0, 0.15, u0.shape), 0, 1))
+                      for _ in range(n - 1)]
+
+
+@pytest.mark.parametrize("controller, jobs", [("ptfsmc", 2), ("pttsmm", 1), ("pid", 1)])
+def test_vector_evaluator_equals_scalar(controller, jobs):
+    problem, settings = _problem(controller)
+    samples = sampling.draw(settings["sample"], 4, seed=5)  # 250 and 500 Hz in turn, noise, lag, mass, ...
+    assert {s["control_dt_s"] for s in samples} == {0.004, 0.002}
+    gains = _gain_sets(problem, 3)
+    ref = ScalarEvaluator(problem, 1).evaluate(gains, samples)
+    with VectorEvaluator(problem, jobs) as ev:
+        got = ev.evaluate(gains, samples)
+    assert got.shape == ref.shape == (3, 4, 8)
+    # bit for bit for most gain sets; a few PTFSMC ones differ in the last bits (3.7e-15 relative measured here:
+    # numpy's SIMD pow over the engine's arrays, at every batch width), hence the engine's own bound
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
+
+
+def test_a_design_flown_alone():
+    """One gain set × one sample (the engine's N = 1 case, flown as two): still the scalar's row."""
+    problem, settings = _problem("pttsmm", duration_s=1.0)
+    samples = sampling.draw(settings["sample"], 1, seed=7)
+    gains = _gain_sets(problem, 1)
+    ref = ScalarEvaluator(problem, 1).evaluate(gains, samples)
+    np.testing.assert_allclose(VectorEvaluator(problem, 1).evaluate(gains, samples), ref, rtol=1e-9, atol=0.0)
+
+
+def test_engine_choice():
+    torque, _ = _problem("ptfsmc")
+    attitude, _ = _problem("ptfsmc", output="attitude")
+    assert unsupported(torque) is None and "attitude loop" in unsupported(attitude)
+    ev, name, msg = choose_evaluator(torque, "auto", 1)
+    assert name == "vector" and isinstance(ev, VectorEvaluator) and "vector evaluator" in msg
+    ev, name, msg = choose_evaluator(attitude, "auto", 1)
+    assert name == "scalar" and isinstance(ev, ScalarEvaluator) and "cannot fly" in msg
+    assert choose_evaluator(torque, "scalar", 1)[1] == "scalar"
+    with pytest.raises(ConfigError, match="--engine vector cannot fly output 'attitude'"):
+        choose_evaluator(attitude, "vector", 1)
+    with pytest.raises(ConfigError, match="--engine 'gpu' is not allowed"):
+        choose_evaluator(torque, "gpu", 1)
