@@ -8,7 +8,7 @@ from quadfo_mav.tuning.evaluate import ScalarEvaluator
 from quadfo_mav.tuning.session import TuneArgs, make_problem
 from quadfo_mav.tuning.settings import load_tuning
 from quadfo_mav.tuning.space import denormalise, normalise, start_values
-from quadfo_mav.tuning.vector_evaluate import VectorEvaluator, choose_evaluator, unsupported
+from quadfo_mav.tuning.vector_evaluate import VectorEvaluator, make_evaluator, resolve_engine, unsupported
 
 
 def _problem(controller, output="torque", duration_s=2.0):
@@ -54,12 +54,13 @@ def test_engine_choice():
     torque, _ = _problem("ptfsmc")
     attitude, _ = _problem("ptfsmc", output="attitude")
     assert unsupported(torque) is None and "attitude loop" in unsupported(attitude)
-    ev, name, msg = choose_evaluator(torque, "auto", 1)
-    assert name == "vector" and isinstance(ev, VectorEvaluator) and "vector evaluator" in msg
-    ev, name, msg = choose_evaluator(attitude, "auto", 1)
-    assert name == "scalar" and isinstance(ev, ScalarEvaluator) and "cannot fly" in msg
-    assert choose_evaluator(torque, "scalar", 1)[1] == "scalar"
+    assert resolve_engine(torque, "auto") == ("vector", "tune: vector evaluator (batched simulator)")
+    name, msg = resolve_engine(attitude, "auto")
+    assert name == "scalar" and "cannot fly output 'attitude'" in msg
+    assert resolve_engine(torque, "scalar")[0] == "scalar"
+    assert isinstance(make_evaluator(torque, "vector", 1), VectorEvaluator)
+    assert isinstance(make_evaluator(torque, "scalar", 1), ScalarEvaluator)
     with pytest.raises(ConfigError, match="--engine vector cannot fly output 'attitude'"):
-        choose_evaluator(attitude, "vector", 1)
+        resolve_engine(attitude, "vector")
     with pytest.raises(ConfigError, match="--engine 'gpu' is not allowed"):
-        choose_evaluator(torque, "gpu", 1)
+        resolve_engine(torque, "gpu")

@@ -1,7 +1,7 @@
 """`quadfo-mav tune`: tune a controller's gains for a vehicle (quadfo_mav/tuning, docs/tuning.md).
 
     quadfo-mav tune --controller ptfsmc|pttsmm|pid [--vehicle FILE] [--output attitude|torque] [--budget EVALS]
-                    [--seed S] [--jobs J] [--config FILE] [--tuning FILE] --out DIR
+                    [--seed S] [--jobs J] [--engine auto|vector|scalar] [--config FILE] [--tuning FILE] --out DIR
 
 With ``--controller`` given more than once, each is tuned into ``DIR/<name>`` with the same budget, objective,
 sample and seed, and ``DIR/comparison.md`` compares them on one held-out sample (the equal-effort comparison).
@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="gain sets to evaluate, each over the whole tuning sample (default 100)")
     parser.add_argument("--seed", default="0", metavar="S", help="seed of the sample and of CMA-ES (default 0)")
     parser.add_argument("--jobs", default="1", metavar="J", help="worker processes (default 1)")
+    parser.add_argument("--engine", default="auto", metavar="auto|vector|scalar",
+                        help="simulator of the evaluations: vector (batched) or scalar (simulate()); auto (default): "
+                             "vector wherever it can fly the problem (torque output), else scalar")
     parser.add_argument("--config", metavar="FILE", help="a --config file to start from (its gains, vehicle, scenario)")
     parser.add_argument("--tuning", metavar="FILE", help="partial config/tuning.yaml: flight, sample, objective, optimiser")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory (also the checkpoint)")
@@ -92,12 +95,19 @@ def run(args: argparse.Namespace) -> int:
     a = TuneArgs(controller=names[0], output=args.output, vehicle_file=args.vehicle, config_file=args.config,
                  tuning_file=args.tuning, budget=_int("--budget", args.budget, 1), seed=_int("--seed", args.seed, 0),
                  jobs=_int("--jobs", args.jobs, 1), out=Path(args.out))
+    from ..tuning.session import make_problem
+    from ..tuning.settings import load_tuning
+    from ..tuning.vector_evaluate import make_evaluator, resolve_engine
+
+    engine, message = resolve_engine(make_problem(a, load_tuning(a.tuning_file)), args.engine)
+    print(f"{message}, {a.jobs} worker(s)", file=sys.stderr)
+    factory = lambda p: make_evaluator(p, engine, a.jobs)  # noqa: E731
     try:
         if len(names) == 1:
-            facts = tune_one(a, progress_bar())
+            facts = tune_one(a, progress_bar(), evaluator_factory=factory, engine=engine)
             _print(facts, a.out)
         else:
-            results = compare(a, names, progress_bar())
+            results = compare(a, names, progress_bar(), evaluator_factory=factory, engine=engine)
             for n, f in results.items():
                 _print(f, a.out / n)
             print(f"comparison: {a.out / 'comparison.md'}")

@@ -38,7 +38,7 @@ from .evaluate import Problem, failed_row
 from .objective import METRICS, flight_metrics
 from .space import start_values
 
-__all__ = ["VectorEvaluator", "unsupported", "choose_evaluator", "ENGINES"]
+__all__ = ["VectorEvaluator", "unsupported", "resolve_engine", "make_evaluator", "ENGINES"]
 
 ENGINES = ("auto", "vector", "scalar")
 """``--engine`` of ``quadfo-mav tune``: auto is the vector engine wherever it can fly the problem."""
@@ -206,12 +206,11 @@ class VectorEvaluator:
         self.close()
 
 
-def choose_evaluator(problem: Problem, engine: str, jobs: int):
-    """``(evaluator, engine name, one-line message)`` for ``--engine`` ``engine`` (:data:`ENGINES`): auto is the
-    vector engine wherever :func:`unsupported` has no objection, else the scalar one; vector refuses a
-    problem it cannot fly (ConfigError) rather than fly another."""
+def resolve_engine(problem: Problem, engine: str) -> tuple[str, str]:
+    """``(engine name, one-line message)`` for ``--engine`` ``engine`` (:data:`ENGINES`): auto is the vector
+    engine wherever :func:`unsupported` has no objection, else the scalar one; vector refuses a problem it
+    cannot fly (ConfigError) rather than fly another."""
     from ..config import ConfigError
-    from .evaluate import ScalarEvaluator
 
     if engine not in ENGINES:
         raise ConfigError(f"--engine {engine!r} is not allowed: expected one of {', '.join(ENGINES)}")
@@ -219,6 +218,13 @@ def choose_evaluator(problem: Problem, engine: str, jobs: int):
     if engine == "vector" and why:
         raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
     if engine == "scalar" or why:
-        note = "" if engine == "scalar" else f" (the vector engine cannot fly {why})"
-        return ScalarEvaluator(problem, jobs), "scalar", f"tune: scalar evaluator, {jobs} worker(s){note}"
-    return VectorEvaluator(problem, jobs), "vector", f"tune: vector evaluator (batched simulator), {jobs} worker(s)"
+        return "scalar", "tune: scalar evaluator (simulate())" + ("" if engine == "scalar" else
+                                                                  f"; the vector engine cannot fly {why}")
+    return "vector", "tune: vector evaluator (batched simulator)"
+
+
+def make_evaluator(problem: Problem, engine: str, jobs: int):
+    """The evaluator of engine ``engine`` ('vector' or 'scalar', as :func:`resolve_engine` names it)."""
+    from .evaluate import ScalarEvaluator
+
+    return VectorEvaluator(problem, jobs) if engine == "vector" else ScalarEvaluator(problem, jobs)
