@@ -64,3 +64,20 @@ def test_engine_choice():
         resolve_engine(attitude, "vector")
     with pytest.raises(ConfigError, match="--engine 'gpu' is not allowed"):
         resolve_engine(torque, "gpu")
+
+
+def test_cli_runs_the_vector_evaluator_by_default_for_torque_output(tmp_path, capsys):
+    import yaml
+
+    from quadfo_mav.cli import main
+
+    tiny = tmp_path / "tiny.yaml"  # 3 s flights at 5 / 10 ms, one generation of 4
+    tiny.write_text(yaml.safe_dump({
+        "flight": {"duration_s": 3.0, "dt_s": 0.005, "control_dt_s": 0.01, "autopilot_attitude_dt_s": 0.005},
+        "held_out": {"size": 2, "duration_s": 3.0, "dt_s": 0.005, "control_dt_s": 0.01},
+        "sample": {"size": 2, "control_dt_s": [0.01, 0.005]}, "optimiser": {"popsize": 4, "sigma0": 0.2}}))
+    out = tmp_path / "t"
+    assert main(["tune", "--controller", "pttsmm", "--budget", "5", "--tuning", str(tiny), "--out", str(out)]) == 0
+    assert "tune: vector evaluator (batched simulator), 1 worker(s)" in capsys.readouterr().err
+    prov = yaml.safe_load((out / "preset.yaml").read_text())["provenance"]
+    assert prov["engine"] == "vector" and prov["evaluations"] == 5

@@ -6,8 +6,8 @@ scenario, timed end to end, with CPU time beside wall time and a plain-Python RK
 
 It runs :func:`quadfo_mav.tuning.tuner.run` (the starting gains, then whole CMA-ES generations) for
 ``evaluations`` into a temporary directory with the evaluator of ``engine`` over ``jobs`` processes, and
-reports the wall and CPU time (this process and its workers), the µs per vehicle-step, the floor and the
-ratio, the load average before and after, and the time ``target`` evaluations would take at the measured
+reports the wall and CPU time (this process and its workers), the µs per vehicle-step, the floor (wall and
+CPU; CPU time per vehicle-step is given in CPU floor steps, wall in wall floor steps) and the ratios, the load average before and after, and the time ``target`` evaluations would take at the measured
 rate per evaluation. That last figure is an extrapolation (linear in evaluations; a flight's cost is
 linear in its steps, except that flights which diverge stop early): it is labelled as one.
 """
@@ -47,7 +47,7 @@ def measure(controller: str = "ptfsmc", engine: str = "vector", evaluations: int
     start = start_values(problem.gains, problem.space, controller)
     opt = settings["optimiser"]
     load0 = os.getloadavg()
-    floor0 = rk4_floor_us(floor_steps)
+    floor0, floor0_cpu = rk4_floor_us(floor_steps), rk4_floor_us(floor_steps, clock=time.process_time)
     cpu0, t0 = _cpu_s(), time.perf_counter()
     ev = make_evaluator(problem, engine, jobs)
     try:
@@ -58,6 +58,7 @@ def measure(controller: str = "ptfsmc", engine: str = "vector", evaluations: int
         ev.close()
     wall, cpu = time.perf_counter() - t0, _cpu_s() - cpu0
     floor = 0.5 * (floor0 + rk4_floor_us(floor_steps))
+    floor_cpu = 0.5 * (floor0_cpu + rk4_floor_us(floor_steps, clock=time.process_time))
     flights = st.evaluations * len(samples)
     steps = flights * round(problem.scenario.duration_s / problem.dt_s)
     us_step_cpu = cpu * 1e6 / steps
@@ -68,7 +69,9 @@ def measure(controller: str = "ptfsmc", engine: str = "vector", evaluations: int
         "control_dt_s": sorted({problem.control_dt_of(s) for s in samples}), "vehicle_steps": steps,
         "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "cpu_per_wall": round(cpu / wall, 2),
         "cpu_us_per_vehicle_step": round(us_step_cpu, 2), "rk4_floor_us": round(floor, 3),
-        "cpu_per_vehicle_step_in_floor_steps": round(us_step_cpu / floor, 2),
+        "rk4_floor_cpu_us": round(floor_cpu, 3),
+        "cpu_per_vehicle_step_in_floor_steps": round(us_step_cpu / floor_cpu, 2),
+        "wall_per_vehicle_step_in_floor_steps": round(wall * 1e6 / steps / floor, 2),
         "wall_s_per_evaluation": round(wall / st.evaluations, 3), "cpu_s_per_evaluation": round(cpu / st.evaluations, 3),
         "extrapolated": {"evaluations": target, "wall_s_at_this_load": round(wall / st.evaluations * target),
                          "cpu_s": round(cpu / st.evaluations * target),
