@@ -8,7 +8,7 @@ from quadfo_mav.tuning.evaluate import ScalarEvaluator
 from quadfo_mav.tuning.session import TuneArgs, make_problem
 from quadfo_mav.tuning.settings import load_tuning
 from quadfo_mav.tuning.space import denormalise, normalise, start_values
-from quadfo_mav.tuning.vector_evaluate import VectorEvaluator, make_evaluator, resolve_engine, unsupported
+from quadfo_mav.tuning.vector_evaluate import VectorEvaluator, batch_width, make_evaluator, resolve_engine, unsupported
 
 
 def _problem(controller, output="torque", duration_s=2.0):
@@ -58,6 +58,13 @@ def test_engine_choice():
     name, msg = resolve_engine(attitude, "auto")
     assert name == "scalar" and "cannot fly output 'attitude'" in msg
     assert resolve_engine(torque, "scalar")[0] == "scalar"
+    name, msg = resolve_engine(torque, "auto", width=2)  # PTFSMC's per-alpha batches of the default sample
+    assert name == "scalar" and "batches of 2 flights" in msg
+    assert resolve_engine(torque, "vector", width=2)[0] == "vector"
+    settings = load_tuning()
+    assert batch_width(torque, settings, 2) == 2  # 4 samples at 2 periods; alpha is tuned
+    pid, _ = _problem("pid")
+    assert batch_width(pid, dict(settings, optimiser={"popsize": 40, "sigma0": 0.1}), 2) == 80
     assert isinstance(make_evaluator(torque, "vector", 1), VectorEvaluator)
     assert isinstance(make_evaluator(torque, "scalar", 1), ScalarEvaluator)
     with pytest.raises(ConfigError, match="--engine vector cannot fly output 'attitude'"):
@@ -66,7 +73,7 @@ def test_engine_choice():
         resolve_engine(torque, "gpu")
 
 
-def test_cli_runs_the_vector_evaluator_by_default_for_torque_output(tmp_path, capsys):
+def test_cli_runs_the_vector_evaluator_when_asked(tmp_path, capsys):
     import yaml
 
     from quadfo_mav.cli import main
@@ -77,7 +84,8 @@ def test_cli_runs_the_vector_evaluator_by_default_for_torque_output(tmp_path, ca
         "held_out": {"size": 2, "duration_s": 3.0, "dt_s": 0.005, "control_dt_s": 0.01},
         "sample": {"size": 2, "control_dt_s": [0.01, 0.005]}, "optimiser": {"popsize": 4, "sigma0": 0.2}}))
     out = tmp_path / "t"
-    assert main(["tune", "--controller", "pttsmm", "--budget", "5", "--tuning", str(tiny), "--out", str(out)]) == 0
+    assert main(["tune", "--controller", "pttsmm", "--budget", "5", "--tuning", str(tiny), "--engine", "vector",
+                 "--out", str(out)]) == 0
     assert "tune: vector evaluator (batched simulator), 1 worker(s)" in capsys.readouterr().err
     prov = yaml.safe_load((out / "preset.yaml").read_text())["provenance"]
     assert prov["engine"] == "vector" and prov["evaluations"] == 5

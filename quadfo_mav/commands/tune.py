@@ -33,7 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", default="1", metavar="J", help="worker processes (default 1)")
     parser.add_argument("--engine", default="auto", metavar="auto|vector|scalar",
                         help="simulator of the evaluations: vector (batched) or scalar (simulate()); auto (default): "
-                             "vector wherever it can fly the problem (torque output), else scalar")
+                             "vector wherever it can fly the problem (torque output) in batches of >= 32 flights, "
+                             "else scalar")
     parser.add_argument("--config", metavar="FILE", help="a --config file to start from (its gains, vehicle, scenario)")
     parser.add_argument("--tuning", metavar="FILE", help="partial config/tuning.yaml: flight, sample, objective, optimiser")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory (also the checkpoint)")
@@ -97,9 +98,11 @@ def run(args: argparse.Namespace) -> int:
                  jobs=_int("--jobs", args.jobs, 1), out=Path(args.out))
     from ..tuning.session import make_problem
     from ..tuning.settings import load_tuning
-    from ..tuning.vector_evaluate import make_evaluator, resolve_engine
+    from ..tuning.vector_evaluate import batch_width, make_evaluator, resolve_engine
 
-    engine, message = resolve_engine(make_problem(a, load_tuning(a.tuning_file)), args.engine)
+    settings = load_tuning(a.tuning_file)
+    problem = make_problem(a, settings)
+    engine, message = resolve_engine(problem, args.engine, batch_width(problem, settings, a.jobs))
     print(f"{message}, {a.jobs} worker(s)", file=sys.stderr)
     factory = lambda p: make_evaluator(p, engine, a.jobs)  # noqa: E731
     try:

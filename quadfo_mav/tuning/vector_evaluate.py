@@ -38,7 +38,7 @@ from .evaluate import Problem, failed_row
 from .objective import METRICS, flight_metrics
 from .space import start_values
 
-__all__ = ["VectorEvaluator", "unsupported", "resolve_engine", "make_evaluator", "ENGINES"]
+__all__ = ["VectorEvaluator", "unsupported", "batch_width", "resolve_engine", "make_evaluator", "ENGINES", "MIN_BATCH"]
 
 ENGINES = ("auto", "vector", "scalar")
 """``--engine`` of ``quadfo-mav tune``: auto is the vector engine wherever it can fly the problem."""
@@ -164,9 +164,10 @@ class VectorEvaluator:
         for g in range(G):
             for s, smp in enumerate(samples):
                 by_rate.setdefault(self.problem.control_dt_of(smp), []).append((g, s))
-        tasks = []  # (control_dt_s, [(g, s)])
+        tasks = []  # (control_dt_s, [(g, s)]): a period per worker, or each period cut among the workers
+        parts = tasks_per_period(self.jobs, len(by_rate))
         for cdt, idx in by_rate.items():
-            for part in _split(idx, self.jobs, lambda i, idx=idx: idx[i][0] != idx[i - 1][0]):
+            for part in _split(idx, parts, lambda i, idx=idx: idx[i][0] != idx[i - 1][0]):
                 tasks.append((cdt, part))
         gs = [dict(g) for g in gain_sets]
         payload = [(cdt, [(gs[g], samples[s]) for g, s in part]) for cdt, part in tasks]
@@ -206,10 +207,35 @@ class VectorEvaluator:
         self.close()
 
 
-def resolve_engine(problem: Problem, engine: str) -> tuple[str, str]:
+def tasks_per_period(jobs: int, periods: int) -> int:
+    """Engine tasks per controller period: as few as keep ``jobs`` workers busy (wider batches are cheaper)."""
+    return max(1, -(-jobs // max(1, periods)))
+
+
+MIN_BATCH = 32
+"""Flights per engine batch from which auto picks the vector engine. Measured on the 2-core machine (load
+15-19, 18 Dec 2026, ``python -m quadfo_mav.bench.tune``, CPU time per evaluation): a PTTSMM generation of
+10 gain sets × 4 flights of 8 s in batches of 10 cost 1.78 s on the vector engine and 0.79 s on simulate();
+PTFSMC, whose every α is a batch of 2 flights, 2.0 s against 0.46 s (2 s flights). A step of the engine costs
+~0.6-1 ms of NumPy calls whatever N, plus ~7 µs per flight; simulate() costs ~50 µs per flight-step here."""
+
+
+def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int) -> float:
+    """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml)."""
+    n = len(problem.space)
+    pop = settings["optimiser"]["popsize"] or 4 + int(3 * math.log(n))  # cma's default
+    rates = settings["sample"]["control_dt_s"] or (problem.control_dt_s,)
+    per_rate = settings["sample"]["size"] / len(rates)
+    if problem.controller == "ptfsmc" and any(p.path[-1] == "alpha" for p in problem.space):
+        return per_rate  # each gain set's fractional orders are an engine batch of their own
+    return pop * per_rate / tasks_per_period(jobs, len(rates))
+
+
+def resolve_engine(problem: Problem, engine: str, width: float | None = None) -> tuple[str, str]:
     """``(engine name, one-line message)`` for ``--engine`` ``engine`` (:data:`ENGINES`): auto is the vector
-    engine wherever :func:`unsupported` has no objection, else the scalar one; vector refuses a problem it
-    cannot fly (ConfigError) rather than fly another."""
+    engine wherever :func:`unsupported` has no objection and its batches (``width`` flights, see
+    :func:`batch_width`; None: not known) hold at least :data:`MIN_BATCH` flights, else the scalar one;
+    vector refuses a problem it cannot fly (ConfigError) rather than fly another."""
     from ..config import ConfigError
 
     if engine not in ENGINES:
@@ -217,6 +243,10 @@ def resolve_engine(problem: Problem, engine: str) -> tuple[str, str]:
     why = None if engine == "scalar" else unsupported(problem)
     if engine == "vector" and why:
         raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
+    if engine == "auto" and not why and width is not None and width < MIN_BATCH:
+        why = (f"batches of {width:.3g} flights (the vector engine is faster than simulate() from about "
+               f"{MIN_BATCH} flights per batch: raise optimiser.popsize or sample.size, or force --engine vector)")
+        return "scalar", f"tune: scalar evaluator (simulate()); the vector engine would fly {why}"
     if engine == "scalar" or why:
         return "scalar", "tune: scalar evaluator (simulate())" + ("" if engine == "scalar" else
                                                                   f"; the vector engine cannot fly {why}")
