@@ -76,6 +76,7 @@ LOADERS: dict[str, list[tuple[str, str, Callable]]] = {
     "controllers": [("quadfo_mav.controllers", "load_gains", _by_overrides)],
     "offboard": [("quadfo_mav.offboard.settings", "load_offboard", _by_path)],
     "land_detector": [("quadfo_mav.land_detector", "load_land_detector", _by_section)],
+    "sensors": [("quadfo_mav.sensing", "load_sensors", _by_section)],
 }
 
 
