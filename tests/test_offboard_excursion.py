@@ -115,7 +115,10 @@ class Flight:
         pending = [o for o in out if o.get_type() == "COMMAND_LONG"]
         while pending:
             c = pending.pop(0)
-            more = self.p.handle(rx(m.MAVLink_command_ack_message(c.command, 0, 0, 0, 1, 191)), self.now)
+            never_sent = c.command == px4.MAV_CMD_SET_MESSAGE_INTERVAL and c.param2 > 0 and \
+                int(c.param1) in (m.MAVLINK_MSG_ID_SYS_STATUS, m.MAVLINK_MSG_ID_GPS_RAW_INT)
+            result = px4.MAV_RESULT_UNSUPPORTED if never_sent else px4.MAV_RESULT_ACCEPTED  # as a vehicle says so
+            more = self.p.handle(rx(m.MAVLink_command_ack_message(c.command, result, 0, 0, 1, 191)), self.now)
             out += more
             pending += [o for o in more if o.get_type() == "COMMAND_LONG"]
         self.sent += out
@@ -159,14 +162,15 @@ def _check_failsafe(f: Flight, what: str):
 
 @pytest.mark.parametrize("output", ["attitude", "torque"])
 def test_pilot_lands_a_vehicle_drifting_away_from_its_reference(output):
-    # the paper reference is (0.6, 0.6, 0.6) m from where the vehicle armed until 10 s; the vehicle drifts
-    # the other way at 1 m/s in x: the error crosses failsafe.max_position_error_m (2 m) at
-    # t = sqrt(4 - 0.72) - 0.6 = 1.211 s; the failsafe fires at the first sample beyond
+    # the paper reference is (0.6, 0.6, 0.6) m from where the vehicle armed until 10 s, but this vehicle never
+    # lifts off (z stays 0), so the takeoff holds the horizontal reference where it armed: (0, 0, 0.6) m
+    # (docs/offboard.md, Takeoff). It drifts at 1 m/s in -x: the error crosses failsafe.max_position_error_m
+    # (2 m) at t = sqrt(4 - 0.36) = 1.908 s; the failsafe fires at the first sample beyond
     f = Flight(output, Leaner(), lambda t: (-1.0 * t, 0.0, 0.0))
     f.fly(5.0)
     _check_failsafe(f, "position error 2.00 m")
     t = float(f.text().split("at scenario time ")[1].split(" s")[0])
-    cross = math.sqrt(4.0 - 0.72) - 0.6
+    cross = math.sqrt(4.0 - 0.36)
     assert cross < t <= cross + 2.0 / RATE  # tick_on attitude: the step uses the position of the sample before
 
 
