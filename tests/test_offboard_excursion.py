@@ -95,6 +95,8 @@ class Leaner:
     def reset(self):
         pass
 
+    reset_integrals = reset
+
     def update(self, state, ref):
         sat = SAT_TILT if self.lean >= TILT_MAX else 0
         return ControlOutput(Command(state.t_s, VEHICLE.weight_n, (0.0, 0.0, 0.0), (self.lean, 0.0, 0.001),

@@ -27,6 +27,8 @@ class Stub:
     def reset(self):
         pass  # ``n`` counts the flight's steps: the fake vehicle never lifts off, so the pilot resets before each
 
+    reset_integrals = reset
+
     def update(self, state, ref):
         self.n += 1
         bad = self.bad_after is not None and self.n > self.bad_after

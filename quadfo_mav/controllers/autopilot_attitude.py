@@ -35,6 +35,10 @@ class AutopilotAttitude:
         self._k = 0
         self._held: ControlOutput | None = None
 
+    def reset_integrals(self) -> None:
+        self.outer.reset_integrals()
+        self.inner.reset_integrals()
+
     def update(self, state: VehicleState, ref: Reference) -> ControlOutput:
         if self._k % self.outer_every == 0 or self._held is None:
             self._held = self.outer.update(state, ref)

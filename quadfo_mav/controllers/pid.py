@@ -75,6 +75,9 @@ class AttitudeLoop:
         self._rate_dot = [0.0, 0.0, 0.0]
         self._sat_sign = [0, 0, 0]
 
+    def reset_integrals(self) -> None:
+        self._integral = [0.0, 0.0, 0.0]
+
     def rate_setpoint(self, state: VehicleState, euler_sp_rad: Vec3, yaw_rate_ff_rad_s: float = 0.0) -> Vec3:
         """Attitude P: Euler-rate setpoint (rad/s) for an attitude setpoint (yaw error wrapped)."""
         phi, theta, psi = state.euler_rad
@@ -164,6 +167,9 @@ class PositionLoop:
         self._vel_prev: list[float] | None = None
         self._vel_dot = [0.0, 0.0, 0.0]
 
+    def reset_integrals(self) -> None:
+        self._integral = [0.0, 0.0, 0.0]
+
     def velocity_setpoint(self, state: VehicleState, ref: Reference) -> Vec3:
         """Position P plus velocity feed-forward, limited (horizontal norm, up, down)."""
         v = [self._p_pos[i] * _finite(ref.pos_nwu_m[i] - state.pos_nwu_m[i]) + _finite(ref.vel_nwu_m_s[i])
@@ -228,6 +234,11 @@ class CascadePID:
     def reset(self) -> None:
         self.position.reset()
         self.attitude.reset()
+
+    def reset_integrals(self) -> None:
+        """Zero the velocity and rate integrators only (PX4's ``resetIntegral()``); derivative filters go on."""
+        self.position.reset_integrals()
+        self.attitude.reset_integrals()
 
     def update(self, state: VehicleState, ref: Reference) -> ControlOutput:
         sp = self.position.update(state, ref)

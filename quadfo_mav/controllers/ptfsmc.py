@@ -173,6 +173,11 @@ class PTFSMC:
         self._ops.reset()
         self._filter.reset()
 
+    def reset_integrals(self) -> None:
+        """Forget the fractional operators' memories only (PX4's ``resetIntegral()``), not the attitude
+        command filter: the attitude loop keeps holding the attitude the position loop asks for."""
+        self._ops.reset()
+
     def update(self, state: VehicleState, ref: Reference) -> ControlOutput:
         """One control tick at vehicle time ``state.t_s`` (must advance by ``dt_s`` per call)."""
         L = ERROR_LIMIT

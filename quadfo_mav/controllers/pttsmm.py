@@ -131,6 +131,9 @@ class PTTSMM:
     def reset(self) -> None:
         self._filter.reset()
 
+    def reset_integrals(self) -> None:
+        """No integral or fractional state to hold (the command filter is the attitude reference, kept)."""
+
     def update(self, state: VehicleState, ref: Reference) -> ControlOutput:
         L = ERROR_LIMIT
         lam, k = self._lam, self.switching_gain

@@ -464,7 +464,7 @@ class Pilot:
                 if missed > c["ticks_held_longest_run"]:
                     c["ticks_held_longest_run"] = missed
             if grounded:
-                self.controller.reset()  # hold integral and fractional states at their start (:mod:`.takeoff`)
+                self.controller.reset_integrals()  # integral and fractional states held at their start (.takeoff)
             elif missed > 0 and held is not None:
                 # fixed-step controllers: one step per control period of vehicle time; the periods no sample
                 # answered run on the held state (zero-order hold) with the reference of their own time

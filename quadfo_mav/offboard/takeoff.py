@@ -10,8 +10,10 @@ against the 0.6 m step (issue 14).
 
 PX4's position controller does the same thing for the same reason: while its land detector says the vehicle
 is landed, or during the takeoff spool-up, ``PositionControl::resetIntegral()`` is called every cycle. Here the
-pilot resets the controller before each step (:meth:`reset`: integrators, fractional memories and filters at
-their initial state) until :class:`LiftoffDetector` sees the vehicle rise ``liftoff_height_m`` above where it
+pilot resets the controller's integral states before each step (``reset_integrals``: integrators and fractional
+memories at their initial state; not the attitude command filter, whose output is the attitude the torque-level
+loop holds: restarted at the measured attitude every step, it held none, and on the gps sensor profile, whose
+height estimate can take 1-4 s to show the liftoff, the vehicle tumbled off the ground with torque output) until :class:`LiftoffDetector` sees the vehicle rise ``liftoff_height_m`` above where it
 armed and, if the vehicle reports its landed state (EXTENDED_SYS_STATE), no longer on the ground. The second
 condition is PX4's (its land detector is conservative). On ArduCopter SITL neither is enough with a few
 centimetres: its height estimate reads 5-13 cm for about 1.2 s while the vehicle is still held level on the
