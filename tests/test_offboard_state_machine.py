@@ -459,3 +459,25 @@ def test_final_descent_hands_over_to_the_vehicles_land_and_waits_for_its_landed_
     assert d.seq.phase == Phase.DISARM
     d.heartbeat(mode=LAND, armed=False)  # PX4's own auto-disarm may come first: just as good
     assert d.finish == Finish(EXIT_OK, "flight complete: landed and disarmed")
+
+
+def test_ground_contact_in_flight_lands_on_idle_setpoints_and_exits_3_once_disarmed():
+    """The vehicle on the ground in flight (a height estimate that is off by the flight level): no more
+    controller setpoints pushing it across the ground; its LAND, idle until it takes over, disarm, exit 3."""
+    d = Driver(duration_s=10.0, land_at_s=5.0)
+    d.to_fly()
+    d.tick(n=100)
+    d._keep(d.seq.on_ground_contact(2.5, 0.61, d.now))
+    assert d.seq.phase == Phase.LAND and d.last_command().command == px4.MAV_CMD_NAV_LAND
+    assert d.seq.ground_contact_s == 2.5
+    assert any(isinstance(a, Log) and "ground contact in flight" in a.text and "0.61 m up" in a.text
+               for a in d.actions)
+    assert d.tick() == Stream.IDLE
+    d.ack(px4.MAV_CMD_NAV_LAND)
+    assert d.tick() == Stream.NONE
+    d.heartbeat(mode=LAND, armed=True)
+    d._keep(d.seq.on_landed_state(px4.MAV_LANDED_STATE_ON_GROUND, d.now))
+    assert d.seq.phase == Phase.DISARM
+    d.ack(px4.MAV_CMD_COMPONENT_ARM_DISARM)
+    d.heartbeat(mode=LAND, armed=False)
+    assert d.finish.code == EXIT_FAILSAFE and "ground contact in flight at scenario time 2.500 s" in d.finish.reason

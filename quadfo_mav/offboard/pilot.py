@@ -154,6 +154,8 @@ class Pilot:
         """The reference from liftoff to the first target while it lasts (:mod:`.takeoff`)."""
         self._ramp_pending = self.takeoff_config.ramp_s > 0.0
         self.excursion_config = ExcursionConfig.from_settings(settings["failsafe"])
+        self._left_ground = False
+        """The vehicle's landed state said it was off the ground after liftoff (:meth:`_check_ground_contact`)."""
         self.excursion: ExcursionMonitor | None = None
         """The excursion failsafe (:mod:`.excursion`, robustness F9), from the first controller step on."""
         self._tilt_limited = False
@@ -361,12 +363,25 @@ class Pilot:
         phase = seq.phase
         if phase is _FLY and self.land is not None:
             self._check_landed(state, now, out)
+        elif phase is _FLY and self.liftoff is not None and self.liftoff.airborne:
+            self._check_ground_contact(state, now, out)
         stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None)
         self._run(seq.take(), out)
         if stream is not _NO_STREAM:
             self._answer(stream, out)
         self._between_frames(out, len(out))
         self._release_lockstep(out)
+
+    def _check_ground_contact(self, state: VehicleState, now: float, out: list) -> None:
+        """ON_GROUND from the vehicle after it was seen off the ground, before the final descent: the height
+        estimate is off (:meth:`FlightSequence.on_ground_contact`)."""
+        on_ground = self.seq.landed_state == px4.MAV_LANDED_STATE_ON_GROUND
+        if not self._left_ground:
+            self._left_ground = not on_ground and self.seq.landed_state != px4.MAV_LANDED_STATE_UNDEFINED
+            return
+        t = state.t_s - self._t0
+        if on_ground and (self.land_at_s is None or t < self.land_at_s):
+            self._run(self.seq.on_ground_contact(t, state.pos_nwu_m[2] - self.liftoff.ground_z_m, now), out)
 
     def _check_landed(self, state: VehicleState, now: float, out: list) -> None:
         t = state.t_s - self._t0

@@ -254,6 +254,9 @@ class FlightSequence:
     """Scenario time at which the land detector ended the scenario (None: it did not)."""
     handover_s: float | None = None
     """Scenario time at which the final descent was handed over to the vehicle's LAND (None: it was not)."""
+    ground_contact_s: float | None = None
+    """Scenario time at which the vehicle said it was on the ground in flight, above the ground by our estimate
+    (None: it did not)."""
     history: list[tuple[float, str]] = field(default_factory=list)
     """(wall time, phase name) of every phase entered."""
     _out: list = field(default_factory=list)
@@ -540,6 +543,21 @@ class FlightSequence:
         if self.finished is None and self.phase == Phase.FLY:
             self.touchdown_s = scenario_t_s
             self._log(f"land detector: landed at scenario time {scenario_t_s:.3f} s; ending the scenario")
+            self._start_land(now)
+            if self.stream != Stream.NONE:
+                self.stream = Stream.IDLE
+        return self._drain()
+
+    def on_ground_contact(self, scenario_t_s: float, height_m: float, now: float) -> list:
+        """The vehicle reports ON_GROUND after liftoff, before the final descent, while our estimate puts it
+        ``height_m`` above where it armed: the height estimate is off by about that much, and the controller
+        would push a grounded vehicle across the ground (tilt at its limit) on it. The scenario ends here: the
+        vehicle's LAND (it is down already), idle setpoints until it takes over, then disarm; exit 3 (the
+        scenario was cut short), not 0."""
+        if self.finished is None and self.phase == Phase.FLY:
+            self.ground_contact_s = scenario_t_s
+            self._log(f"ground contact in flight at scenario time {scenario_t_s:.3f} s: the vehicle reports it is "
+                      f"on the ground, {height_m:.2f} m up by our height estimate; ending the scenario", "warning")
             self._start_land(now)
             if self.stream != Stream.NONE:
                 self.stream = Stream.IDLE
@@ -847,6 +865,9 @@ class FlightSequence:
     def _finish_flight(self) -> None:
         if self.interrupted:
             self._finish(EXIT_INTERRUPTED, "interrupted: landed and disarmed")
+        elif self.ground_contact_s is not None:
+            self._finish(EXIT_FAILSAFE, f"ground contact in flight at scenario time {self.ground_contact_s:.3f} s "
+                                        "(the height estimate was off): landed and disarmed")
         else:
             self._finish(EXIT_OK, "flight complete: landed and disarmed")
 
