@@ -36,6 +36,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="without --connect: the bundled SITL's sensor profile (config/sensors.yaml; default "
                              "the config's sensors.profile, perfect)")
     parser.add_argument("--seed", metavar="N", help="without --connect: seed of the bundled SITL's sensors (default 0)")
+    parser.add_argument("--seeds", metavar="LIST",
+                        help="without --connect: fly once per seed (0-9, 0,3,5), and per controller and output when "
+                             "--controller / --output are comma lists, into --out DIR/<controller>-<output>-<seed>; "
+                             "then print the landing table (exit, landed, disarmed, slide after touchdown, RMSE on "
+                             "truth and estimate; quadfo_mav/offboard/landings.py); exit 0 only if every flight landed")
     parser.add_argument("--scenario", default="paper", metavar="NAME|FILE", help="scenario (default: paper)")
     parser.add_argument("--controller", default="ptfsmc", metavar="NAME", help="ptfsmc (default), pttsmm or pid")
     parser.add_argument("--output", metavar="MODE",
@@ -73,6 +78,40 @@ class _Printer:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.seeds is not None:
+        return _run_seeds(args)
+    return _run_one(args)
+
+
+def _run_seeds(args: argparse.Namespace) -> int:
+    """``--seeds``: the same flight per seed (and controller, output), one after the other; the landing table."""
+    from ..offboard.landings import landing_of, landing_table, parse_seeds
+
+    if args.connect is not None or args.seed is not None:
+        raise ConfigError("--seeds flies the bundled SITL once per seed: it takes no --connect and no --seed")
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ValueError as e:
+        raise ConfigError(f"--seeds {e}") from None
+    base = Path(args.out) if args.out else Path("runs") / time.strftime("seeds-%Y%m%d-%H%M%S")
+    controllers = args.controller.split(",")
+    outputs = (args.output or "torque").split(",")
+    rows = []
+    for c in controllers:
+        for o in outputs:
+            for s in seeds:
+                one = argparse.Namespace(**{**vars(args), "seeds": None, "seed": str(s), "controller": c,
+                                            "output": o, "out": str(base / f"{c}-{o}-{s}")})
+                code = _run_one(one, echo=False)
+                if code == 2:
+                    return code
+                rows.append((c, o, s, landing_of(one.out)))
+                print(f"{c} {o} seed {s}: exit {code}", file=sys.stderr, flush=True)
+    print(landing_table(rows))
+    return 0 if all(r.ok for *_, r in rows) else 1
+
+
+def _run_one(args: argparse.Namespace, echo: bool = True) -> int:
     from ..mavlink.link import LinkError, parse_url
     from ..mavlink.signing import SigningKeyError, load_key
     from ..offboard.flight import plan_from_options
@@ -130,5 +169,6 @@ def run(args: argparse.Namespace) -> int:
         except LinkError as e:
             print(f"quadfo-mav: {e}", file=sys.stderr)
             return 2
-    print(result.text, file=sys.stdout)
+    if echo:
+        print(result.text, file=sys.stdout)
     return result.code

@@ -1,0 +1,61 @@
+"""Landing on a biased estimate: every controller lands and disarms on the bundled SITL's ``gps`` sensor profile
+(an EKF2-like estimate that wanders tens of centimetres, up to ~0.8 m in height), with no excursion and no
+slide after touchdown, judged on the SITL's ground truth (:mod:`quadfo_mav.offboard.landings`).
+
+The fast test flies a short hop per controller (0.6 m up for 5 s, then the final descent, handed over to the
+vehicle's LAND); the slow one is the 10-of-10 check of docs/offboard.md ("Landing"): the paper scenario, seeds
+0-9, every controller, torque and attitude output (``quadfo-mav fly --sensors gps --seeds 0-9``).
+"""
+import asyncio
+
+import pytest
+
+from quadfo_mav.offboard.flight import plan_from_options
+from quadfo_mav.offboard.landings import MAX_SLIDE_M, landing_of
+from quadfo_mav.offboard.replay import replay
+from quadfo_mav.offboard.session import run_flight
+from quadfo_mav.sensing import load_sensors
+
+HOP = """scenario:
+  duration_s: 12.0
+  reference:
+    waypoints:
+      - {t_s: 0.0, pos_nwu_m: [0.0, 0.0, 0.6]}
+      - {t_s: 5.0, pos_nwu_m: [0.0, 0.0, 0.0]}
+"""
+
+
+def fly_gps(out, controller, output, seed, config_file=None, timeout=600.0):
+    plan = plan_from_options(connect=None, controller=controller, output=output, config_file=config_file)
+    options = {"sensors": load_sensors(None, "gps"), "seed": seed}
+    return asyncio.run(asyncio.wait_for(run_flight(plan, out, plots=False, sitl_options=options), timeout))
+
+
+def check_landing(r):
+    ld = landing_of(r.out)
+    assert r.code == 0, r.reason
+    assert ld.landed and ld.disarmed and not ld.excursion, ld
+    assert ld.slide_m is not None and ld.slide_m <= MAX_SLIDE_M, ld
+    return ld
+
+
+@pytest.mark.parametrize("controller", ["ptfsmc", "pttsmm", "pid"])
+def test_hop_on_the_gps_profile_lands_and_disarms(tmp_path, controller):
+    cfg = tmp_path / "hop.yaml"
+    cfg.write_text(HOP)
+    r = fly_gps(tmp_path / "run", controller, "torque", seed=0, config_file=str(cfg))
+    check_landing(r)
+    assert replay(r.out / "flight.tlog").identical
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("output", ["torque", "attitude"])
+@pytest.mark.parametrize("controller", ["ptfsmc", "pttsmm", "pid"])
+def test_paper_scenario_on_the_gps_profile_lands_in_10_of_10_seeds(tmp_path, controller, output):
+    failed = []
+    for seed in range(10):
+        r = fly_gps(tmp_path / f"seed-{seed}", controller, output, seed)
+        ld = landing_of(r.out)
+        if not ld.ok:
+            failed.append((seed, ld))
+    assert not failed, failed
