@@ -2,9 +2,11 @@
 (an EKF2-like estimate that wanders tens of centimetres, up to ~0.8 m in height), with no excursion and no
 slide after touchdown, judged on the SITL's ground truth (:mod:`quadfo_mav.offboard.landings`).
 
-The fast test flies a short hop per controller (0.6 m up for 5 s, then the final descent, handed over to the
-vehicle's LAND); the slow one is the 10-of-10 check of docs/offboard.md ("Landing"): the paper scenario, seeds
-0-9, every controller, torque and attitude output (``quadfo-mav fly --sensors gps --seeds 0-9``).
+The fast test flies a short hop per controller, torque output (the paper's first step, 0.6 m up and 0.6 m
+across, for 6 s, then the final descent, handed over to the vehicle's LAND; seed 1, whose height estimate
+shows the liftoff late: with the whole controller reset until then, PTFSMC tumbled into the excursion
+failsafe); the slow one is the 10-of-10 check of docs/offboard.md ("Landing"): the paper scenario, seeds 0-9,
+every controller, torque and attitude output (``quadfo-mav fly --sensors gps --seeds 0-9``).
 """
 import asyncio
 
@@ -17,11 +19,11 @@ from quadfo_mav.offboard.session import run_flight
 from quadfo_mav.sensing import load_sensors
 
 HOP = """scenario:
-  duration_s: 12.0
+  duration_s: 10.0
   reference:
     waypoints:
-      - {t_s: 0.0, pos_nwu_m: [0.0, 0.0, 0.6]}
-      - {t_s: 5.0, pos_nwu_m: [0.0, 0.0, 0.0]}
+      - {t_s: 0.0, pos_nwu_m: [0.6, 0.6, 0.6]}
+      - {t_s: 6.0, pos_nwu_m: [0.6, 0.6, 0.0]}
 """
 
 
@@ -43,7 +45,7 @@ def check_landing(r):
 def test_hop_on_the_gps_profile_lands_and_disarms(tmp_path, controller):
     cfg = tmp_path / "hop.yaml"
     cfg.write_text(HOP)
-    r = fly_gps(tmp_path / "run", controller, "torque", seed=0, config_file=str(cfg))
+    r = fly_gps(tmp_path / "run", controller, "torque", seed=1, config_file=str(cfg))
     check_landing(r)
     assert replay(r.out / "flight.tlog").identical
 
