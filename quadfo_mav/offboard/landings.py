@@ -9,9 +9,11 @@ controller flew: a GPS-grade estimate can be 0.5 m off in height, so "landed" on
   ``LANDED_SPEED_M_S``);
 - *disarmed*: the vehicle's last heartbeat state (the embedded SITL's, in ``summary.json``) or, without it,
   the client's own "landed and disarmed";
-- *touchdown*: the first truth sample at most ``TOUCHDOWN_HEIGHT_M`` above the start height after the vehicle
-  was airborne (above ``AIRBORNE_HEIGHT_M``); *slide*: the largest horizontal distance from there in the rest
-  of the record (a vehicle pushed across the ground, or bouncing off it, slides).
+- *touchdown*: a truth sample at most ``TOUCHDOWN_HEIGHT_M`` above the start height after the vehicle was
+  airborne (above ``AIRBORNE_HEIGHT_M``) since the previous one; the last is the landing, those before it are
+  *ground contacts in flight* (the height estimate off by the flight level); *slide*: the largest horizontal
+  distance from the landing's touchdown in the rest of the record (a vehicle pushed across the ground, or
+  bouncing off it, slides).
 """
 from __future__ import annotations
 
@@ -38,6 +40,8 @@ class Landing:
     touchdown_s: float | None
     """Vehicle time of the touchdown (truth), None when it never came down."""
     slide_m: float | None
+    contacts_in_flight: int
+    """Touchdowns before the last one (the vehicle met the ground and went on flying)."""
     rmse_truth_m: tuple | None
     """Tracking RMSE x, y, z on the true state (the scenario's samples the controller answered)."""
     rmse_estimate_m: tuple | None
@@ -46,27 +50,39 @@ class Landing:
     @property
     def ok(self) -> bool:
         return (self.code == 0 and bool(self.landed) and bool(self.disarmed) and not self.excursion
-                and self.slide_m is not None and self.slide_m <= MAX_SLIDE_M)
+                and self.contacts_in_flight == 0 and self.slide_m is not None and self.slide_m <= MAX_SLIDE_M)
 
 
 MAX_SLIDE_M = 0.05
 """A landing that slides farther than this after touchdown is not one that holds (ours)."""
 
 
-def touchdown_and_slide(t_s: np.ndarray, pos_m: np.ndarray) -> tuple[float | None, float | None]:
-    """(touchdown time, slide) of a truth track (NWU, m; the first sample on the ground before takeoff)."""
-    if len(t_s) == 0:
-        return None, None
+def touchdowns(pos_m: np.ndarray) -> list[int]:
+    """Indices of the touchdowns of a truth track (NWU, m; its first sample on the ground before takeoff)."""
+    if len(pos_m) == 0:
+        return []
     h = pos_m[:, 2] - pos_m[0, 2]
-    up = np.flatnonzero(h > AIRBORNE_HEIGHT_M)
-    if len(up) == 0:
-        return None, None
-    down = np.flatnonzero(h[up[0]:] <= TOUCHDOWN_HEIGHT_M)
-    if len(down) == 0:
-        return None, None
-    i = up[0] + down[0]
+    out, i = [], 0
+    while True:
+        up = np.flatnonzero(h[i:] > AIRBORNE_HEIGHT_M)
+        if len(up) == 0:
+            return out
+        i += up[0]
+        down = np.flatnonzero(h[i:] <= TOUCHDOWN_HEIGHT_M)
+        if len(down) == 0:
+            return out
+        i += down[0]
+        out.append(i)
+
+
+def touchdown_and_slide(t_s: np.ndarray, pos_m: np.ndarray) -> tuple[float | None, float | None, int]:
+    """(time of the last touchdown, slide after it, touchdowns before it) of a truth track."""
+    td = touchdowns(pos_m)
+    if not td:
+        return None, None, 0
+    i = td[-1]
     d = np.hypot(pos_m[i:, 0] - pos_m[i, 0], pos_m[i:, 1] - pos_m[i, 1])
-    return float(t_s[i]), float(d.max())
+    return float(t_s[i]), float(d.max()), len(td) - 1
 
 
 def landing_of(run_dir: str | Path) -> Landing:
@@ -75,13 +91,14 @@ def landing_of(run_dir: str | Path) -> Landing:
     summary = json.loads((d / "summary.json").read_text(encoding="utf-8"))
     code, reason = int(summary["exit_code"]), str(summary.get("reason", ""))
     landed = touchdown = slide = None
+    contacts = 0
     truth = d / "truth.npz"
     if truth.exists():
         with np.load(truth) as z:
             t, p, v = z["t_vehicle_s"], z["pos_nwu_m"], z["vel_nwu_m_s"]
         if len(t):
             landed = bool(abs(p[-1, 2] - p[0, 2]) <= LANDED_HEIGHT_M and np.linalg.norm(v[-1]) <= LANDED_SPEED_M_S)
-            touchdown, slide = touchdown_and_slide(t, p)
+            touchdown, slide, contacts = touchdown_and_slide(t, p)
     sitl = summary.get("sitl") or {}
     disarmed = (not sitl["armed"]) if "armed" in sitl else ("disarmed" in reason if code == 0 else None)
     rt = re = None
@@ -92,7 +109,7 @@ def landing_of(run_dir: str | Path) -> Landing:
         re = tuple(c[a]["rmse"] for a in "xyz")
         if c.get("on_truth"):
             rt = tuple(c["on_truth"][a]["rmse"] for a in "xyz")
-    return Landing(code, reason, landed, disarmed, "excursion" in reason, touchdown, slide, rt, re)
+    return Landing(code, reason, landed, disarmed, "excursion" in reason, touchdown, slide, contacts, rt, re)
 
 
 def _yn(v: bool | None) -> str:
@@ -105,14 +122,14 @@ def _cm(v: tuple | None) -> str:
 
 def landing_table(rows: list[tuple[str, str, int, Landing]]) -> str:
     """Markdown: one row per flight (controller, output, seed), then one summary line per controller and output."""
-    lines = ["| controller | output | seed | exit | landed | disarmed | excursion | slide after touchdown (cm) "
-             "| RMSE x / y / z on truth (cm) | on the estimate (cm) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| controller | output | seed | exit | landed | disarmed | excursion | ground contacts in flight "
+             "| slide after touchdown (cm) | RMSE x / y / z on truth (cm) | on the estimate (cm) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for c, o, s, r in rows:
         exit_text = str(r.code) if r.code == 0 else f"**{r.code}**: {r.reason.split(';')[0][:70]}"
         slide = "-" if r.slide_m is None else f"{100 * r.slide_m:.1f}"
         lines.append(f"| {c} | {o} | {s} | {exit_text} | {_yn(r.landed)} | {_yn(r.disarmed)} | "
-                     f"{'**yes**' if r.excursion else 'no'} | {slide} | {_cm(r.rmse_truth_m)} | {_cm(r.rmse_estimate_m)} |")
+                     f"{'**yes**' if r.excursion else 'no'} | {r.contacts_in_flight or 0} | {slide} | {_cm(r.rmse_truth_m)} | {_cm(r.rmse_estimate_m)} |")
     lines.append("")
     groups: dict[tuple[str, str], list[Landing]] = {}
     for c, o, _s, r in rows:
@@ -122,8 +139,8 @@ def landing_table(rows: list[tuple[str, str, int, Landing]]) -> str:
         worst = f"{100 * max(slides):.1f} cm" if slides else "-"
         med = [float(np.median([r.rmse_truth_m[i] for r in rs if r.rmse_truth_m])) * 100 if any(r.rmse_truth_m for r in rs)
                else math.nan for i in range(3)]
-        lines.append(f"- {c}, {o}: {sum(r.ok for r in rs)} of {len(rs)} landed and disarmed with no excursion and "
-                     f"a slide of at most {100 * MAX_SLIDE_M:g} cm (largest slide {worst}; median RMSE on truth "
+        lines.append(f"- {c}, {o}: {sum(r.ok for r in rs)} of {len(rs)} exit 0, landed and disarmed with no "
+                     f"excursion, no ground contact in flight and a slide of at most {100 * MAX_SLIDE_M:g} cm (largest slide {worst}; median RMSE on truth "
                      f"{med[0]:.1f} / {med[1]:.1f} / {med[2]:.1f} cm)")
     return "\n".join(lines)
 
