@@ -120,8 +120,9 @@ class Pilot:
         self.hover_source = "config"
         """Where the hover thrust in force came from: 'config' or the vehicle parameter's name."""
         landing = settings["landing"]
-        self.land_at_s = scenario.final_descent_s(landing["handover_below_m"], until_s=setup.duration_s) \
-            if landing["handover"] == "autopilot" else None
+        self.descent_s = scenario.final_descent_s(landing["handover_below_m"], until_s=setup.duration_s)
+        """Scenario time of the start of the final descent, or None (the scenario does not end on the ground)."""
+        self.land_at_s = self.descent_s if landing["handover"] == "autopilot" else None
         """Scenario time of the handover to the vehicle's LAND (the start of the final descent), or None."""
         self.seq = FlightSequence(settings.sequence(duration_s=setup.duration_s, rate_hz=setup.rate_hz,
                                                     dry_run=setup.dry_run, allow_takeover=setup.allow_takeover,
@@ -361,10 +362,10 @@ class Pilot:
         self._stamp_us = self.telemetry.tick_stamp_us
         self._answered = False
         phase = seq.phase
-        if phase is _FLY and self.land is not None:
-            self._check_landed(state, now, out)
-        elif phase is _FLY and self.liftoff is not None and self.liftoff.airborne:
+        if phase is _FLY and self.liftoff is not None and self.liftoff.airborne:
             self._check_ground_contact(state, now, out)
+        if seq.phase is _FLY and self.land is not None:
+            self._check_landed(state, now, out)
         stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None)
         self._run(seq.take(), out)
         if stream is not _NO_STREAM:
@@ -380,7 +381,7 @@ class Pilot:
             self._left_ground = not on_ground and self.seq.landed_state != px4.MAV_LANDED_STATE_UNDEFINED
             return
         t = state.t_s - self._t0
-        if on_ground and (self.land_at_s is None or t < self.land_at_s):
+        if on_ground and (self.descent_s is None or t < self.descent_s):
             self._run(self.seq.on_ground_contact(t, state.pos_nwu_m[2] - self.liftoff.ground_z_m, now), out)
 
     def _check_landed(self, state: VehicleState, now: float, out: list) -> None:
