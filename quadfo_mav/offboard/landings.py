@@ -5,15 +5,16 @@ touchdown, tracking RMSE on the truth and on the estimate; and the table of many
 Judged on the ground truth (``truth.npz``, the bundled SITL's or ``--truth``), not on the estimate the
 controller flew: a GPS-grade estimate can be 0.5 m off in height, so "landed" on it says little.
 
-- *landed*: the truth ends within ``LANDED_HEIGHT_M`` of its height before arming and at rest (speed below
-  ``LANDED_SPEED_M_S``);
+- *landed*: the truth ends within ``LANDED_HEIGHT_M`` of its height before arming (not at rest as well: the
+  record ends when the client exits, which after a disarm on the vehicle's landed state can be the sample of
+  the touchdown itself, still at the land speed);
 - *disarmed*: the vehicle's last heartbeat state (the embedded SITL's, in ``summary.json``) or, without it,
   the client's own "landed and disarmed";
 - *touchdown*: a truth sample at most ``TOUCHDOWN_HEIGHT_M`` above the start height after the vehicle was
   airborne (above ``AIRBORNE_HEIGHT_M``) since the previous one; the last is the landing, those before it are
   *ground contacts in flight* (the height estimate off by the flight level); *slide*: the largest horizontal
-  distance from the landing's touchdown in the rest of the record (a vehicle pushed across the ground, or
-  bouncing off it, slides).
+  distance from the landing's touchdown in the rest of the record, up to the disarm (a vehicle pushed across
+  the ground, or bouncing off it, slides).
 """
 from __future__ import annotations
 
@@ -25,7 +26,6 @@ from pathlib import Path
 import numpy as np
 
 LANDED_HEIGHT_M = 0.05
-LANDED_SPEED_M_S = 0.1
 TOUCHDOWN_HEIGHT_M = 0.02
 AIRBORNE_HEIGHT_M = 0.3
 
@@ -95,9 +95,9 @@ def landing_of(run_dir: str | Path) -> Landing:
     truth = d / "truth.npz"
     if truth.exists():
         with np.load(truth) as z:
-            t, p, v = z["t_vehicle_s"], z["pos_nwu_m"], z["vel_nwu_m_s"]
+            t, p = z["t_vehicle_s"], z["pos_nwu_m"]
         if len(t):
-            landed = bool(abs(p[-1, 2] - p[0, 2]) <= LANDED_HEIGHT_M and np.linalg.norm(v[-1]) <= LANDED_SPEED_M_S)
+            landed = bool(abs(p[-1, 2] - p[0, 2]) <= LANDED_HEIGHT_M)
             touchdown, slide, contacts = touchdown_and_slide(t, p)
     sitl = summary.get("sitl") or {}
     disarmed = (not sitl["armed"]) if "armed" in sitl else ("disarmed" in reason if code == 0 else None)
