@@ -374,8 +374,11 @@ class Pilot:
         self._release_lockstep(out)
 
     def _check_ground_contact(self, state: VehicleState, now: float, out: list) -> None:
-        """ON_GROUND from the vehicle after it was seen off the ground, before the final descent: the height
-        estimate is off (:meth:`FlightSequence.on_ground_contact`)."""
+        """ON_GROUND from the vehicle after it was seen off the ground, from the end of the takeoff ramp to the
+        final descent: the height estimate is off (:meth:`FlightSequence.on_ground_contact`). Not during the
+        ramp: a vehicle that hops on lifting off touches the ground again (gps seed 5, PTFSMC torque, at 0.8 s)."""
+        if self._ramp_pending or self.ramp is not None:
+            return
         on_ground = self.seq.landed_state == px4.MAV_LANDED_STATE_ON_GROUND
         if not self._left_ground:
             self._left_ground = not on_ground and self.seq.landed_state != px4.MAV_LANDED_STATE_UNDEFINED
