@@ -70,6 +70,10 @@ def touchdowns(pos_m: np.ndarray) -> list[int]:
         i += up[0]
         down = np.flatnonzero(h[i:] <= TOUCHDOWN_HEIGHT_M)
         if len(down) == 0:
+            # the record ends as the vehicle comes down (the client exits on the disarm; the truth after the
+            # lockstep release arrives at wall-clock pace): its last sample on the ground is the touchdown
+            if h[-1] <= LANDED_HEIGHT_M:
+                out.append(len(h) - 1)
             return out
         i += down[0]
         out.append(i)
