@@ -124,8 +124,9 @@ class Pilot:
         self.hover_source = "config"
         """Where the hover thrust in force came from: 'config' or the vehicle parameter's name."""
         landing = settings["landing"]
-        self.land_at_s = scenario.final_descent_s(landing["handover_below_m"], until_s=setup.duration_s) \
-            if landing["handover"] == "autopilot" else None
+        self.descent_s = scenario.final_descent_s(landing["handover_below_m"], until_s=setup.duration_s)
+        """Scenario time of the start of the final descent, or None (the scenario does not end on the ground)."""
+        self.land_at_s = self.descent_s if landing["handover"] == "autopilot" else None
         """Scenario time of the handover to the vehicle's LAND (the start of the final descent), or None."""
         self.seq = FlightSequence(settings.sequence(duration_s=setup.duration_s, rate_hz=setup.rate_hz,
                                                     dry_run=setup.dry_run, allow_takeover=setup.allow_takeover,
@@ -158,6 +159,8 @@ class Pilot:
         """The reference from liftoff to the first target while it lasts (:mod:`.takeoff`)."""
         self._ramp_pending = self.takeoff_config.ramp_s > 0.0
         self.excursion_config = ExcursionConfig.from_settings(settings["failsafe"])
+        self._left_ground = False
+        """The vehicle's landed state said it was off the ground after liftoff (:meth:`_check_ground_contact`)."""
         self.excursion: ExcursionMonitor | None = None
         """The excursion failsafe (:mod:`.excursion`, robustness F9), from the first controller step on."""
         self._tilt_limited = False
@@ -365,7 +368,9 @@ class Pilot:
         self._stamp_us = self.telemetry.tick_stamp_us
         self._answered = False
         phase = seq.phase
-        if phase is _FLY and self.land is not None:
+        if phase is _FLY and self.liftoff is not None and self.liftoff.airborne:
+            self._check_ground_contact(state, now, out)
+        if seq.phase is _FLY and self.land is not None:
             self._check_landed(state, now, out)
         stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None)
         self._run(seq.take(), out)
@@ -373,6 +378,20 @@ class Pilot:
             self._answer(stream, out)
         self._between_frames(out, len(out))
         self._release_lockstep(out)
+
+    def _check_ground_contact(self, state: VehicleState, now: float, out: list) -> None:
+        """ON_GROUND from the vehicle after it was seen off the ground, from the end of the takeoff ramp to the
+        final descent: the height estimate is off (:meth:`FlightSequence.on_ground_contact`). Not during the
+        ramp: a vehicle that hops on lifting off touches the ground again (gps seed 5, PTFSMC torque, at 0.8 s)."""
+        if self._ramp_pending or self.ramp is not None:
+            return
+        on_ground = self.seq.landed_state == px4.MAV_LANDED_STATE_ON_GROUND
+        if not self._left_ground:
+            self._left_ground = not on_ground and self.seq.landed_state != px4.MAV_LANDED_STATE_UNDEFINED
+            return
+        t = state.t_s - self._t0
+        if on_ground and (self.descent_s is None or t < self.descent_s):
+            self._run(self.seq.on_ground_contact(t, state.pos_nwu_m[2] - self.liftoff.ground_z_m, now), out)
 
     def _check_landed(self, state: VehicleState, now: float, out: list) -> None:
         t = state.t_s - self._t0
@@ -458,9 +477,6 @@ class Pilot:
         lifted = lift.liftoff_t_s == t and self.takeoff_config.hold_until_liftoff
         if lifted:
             self._say("info", f"liftoff at scenario time {t:.3f} s: the controller's integrators start")
-        # attitude output: reset before every step on the ground (the vehicle's attitude loop flies); torque output:
-        # our attitude loop must run, so the controller runs on and is reset once, at liftoff
-        reset = (grounded and not self.torque_mode) or (lifted and self.torque_mode)
         if self._ramp_pending and lift.airborne:
             self._ramp_pending = False
             T = self.takeoff_config.ramp_s
@@ -473,9 +489,9 @@ class Pilot:
                 c["ticks_held"] += missed
                 if missed > c["ticks_held_longest_run"]:
                     c["ticks_held_longest_run"] = missed
-            if reset:
-                self.controller.reset()  # integral and fractional states at their start (:mod:`.takeoff`)
-            elif missed > 0 and held is not None and not grounded:
+            if grounded:
+                self.controller.reset_integrals()  # integral and fractional states held at their start (.takeoff)
+            elif missed > 0 and held is not None:
                 # fixed-step controllers: one step per control period of vehicle time; the periods no sample
                 # answered run on the held state (zero-order hold) with the reference of their own time
                 for i in range(1, missed + 1):
