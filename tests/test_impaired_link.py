@@ -78,10 +78,17 @@ async def _pair(tmp: Path, duration, output, concurrent=False):
     figures match the sequential ones within noise), one after the other for the full scenario."""
     clean = e2e.fly_through_relay(tmp, seed=1, duration_s=duration, output=output, name=f"clean-{output}")
     imp = e2e.fly_through_relay(tmp, to_vehicle=IMPAIRED, to_controller=IMPAIRED, seed=1, duration_s=duration,
-                                output=output, name=f"impaired-{output}")
+                                output=output, name=f"impaired-{output}", config_text=LOSSY_LINK_RETRIES)
     if concurrent:
         return tuple(await asyncio.gather(clean, imp))
     return await clean, await imp
+
+
+LOSSY_LINK_RETRIES = "offboard: {timeouts: {command_retries: 8}}\n"
+"""At ~20 % loss each way a command and its ACK both get through 64 % of the time, so MAVSDK's 3 retries leave
+1.7 % per command (0.36^4) and the flight sends four that must be acknowledged (mode, arm, land, disarm): one
+rehearsal of CI lost all four ARMs ("arm: no COMMAND_ACK after 4 attempts"). A user on such a link raises
+``timeouts.command_retries`` the same way; 8 retries leave 3e-4 per command."""
 
 
 def _ratio(clean, imp):
