@@ -68,15 +68,20 @@ def can_realtime(priority: int = 10) -> bool:
 
 
 _PRIVATE_TMP = r"""set -e
-keep="$1"; shift
 old=/run/quadfo-px4-tmp.$$
 mkdir -p "$old"
 mount --bind /tmp "$old"
 mount -t tmpfs -o mode=1777 tmpfs /tmp
-case "$keep" in /tmp/*) mkdir -p "$keep"; mount --bind "$old${keep#/tmp}" "$keep";; esac
+while [ "$1" != "--" ]; do
+  case "$1" in /tmp/*) mkdir -p "$1"; mount --bind "$old${1#/tmp}" "$1";; esac
+  shift
+done
+shift
 umount -l "$old"; rmdir "$old"
 exec "$@"
 """
+"""Run the command with a fresh /tmp, carrying over the paths given before ``--`` that lie under /tmp (the work
+directory's parent, and the shared folder, which CI may lay out under /tmp)."""
 _private_tmp: Optional[bool] = None
 
 
@@ -229,12 +234,13 @@ class Px4Sih(_Sitl):
         """PX4's posix build keeps its server socket and lock at fixed paths (``/tmp/px4-sock-0``,
         ``/tmp/px4_lock-0``), so a second PX4 on the host refuses to start ("PX4 server already running") even
         in another network namespace. Where we may (root, ``unshare``), PX4 gets a /tmp of its own in a private
-        mount namespace, with only the work directory's parent (work dir and command links) carried over."""
+        mount namespace, with only the work directory's parent (work dir and command links) and the shared
+        folder carried over."""
         cmd = super()._command()
         if not private_tmp_available():
             return cmd
         return ["unshare", "--mount", "--propagation", "private", "sh", "-c", _PRIVATE_TMP, "sh",
-                str(self.workdir.resolve().parent), *cmd]
+                str(self.workdir.resolve().parent), os.path.abspath(self.home()), "--", *cmd]
 
     def _environment(self) -> dict[str, str]:
         env = super()._environment()
