@@ -51,6 +51,7 @@ from .campaign_store import CampaignStore
 from .config import ConfigError
 from .experiment import Experiment
 from .metrics import compute_metrics, definitions
+from .pools import stop_now
 from .progress import progress
 from .timeseries import CHANNELS
 
@@ -250,14 +251,7 @@ def _process_pool(engine_name: str, exp: Experiment, work: list[list[Flight]], j
         if finished:  # idle workers: let them exit (and be reaped)
             pool.shutdown(wait=True)
         else:  # interrupted or failed: the running shards would otherwise finish first (their flights are lost)
-            stop = getattr(pool, "terminate_workers", None)  # Python >= 3.14
-            if stop is not None:
-                stop()
-            else:  # shutdown() forgets the worker processes: take them first
-                workers = list((getattr(pool, "_processes", None) or {}).values())
-                pool.shutdown(wait=False, cancel_futures=True)
-                for p in workers:
-                    p.terminate()
+            stop_now(pool)
 
 
 def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: str) -> Iterator[list[Row]]:

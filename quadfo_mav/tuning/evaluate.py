@@ -26,6 +26,7 @@ from ..land_detector import LandDetectorConfig
 from ..metrics import compute_metrics
 from ..model import VehicleParams
 from ..plant import Plant
+from ..pools import stop_now
 from ..scenario import Scenario
 from ..simulate import simulate
 from . import sample as sampling
@@ -157,12 +158,7 @@ class ScalarEvaluator:
         if pool is None:
             return
         if abort:
-            procs = list(getattr(pool, "_processes", {}).values())  # no public way to stop running tasks
-            pool.shutdown(wait=False, cancel_futures=True)
-            for p in procs:
-                p.terminate()
-            for p in procs:
-                p.join(timeout=5)
+            stop_now(pool)
         else:
             pool.shutdown(wait=True)
 

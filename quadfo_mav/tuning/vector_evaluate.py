@@ -33,6 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..metrics import compute_metrics
+from ..pools import stop_now
 from . import sample as sampling
 from .evaluate import Problem, failed_row
 from .objective import METRICS, flight_metrics
@@ -191,12 +192,7 @@ class VectorEvaluator:
         if pool is None:
             return
         if abort:
-            procs = list(getattr(pool, "_processes", {}).values())  # no public way to stop running tasks
-            pool.shutdown(wait=False, cancel_futures=True)
-            for p in procs:
-                p.terminate()
-            for p in procs:
-                p.join(timeout=5)
+            stop_now(pool)
         else:
             pool.shutdown(wait=True)
 
