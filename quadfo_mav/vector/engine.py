@@ -469,6 +469,18 @@ class OperatorSumArrays:
 
 
 # ================================================================================================ PTFSMC
+def _sliding_mode_common(arrays, ctrls, n: int) -> None:
+    """What PTFSMC and PTTSMM share, per flight: λ, the inertia terms, arm length, g, the thrust-vector and
+    torque limits, and the attitude command filter."""
+    arrays.lam = _rows([c._lam for c in ctrls]).T
+    arrays.ib = _rows([c._ib for c in ctrls]).T
+    arrays.arm = _col([c._arm for c in ctrls])
+    arrays.g = _col([c._g for c in ctrls])
+    arrays.tv = ThrustVectorArrays([c._tv_limits for c in ctrls], [c._m for c in ctrls])
+    arrays.tl = TorqueLimitArrays([c.vehicle for c in ctrls])
+    arrays.filter = FilterArrays([c._filter for c in ctrls], n)
+
+
 class PTFSMCArrays:
     """Gains and state of :class:`~quadfo_mav.controllers.ptfsmc.PTFSMC` for N flights (one design of the
     fractional operators; everything else per flight)."""
@@ -492,15 +504,7 @@ class PTFSMCArrays:
         kk = np.concatenate([np.repeat(kp[:, None], 3, axis=1), np.repeat(ka[:, None], 3, axis=1)], axis=1)
         self.gam, self.kc, self.p1, self.p2, self.ks, self.s1, self.s2 = kk  # each (6, N)
         self.h = _rows([c.switching_gain for c in ctrls]).T  # (6, N)
-        lam = _rows([c._lam for c in ctrls]).T
-        self.lam = lam
-        ib = _rows([c._ib for c in ctrls]).T
-        self.ib = ib
-        self.arm = _col([c._arm for c in ctrls])
-        self.g = _col([c._g for c in ctrls])
-        self.tv = ThrustVectorArrays([c._tv_limits for c in ctrls], [c._m for c in ctrls])
-        self.tl = TorqueLimitArrays([c.vehicle for c in ctrls])
-        self.filter = FilterArrays([c._filter for c in ctrls], n)
+        _sliding_mode_common(self, ctrls, n)
 
     def reset(self, idx: np.ndarray) -> None:
         self.ops.reset(idx)
@@ -577,13 +581,7 @@ class PTTSMMArrays:
             setattr(self, loop, {k: _col([getattr(getattr(c, attr), k) for c in ctrls]) for k in self._LAW})
         k = _rows([c.switching_gain for c in ctrls]).T
         self.kpos, self.katt = k[0:3], k[3:6]
-        self.lam = _rows([c._lam for c in ctrls]).T
-        self.ib = _rows([c._ib for c in ctrls]).T
-        self.arm = _col([c._arm for c in ctrls])
-        self.g = _col([c._g for c in ctrls])
-        self.tv = ThrustVectorArrays([c._tv_limits for c in ctrls], [c._m for c in ctrls])
-        self.tl = TorqueLimitArrays([c.vehicle for c in ctrls])
-        self.filter = FilterArrays([c._filter for c in ctrls], n)
+        _sliding_mode_common(self, ctrls, n)
 
     def reset(self, idx: np.ndarray) -> None:
         self.filter.reset(idx)
