@@ -46,12 +46,25 @@ from ..scenario import Scenario, _min_jerk
 from ..simulate import _NCOL, check_steps
 from ..state import SAT_ROTOR, SAT_THRUST, SAT_TILT, SAT_TORQUE, SAT_VERTICAL
 from ..timeseries import TimeSeries
+from .sensing import preroll, regime_init, regime_step
 
-__all__ = ["simulate_flights", "FlightsResult", "METRIC_COLUMNS"]
+__all__ = ["simulate_flights", "FlightsResult", "METRIC_COLUMNS", "SENSED_COLUMNS", "metric_columns"]
 
 METRIC_COLUMNS = (0, 2, 4, 6, 8, 10, 16, 17, 18, 19, 20, 21, 22, 23, 34, 35, 36, 37, 38, 39, 40)
 """The columns of simulate()'s row that :func:`quadfo_mav.metrics.compute_metrics` reads (angles, positions,
 attitude setpoint, thrust, torques, saturation, σ, landed): 21 of 41, for campaigns that record only them."""
+
+SENSED_COLUMNS = tuple(range(_NCOL, _NCOL + 12))
+"""With a sensing regime the record has 12 more columns after simulate()'s 41: the estimate's error (estimate −
+truth) in position, velocity, Euler angles and body rates, as simulate() keeps it beside its row."""
+_ERR_POS, _ERR_VEL, _ERR_EUL, _ERR_RATE = (_NCOL, _NCOL + 3), (_NCOL + 3, _NCOL + 6), (_NCOL + 6, _NCOL + 9), \
+    (_NCOL + 9, _NCOL + 12)
+
+
+def metric_columns(sensed: bool) -> tuple[int, ...]:
+    """:data:`METRIC_COLUMNS`, plus the position and attitude estimate errors with a sensing regime (the metrics
+    are taken on what the controller saw, the estimate, as simulate()'s series has it)."""
+    return METRIC_COLUMNS + (tuple(range(*_ERR_POS)) + tuple(range(*_ERR_EUL)) if sensed else ())
 
 _L = ERROR_LIMIT
 _PI = math.pi
@@ -856,6 +869,12 @@ class FlightsResult:
     wall_s: float
     steps: int
     meta: dict = field(default_factory=dict)
+    origin_nwu_m: np.ndarray | None = None
+    """(N, 3) with a sensing regime: where each flight's estimate put its start, the origin its scenario was
+    flown from (``scenario.relative_to``, as simulate() flies it); None without."""
+    truth_offset_m: np.ndarray | None = None
+    """(N, 3) with a sensing regime: each flight's mean position error over the pre-roll's last second
+    (simulate()'s ``meta.truth_offset_at_start_m``)."""
 
     def series(self, i: int, scenario: Scenario, meta: Mapping[str, Any] | None = None) -> TimeSeries:
         """Flight ``i`` as the TimeSeries simulate() would return (``scenario``: that flight's)."""
@@ -875,16 +894,32 @@ class FlightsResult:
         def zeros3(v):
             return np.broadcast_to(0.0, (m, 3)) if v is None else v
         t = self.t_s[:m]
-        ref = scenario.reference_arrays(t)
         info = dict(self.meta)
         info["diverged_at_s"] = None if math.isnan(self.diverged_at_s[i]) else float(self.diverged_at_s[i])
         info["diverged_reason"] = self.reason[i]
         if self.landed_at_s is not None:
             info["landed_at_s"] = None if math.isnan(self.landed_at_s[i]) else float(self.landed_at_s[i])
+        state = {"pos_nwu_m": cols(6, 11, 2), "vel_nwu_m_s": cols(7, 12, 2), "euler_rad": cols(0, 5, 2),
+                 "euler_rate_rad_s": cols(1, 6, 2)}
+        truth = {}
+        if self.origin_nwu_m is not None:  # the state is the estimate, the plant state the truth (as simulate())
+            scenario = scenario.relative_to(tuple(self.origin_nwu_m[i].tolist()))
+            off = self.truth_offset_m[i]
+            truth = {"true_pos_nwu_m": state["pos_nwu_m"] + off, "true_vel_nwu_m_s": state["vel_nwu_m_s"],
+                     "true_euler_rad": state["euler_rad"]}
+            if truth["true_vel_nwu_m_s"] is None:
+                del truth["true_vel_nwu_m_s"]
+            for k, (a, b) in zip(state, (_ERR_POS, _ERR_VEL, _ERR_EUL, _ERR_RATE)):
+                err = cols(a, b)
+                state[k] = None if state[k] is None or err is None else state[k] + err
+            if state["euler_rad"] is not None:
+                state["euler_rad"][:, 2] = (state["euler_rad"][:, 2] + np.pi) % (2 * np.pi) - np.pi
+            info["truth_offset_at_start_m"] = [float(v) for v in off]
         info.update(meta or {})
+        ref = scenario.reference_arrays(t)
         return TimeSeries(
-            t_s=t, pos_nwu_m=cols(6, 11, 2), vel_nwu_m_s=zeros3(cols(7, 12, 2)), euler_rad=cols(0, 5, 2),
-            euler_rate_rad_s=zeros3(cols(1, 6, 2)), ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"],
+            t_s=t, pos_nwu_m=state["pos_nwu_m"], vel_nwu_m_s=zeros3(state["vel_nwu_m_s"]), euler_rad=state["euler_rad"],
+            euler_rate_rad_s=zeros3(state["euler_rate_rad_s"]), **truth, ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"],
             ref_acc_nwu_m_s2=ref["acc"], ref_yaw_rad=ref["yaw"], euler_sp_rad=cols(16, 19), thrust_n=cols(19),
             torque_flu_nm=cols(20, 23), saturation=cols(23, dtype=np.int64), ctrl_error=cols(28, 34),
             sigma=cols(34, 40), rotor_speed_rad_s=cols(12, 16), rotor_cmd_rad_s=cols(24, 28),
@@ -894,12 +929,20 @@ class FlightsResult:
 
 class _References:
     """The scenario's references per flight (flights differ by their start, which the first waypoint's
-    segment starts from): the arrays of Scenario.reference_arrays, evaluated the same way."""
+    segment starts from, and, flown relative to an estimated start, by their waypoints): the arrays of
+    Scenario.reference_arrays, evaluated the same way."""
 
-    def __init__(self, scenario: Scenario, starts: np.ndarray):
+    def __init__(self, scenario: Scenario, starts: np.ndarray, origins: np.ndarray | None = None):
+        """``starts`` (N, 3): each flight's scenario start; ``origins`` (N, 3): fly flight i's scenario
+        ``relative_to(origins[i])`` (the waypoints keep their offsets from the start) instead."""
         self.sc = scenario
         n = starts.shape[0]
-        self.starts = starts.T.copy()  # (3, N)
+        wps = np.asarray(scenario.waypoint_pos_nwu_m, dtype=float).reshape(-1, 3)[:, :, None]  # (W, 3, 1)
+        if origins is None:
+            self.starts = starts.T.copy()  # (3, N)
+        else:  # Scenario.relative_to without a yaw: origin + (waypoint - start), coordinate by coordinate
+            self.starts = origins.T.copy()
+            wps = self.starts[None] + (wps - starts.T[None])
         self.times = list(scenario.waypoint_times_s)
         W = len(self.times)
         self.prev = np.zeros((W, 3, n))
@@ -907,10 +950,10 @@ class _References:
         self.prev_yaw = np.zeros(W)
         self.dyaw = np.zeros(W)
         for k in range(W):
-            _, prev_yaw, pos, yaw = scenario._segment(k)
-            prev = self.starts if k == 0 else np.asarray(scenario.waypoint_pos_nwu_m[k - 1], dtype=float)[:, None]
+            _, prev_yaw, _, yaw = scenario._segment(k)
+            prev = self.starts if k == 0 else wps[k - 1]
             self.prev[k] = prev
-            self.delta[k] = np.asarray(pos, dtype=float)[:, None] - prev
+            self.delta[k] = wps[k] - prev
             self.prev_yaw[k], self.dyaw[k] = prev_yaw, yaw - prev_yaw
         self._cache_k = None
         self._cache = None
@@ -963,6 +1006,26 @@ class _Noise:
         return w
 
 
+def _sensing_start(sensors, seeds: Sequence[int], plants: Sequence[VehicleParams], X: np.ndarray, dt_s: float,
+                   preroll_s: float):
+    """(regime, plant steps per regime step, origins (N, 3), truth offsets (N, 3)) of a sensing regime, after
+    simulate()'s pre-roll on the vehicles at rest ``X``; (None, 0, None, None) without one."""
+    if sensors is None or sensors.profile == "perfect":
+        return None, 0, None, None
+    gravity = {p.gravity_m_s2 for p in plants}
+    if len(gravity) != 1:
+        raise ValueError("flights of one sensing batch must share the gravity (the estimator takes one)")
+    regime = regime_init(sensors, seeds, gravity.pop())
+    every = int(round(regime.period_us * 1e-6 / dt_s))
+    if every < 1 or abs(every * dt_s - regime.period_us * 1e-6) > 1e-9:
+        raise ValueError(f"estimator period {regime.period_us * 1e-6:g} s must be a whole multiple of the plant "
+                         f"step {dt_s!r} s")
+    offset = preroll(regime, X, preroll_s)
+    e0 = regime.err[0:3]
+    origins = np.stack([X[6] + e0[0], X[8] + e0[1], X[10] + e0[2]], axis=1)
+    return regime, every, origins, offset
+
+
 def _group_key(c) -> tuple:
     if isinstance(c, PTFSMC):
         return ("ptfsmc", c.fractional_method, repr(c.fractional_options), c.gains["position"]["alpha"],
@@ -983,7 +1046,11 @@ def _merge(parts: list, n: int, wall: float) -> FlightsResult:
     landed = None if r0.landed_at_s is None else np.full(n, np.nan)
     reason = [""] * n
     t_s = r0.t_s
+    sensed = r0.origin_nwu_m is not None
+    origin, offset = (np.empty((n, 3)), np.empty((n, 3))) if sensed else (None, None)
     for idx, r in parts:
+        if sensed:
+            origin[idx], offset[idx] = r.origin_nwu_m, r.truth_offset_m
         if rec is not None:
             m = r.record.shape[0]
             rec[:m, :, idx] = r.record
@@ -996,7 +1063,8 @@ def _merge(parts: list, n: int, wall: float) -> FlightsResult:
         for j, i in enumerate(idx):
             reason[i] = r.reason[j]
     return FlightsResult(n=n, t_s=t_s, record=rec, columns=r0.columns, recorded=recorded, diverged_at_s=div,
-                         reason=reason, landed_at_s=landed, wall_s=wall, steps=r0.steps, meta=r0.meta)
+                         reason=reason, landed_at_s=landed, wall_s=wall, steps=r0.steps, meta=r0.meta,
+                         origin_nwu_m=origin, truth_offset_m=offset)
 
 
 def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams], scenario: Scenario, *,
@@ -1007,6 +1075,7 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                      escape_m: float = 1e3, record_every: int | None = None,
                      record_columns: Sequence[int] | None = None,
                      sensing: Callable[[float, np.ndarray], tuple] | None = None,
+                     sensors=None, sensing_preroll_s: float = 5.0,
                      meta: Mapping[str, Any] | None = None) -> FlightsResult:
     """Fly N flights together; flight i is ``simulate(controllers[i], Plant(plants[i]), scenario_i, ...)``.
 
@@ -1028,6 +1097,12 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
       see at each control tick, from the true state ``X`` (16, N); arrays (3, N) ×4 and (N,), NWU/FLU as
       :class:`~quadfo_mav.state.VehicleState`. Default: the truth plus each flight's seeded white noise. The
       seam for a sensor model and estimator (a function with a leading flight axis wraps with ``.T``).
+    - ``sensors``: a :class:`~quadfo_mav.sensing.SensorConfig` whose profile is ``mocap`` or ``gps`` (one profile
+      per call): the controllers and land detectors see that regime's estimate, each flight's noise from its own
+      ``noise_seed``, as ``simulate(..., sensors=sensors, seed=noise_seed[i], sensing_preroll_s=...)`` flies it
+      (pre-roll at rest, the scenario flown relative to the estimated start, :mod:`.sensing`); the record gets
+      :data:`SENSED_COLUMNS` and the result ``origin_nwu_m`` and ``truth_offset_m``, so that ``series(i)`` is
+      simulate()'s, estimate as the state and ``true_*`` beside it.
     """
     wall0 = time.perf_counter()
     n_flights = len(controllers)
@@ -1038,7 +1113,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         per_flight = dict(models=models, starts_nwu_m=starts_nwu_m, disturbance_scale=disturbance_scale,
                           noise_seed=noise_seed, sensor_noise=sensor_noise)
         common = dict(dt_s=dt_s, control_dt_s=control_dt_s, duration_s=duration_s, land_detector=land_detector,
-                      escape_m=escape_m, record_every=record_every, record_columns=record_columns, meta=meta)
+                      escape_m=escape_m, record_every=record_every, record_columns=record_columns, meta=meta,
+                      sensors=sensors, sensing_preroll_s=sensing_preroll_s)
         if sensing is not None:
             raise ValueError("a sensing function needs one controller design per call (it sees all N flights)")
         parts = []
@@ -1064,18 +1140,21 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     sn = scenario.sensor_noise
     noise4 = (np.tile([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], (N, 1))
               if sensor_noise is None else np.asarray(sensor_noise, dtype=float).reshape(N, 4))
-    noise = _Noise([0] * N if noise_seed is None else noise_seed, np.repeat(noise4, 3, axis=1))
+    seeds = [0] * N if noise_seed is None else [int(s) for s in noise_seed]
+    noise = _Noise(seeds, np.repeat(noise4, 3, axis=1))
 
     P = PlantArrays(plants, dt_s)
     C = make_arrays(controllers, N)
     A = AllocationArrays(models)
-    R = _References(scenario, starts)
     X = np.zeros((16, N))
     X[4] = scenario.start_yaw_rad
     X[6], X[8], X[10] = starts[:, 0], starts[:, 1], np.maximum(starts[:, 2], 0.0)
     X[12:16] = P.lo
+    regime, sense_every, origins, truth_offset = _sensing_start(sensors, seeds, plants, X, dt_s, sensing_preroll_s)
+    R = _References(scenario, starts, origins)
     D = None if land_detector is None else LandArrays(land_detector, [m.mass_kg for m in models],
-                                                      [m.gravity_m_s2 for m in models], X[10].copy())
+                                                      [m.gravity_m_s2 for m in models],
+                                                      X[10].copy() if origins is None else origins[:, 2].copy())
     landed_at = np.full(N, np.nan)
     last_thrust = np.full(N, np.inf)
     idle = np.tile(P.lo, (4, 1))
@@ -1093,19 +1172,26 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         rec_idx = np.arange(0, n, record_every)
         if rec_idx[-1] != n - 1:
             rec_idx = np.append(rec_idx, n - 1)
-        columns = tuple(range(_NCOL)) if record_columns is None else tuple(int(c) for c in record_columns)
+        ncol = _NCOL + (len(SENSED_COLUMNS) if regime is not None else 0)
+        columns = tuple(range(ncol)) if record_columns is None else tuple(int(c) for c in record_columns)
+        if any(not 0 <= c < ncol for c in columns):
+            raise ValueError(f"record_columns {columns!r}: columns must lie in 0..{ncol - 1}")
         rec = np.empty((rec_idx.shape[0], len(columns), N))
-        full = np.empty((_NCOL, N))
+        full = np.empty((ncol, N))
         keep = np.asarray(columns, dtype=np.intp)
-        every_column = columns == tuple(range(_NCOL))
+        every_column = columns == tuple(range(ncol))
     else:
         columns = ()
     nrec = 0
 
     # --------------------------------------------------------------------------- the step, as stages
     def sense(t: float) -> tuple:
-        """(pos, vel, euler, rate (3, N) each, residual (N,)): true state plus each flight's noise."""
+        """(pos, vel, euler, rate (3, N) each, residual (N,)): true state (plus the regime's estimate error)
+        plus each flight's noise."""
         pos, vel, eul, rate = X[6:12:2], X[7:12:2], X[0:6:2], X[1:6:2]
+        if regime is not None:
+            e = regime.err
+            pos, vel, eul, rate = pos + e[0:3], vel + e[3:6], eul + e[6:9], rate + e[9:12]
         if noise.noisy:
             w = noise.next()
             pos, vel, eul, rate = pos + w[0:3], vel + w[3:6], eul + w[6:9], rate + w[9:12]
@@ -1181,6 +1267,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
             t_block = (np.arange(b0, b1) * dt_s).tolist()
             dist = base.disturbance_array(np.arange(b0, b1) * dt_s)  # (block, 6) of the unscaled profile
             for i, ti, di in zip(range(b0, b1), t_block, dist):
+                if regime is not None and i % sense_every == 0:
+                    regime_step(regime, X)
                 if i % every == 0:
                     control_tick(ti)
                     bad = ~np.isfinite(omega).all(axis=0)
@@ -1199,6 +1287,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                     row[:16] = X
                     row[16:40] = ctrl_row
                     row[40] = landed_row
+                    if regime is not None:
+                        row[_NCOL:] = regime.err
                     if not every_column:
                         np.take(full, keep, axis=0, out=rec[nrec])
                     nrec += 1
@@ -1215,9 +1305,12 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         info["land_detector"] = land_detector.as_config()
     if record_every is not None and record_every > 1:
         info["recorded_every"] = record_every
+    if regime is not None:
+        info.update(sensors=sensors.profile, truth_reference="simulation (plant state)",
+                    sensing_preroll_s=sensing_preroll_s)
     info.update(meta or {})
     return FlightsResult(n=N, t_s=None if rec is None else rec_idx[:nrec] * dt_s, record=rec, columns=columns,
                          recorded=recorded,
                          diverged_at_s=diverged_at, reason=reason,
                          landed_at_s=None if D is None else landed_at, wall_s=time.perf_counter() - wall0,
-                         steps=n - 1, meta=info)
+                         steps=n - 1, meta=info, origin_nwu_m=origins, truth_offset_m=truth_offset)
