@@ -96,3 +96,47 @@ def test_sensing_with_white_noise_and_slow_control():
         full = simulate(copy.deepcopy(c), Plant(plants[i]), sc, control_dt_s=0.004, seed=seed, alloc_params=v,
                         land_detector=exp.land_detector, sensors=sensors).series
         assert compute_metrics(slim.series(i, sc)) == compute_metrics(full)
+
+
+@pytest.mark.parametrize("name, profile", [("ptfsmc", "perfect"), ("pttsmm", "perfect"), ("pid", "perfect"),
+                                           ("pttsmm", "gps")])
+def test_attitude_output_equals_simulate(name, profile):
+    """--output attitude: the controller every 2 ms (its attitude setpoint and thrust held), the autopilot's
+    attitude loop every 1 ms plant step; per-flight plants, gains, starts, disturbances and seeds; a landing."""
+    from quadfo_mav.controllers import load_gains
+    from quadfo_mav.controllers.autopilot_attitude import AutopilotAttitude
+    from quadfo_mav.controllers.pid import AttitudeLoop
+
+    sc = short_scenario()
+    exp = prepare(controllers=[name], output="attitude", control_dt_s=0.002)
+    sensors = load_sensors(profile=profile)
+    v = exp.vehicle
+    rng = np.random.default_rng({"ptfsmc": 21, "pttsmm": 22, "pid": 23}[name])
+    n = 3
+    plants, ctrls, starts, scale, seeds = [], [], [], [], []
+    for _ in range(n):
+        plants.append(v.replace(mass_kg=v.mass_kg * rng.uniform(0.8, 1.2),
+                                inertia_kg_m2=tuple(x * rng.uniform(0.8, 1.2) for x in v.inertia_kg_m2),
+                                motor_time_constant_s=rng.uniform(0.015, 0.03)))
+        outer = build_controller(name, v, 0.002, gains=_gains(name, exp.gains[name], rng), disturbance=sc.disturbance,
+                                 duration_s=sc.duration_s)
+        ctrls.append(AutopilotAttitude(outer, AttitudeLoop(v, exp.dt_s, load_gains("pid")), 2))
+        r, a = rng.uniform(0.0, 0.3), rng.uniform(0.0, 2.0 * math.pi)
+        starts.append((r * math.cos(a), r * math.sin(a), 0.0))
+        scale.append(rng.uniform(0.0, 1.5))
+        seeds.append(int(rng.integers(0, 1000)))
+    res = simulate_flights([copy.deepcopy(c) for c in ctrls], plants, sc, models=[v] * n,
+                           starts_nwu_m=np.array(starts), disturbance_scale=np.array(scale), noise_seed=seeds,
+                           land_detector=exp.land_detector, record_every=1, sensors=sensors)
+    landings = 0
+    for i in range(n):
+        sci = sc.replace(start_pos_nwu_m=starts[i], disturbance_scale=sc.disturbance_scale * scale[i])
+        ref = simulate(ctrls[i], Plant(plants[i]), sci, seed=seeds[i], alloc_params=v,
+                       land_detector=exp.land_detector, sensors=sensors)
+        got = res.series(i, sci)
+        assert ref.diverged_at_s is None and math.isnan(res.diverged_at_s[i])
+        assert got.meta["landed_at_s"] == ref.series.meta["landed_at_s"]
+        landings += ref.series.meta["landed_at_s"] is not None
+        _close(got, ref.series, SENSED_FIELDS if profile != "perfect" else FIELDS, (name, profile, i))
+    if profile == "perfect":  # (on gps this sample is still descending at 8 s; the gps landings are above)
+        assert landings >= 1

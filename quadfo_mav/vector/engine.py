@@ -37,7 +37,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..controllers.pid import CascadePID
+from ..controllers.autopilot_attitude import AutopilotAttitude
+from ..controllers.pid import AttitudeLoop, CascadePID
 from ..controllers.ptfsmc import ERROR_LIMIT, PTFSMC
 from ..controllers.pttsmm import PTTSMM
 from ..land_detector import LandDetectorConfig
@@ -658,22 +659,13 @@ def pttsmm_update(C: PTTSMMArrays, meas, ref, run, all_run: bool) -> dict:
 
 
 # =================================================================================================== PID
-class PIDArrays:
-    """Gains and state of :class:`~quadfo_mav.controllers.pid.CascadePID` for N flights."""
+class AttitudeLoopArrays:
+    """Gains and state of :class:`~quadfo_mav.controllers.pid.AttitudeLoop` (attitude P + rate PID) for N
+    flights: the cascade PID's inner loops, and the autopilot's attitude loop of attitude output."""
 
-    def __init__(self, ctrls: Sequence[CascadePID], n: int):
-        P = [c.position for c in ctrls]
-        A = [c.attitude for c in ctrls]
-        self.dt = _col([p.dt_s for p in P])
-        self.p_pos = _rows([p._p_pos for p in P]).T
-        self.vmax_xy = _col([p._vmax_xy for p in P])
-        self.vmax_up = _col([p._vmax_up for p in P])
-        self.vmax_dn = _col([p._vmax_dn for p in P])
-        self.v_kp, self.v_ki, self.v_kd = (_rows([getattr(p, k) for p in P]).T for k in ("_kp", "_ki", "_kd"))
-        self.v_lim = _rows([p._int_lim for p in P]).T
-        self.v_kf = _col([p._k_d for p in P])
-        self.g = _col([p.vehicle.gravity_m_s2 for p in P])
-        self.tv = ThrustVectorArrays([p._limits for p in P], [p.vehicle.mass_kg for p in P])
+    def __init__(self, loops: Sequence[AttitudeLoop], n: int):
+        A = loops
+        self.dt = _col([a.dt_s for a in A])
         self.p_att = _rows([a._p_att for a in A]).T
         self.rate_max = _rows([a._rate_max for a in A]).T
         self.r_kp, self.r_ki, self.r_kd = (_rows([getattr(a, k) for a in A]).T for k in ("_kp", "_ki", "_kd"))
@@ -684,9 +676,6 @@ class PIDArrays:
         self.t_max = _col([a.vehicle.thrust_max_n for a in A])
         self.t_min = _col([a.vehicle.thrust_min_n for a in A])
         self.tl = TorqueLimitArrays([a.vehicle for a in A])
-        self.v_int = np.zeros((3, n))
-        self.v_prev = np.zeros((3, n))
-        self.v_dot = np.zeros((3, n))
         self.r_int = np.zeros((3, n))
         self.r_prev = np.zeros((3, n))
         self.r_dot = np.zeros((3, n))
@@ -694,9 +683,78 @@ class PIDArrays:
         self.started = np.zeros(n, dtype=bool)
 
     def reset(self, idx: np.ndarray) -> None:
-        for a in (self.v_int, self.v_prev, self.v_dot, self.r_int, self.r_prev, self.r_dot, self.sat_sign):
+        for a in (self.r_int, self.r_prev, self.r_dot, self.sat_sign):
             a[:, idx] = 0.0
         self.started[idx] = False
+
+
+def attitude_loop_update(C: AttitudeLoopArrays, eul, rate, euler_sp, yaw_rate_ff, thrust, run, all_run: bool):
+    """AttitudeLoop.update for every flight: (thrust limited, torques (tx, ty, tz), torque saturated) of the
+    attitude setpoint ``euler_sp`` (φd, θd, ψd) and ``thrust``; the state advances where ``run``."""
+    keep = None if all_run else ~run
+
+    def commit(old, new):
+        return new if keep is None else np.where(keep, old, new)
+
+    phi_d, theta_d, yaw_sp = euler_sp
+    phi, theta, psi = eul
+    # attitude P → rate setpoint
+    ea = np.stack([phi_d - phi, theta_d - theta, _wrap(yaw_sp - psi)])
+    r = C.p_att * _finite(ea)
+    r[0] += 0.0
+    r[1] += 0.0
+    r[2] += yaw_rate_ff
+    r = np.where(r > C.rate_max, C.rate_max, np.where(r < -C.rate_max, -C.rate_max, r))
+    # rate PID
+    dt = C.dt
+    th = _finite(thrust, C.weight)
+    th = np.where(th > C.t_max, C.t_max, np.where(th < C.t_min, C.t_min, th))
+    meas_r = _finite(rate)
+    rprev = np.where(run & ~C.started, meas_r, C.r_prev)
+    er = _finite(r) - meas_r
+    r_dot = C.r_dot + C.r_kf * ((meas_r - rprev) / dt - C.r_dot)
+    s = C.sat_sign
+    frozen = (s != 0.0) & ((er > 0.0) == (s > 0.0))
+    ri = C.r_int + C.r_ki * er * dt
+    ri = np.where(ri > C.r_lim, C.r_lim, np.where(ri < -C.r_lim, -C.r_lim, ri))
+    r_int = np.where(frozen, C.r_int, ri)
+    u = C.r_kp * er + r_int - C.r_kd * r_dot
+    t = u * C.scale
+    cx, cy, cz, sat = clamp_torque(C.tl, th, t[0], t[1], t[2])
+    cc = np.stack([cx, cy, cz])
+    sat_sign = np.where(cc == t, 0.0, np.where(t > cc, 1.0, -1.0))
+    C.r_int, C.r_dot, C.r_prev = commit(C.r_int, r_int), commit(C.r_dot, r_dot), commit(C.r_prev, meas_r)
+    C.sat_sign = commit(C.sat_sign, sat_sign)
+    C.started |= run
+    return th, (cx, cy, cz), sat
+
+
+class PIDArrays:
+    """Gains and state of :class:`~quadfo_mav.controllers.pid.CascadePID` for N flights."""
+
+    def __init__(self, ctrls: Sequence[CascadePID], n: int):
+        P = [c.position for c in ctrls]
+        self.dt = _col([p.dt_s for p in P])
+        self.p_pos = _rows([p._p_pos for p in P]).T
+        self.vmax_xy = _col([p._vmax_xy for p in P])
+        self.vmax_up = _col([p._vmax_up for p in P])
+        self.vmax_dn = _col([p._vmax_dn for p in P])
+        self.v_kp, self.v_ki, self.v_kd = (_rows([getattr(p, k) for p in P]).T for k in ("_kp", "_ki", "_kd"))
+        self.v_lim = _rows([p._int_lim for p in P]).T
+        self.v_kf = _col([p._k_d for p in P])
+        self.g = _col([p.vehicle.gravity_m_s2 for p in P])
+        self.tv = ThrustVectorArrays([p._limits for p in P], [p.vehicle.mass_kg for p in P])
+        self.attitude = AttitudeLoopArrays([c.attitude for c in ctrls], n)
+        self.v_int = np.zeros((3, n))
+        self.v_prev = np.zeros((3, n))
+        self.v_dot = np.zeros((3, n))
+        self.started = np.zeros(n, dtype=bool)
+
+    def reset(self, idx: np.ndarray) -> None:
+        for a in (self.v_int, self.v_prev, self.v_dot):
+            a[:, idx] = 0.0
+        self.started[idx] = False
+        self.attitude.reset(idx)
 
 
 def _hypot_exact(vx, vy):
@@ -749,36 +807,12 @@ def pid_update(C: PIDArrays, meas, ref, run, all_run: bool) -> dict:
     vi = np.where(vi > C.v_lim[2], C.v_lim[2], np.where(vi < -C.v_lim[2], -C.v_lim[2], vi))
     v_int[2] = np.where(integ, vi, v_int[2])
     C.v_int, C.v_dot, C.v_prev = commit(C.v_int, v_int), commit(C.v_dot, v_dot), commit(C.v_prev, velf)
-    yaw_sp = ref["yaw"]
-    # attitude P → rate setpoint
-    phi, theta, psi = eul
-    ea = np.stack([phi_d - phi, theta_d - theta, _wrap(yaw_sp - psi)])
-    r = C.p_att * _finite(ea)
-    r[0] += 0.0
-    r[1] += 0.0
-    r[2] += ref["yaw_rate"]
-    r = np.where(r > C.rate_max, C.rate_max, np.where(r < -C.rate_max, -C.rate_max, r))
-    # rate PID
-    th = _finite(thrust, C.weight)
-    th = np.where(th > C.t_max, C.t_max, np.where(th < C.t_min, C.t_min, th))
-    meas_r = _finite(rate)
-    rprev = np.where(first, meas_r, C.r_prev)
-    er = _finite(r) - meas_r
-    r_dot = C.r_dot + C.r_kf * ((meas_r - rprev) / dt - C.r_dot)
-    s = C.sat_sign
-    frozen = (s != 0.0) & ((er > 0.0) == (s > 0.0))
-    ri = C.r_int + C.r_ki * er * dt
-    ri = np.where(ri > C.r_lim, C.r_lim, np.where(ri < -C.r_lim, -C.r_lim, ri))
-    r_int = np.where(frozen, C.r_int, ri)
-    u = C.r_kp * er + r_int - C.r_kd * r_dot
-    t = u * C.scale
-    cx, cy, cz, sat = clamp_torque(C.tl, th, t[0], t[1], t[2])
-    cc = np.stack([cx, cy, cz])
-    sat_sign = np.where(cc == t, 0.0, np.where(t > cc, 1.0, -1.0))
-    C.r_int, C.r_dot, C.r_prev = commit(C.r_int, r_int), commit(C.r_dot, r_dot), commit(C.r_prev, meas_r)
-    C.sat_sign = commit(C.sat_sign, sat_sign)
     C.started |= run
+    yaw_sp = ref["yaw"]
+    th, (cx, cy, cz), sat = attitude_loop_update(C.attitude, eul, rate, (phi_d, theta_d, yaw_sp), ref["yaw_rate"],
+                                                 thrust, run, all_run)
     flags = flags | np.where(sat, SAT_TORQUE, 0)
+    phi, theta, psi = eul
     err = np.empty((6,) + phi.shape)
     err[0:3] = pos - ref["pos"]
     err[3], err[4], err[5] = phi - phi_d, theta - theta_d, _wrap(psi - yaw_sp)
@@ -786,10 +820,64 @@ def pid_update(C: PIDArrays, meas, ref, run, all_run: bool) -> dict:
             "error": err, "sigma": np.zeros_like(err)}
 
 
+# ===================================================================================== attitude output
+class AutopilotAttitudeArrays:
+    """:class:`~quadfo_mav.controllers.autopilot_attitude.AutopilotAttitude` for N flights: the outer
+    controller's arrays (any kind of :data:`CONTROLLER_ARRAYS`), the autopilot's attitude loop, each flight's
+    call count (the outer law runs on every ``every``-th call since its last reset) and the held outer output."""
+
+    def __init__(self, ctrls: Sequence[AutopilotAttitude], n: int):
+        everies = {c.outer_every for c in ctrls}
+        if len(everies) != 1:
+            raise ValueError("attitude-output flights of one batch must share the outer controller's period")
+        self.every = everies.pop()
+        make, self.outer_update = CONTROLLER_ARRAYS[type(ctrls[0].outer)]
+        self.outer = make([c.outer for c in ctrls], n)
+        self.inner = AttitudeLoopArrays([c.inner for c in ctrls], n)
+        self.k = np.zeros(n, dtype=np.int64)
+        self.held: dict | None = None
+
+    def reset(self, idx: np.ndarray) -> None:
+        self.outer.reset(idx)
+        self.inner.reset(idx)
+        self.k[idx] = 0
+
+
+def _hold(held: dict | None, new: dict, due: np.ndarray, all_due: bool) -> dict:
+    """The outer output where ``due``, the held one elsewhere."""
+    if held is None or all_due:
+        return new
+    out = {}
+    for key, v in new.items():
+        if isinstance(v, tuple):
+            out[key] = tuple(np.where(due, a, b) for a, b in zip(v, held[key]))
+        else:
+            out[key] = np.where(due, v, held[key])
+    return out
+
+
+def autopilot_attitude_update(C: AutopilotAttitudeArrays, meas, ref, run, all_run: bool) -> dict:
+    """AutopilotAttitude.update for every flight: the outer law where its call is due (held elsewhere), then
+    the autopilot's attitude loop on its attitude setpoint and thrust; the command's flags are the outer
+    law's without its torque saturation, plus the attitude loop's."""
+    due = run & (C.k % C.every == 0)
+    if due.any():
+        all_due = bool(due.all())
+        C.held = _hold(C.held, C.outer_update(C.outer, meas, ref, due, all_due), due, all_due)
+    C.k += run
+    h = C.held
+    th, torque, sat = attitude_loop_update(C.inner, meas[2], meas[3], h["euler_sp"], ref["yaw_rate"], h["thrust"],
+                                           run, all_run)
+    flags = (h["flags"] & ~SAT_TORQUE) | np.where(sat, SAT_TORQUE, 0)
+    return {"thrust": th, "torque": torque, "euler_sp": h["euler_sp"], "flags": flags, "error": h["error"],
+            "sigma": h["sigma"]}
+
+
 CONTROLLER_ARRAYS: dict[type, tuple[type, Callable]] = {
     PTFSMC: (PTFSMCArrays, ptfsmc_update),
     PTTSMM: (PTTSMMArrays, pttsmm_update),
     CascadePID: (PIDArrays, pid_update),
+    AutopilotAttitude: (AutopilotAttitudeArrays, autopilot_attitude_update),
 }
 
 
@@ -1027,6 +1115,8 @@ def _sensing_start(sensors, seeds: Sequence[int], plants: Sequence[VehicleParams
 
 
 def _group_key(c) -> tuple:
+    if isinstance(c, AutopilotAttitude):
+        return ("attitude", c.outer_every, c.inner.dt_s) + _group_key(c.outer)
     if isinstance(c, PTFSMC):
         return ("ptfsmc", c.fractional_method, repr(c.fractional_options), c.gains["position"]["alpha"],
                 c.gains["attitude"]["alpha"], c.dt_s)
