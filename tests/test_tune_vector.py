@@ -41,6 +41,19 @@ def test_vector_evaluator_equals_scalar(controller, jobs):
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
 
 
+@pytest.mark.parametrize("controller", ["ptfsmc", "pid"])
+def test_vector_evaluator_equals_scalar_with_attitude_output(controller):
+    """--output attitude (the PX4 SIH presets' output): the autopilot's attitude loop at attitude_dt_s behind the
+    controller at each sample's own period, in both evaluators."""
+    problem, settings = _problem(controller, output="attitude", duration_s=1.5)
+    samples = sampling.draw(settings["sample"], 2, seed=9)
+    gains = _gain_sets(problem, 2)
+    ref = ScalarEvaluator(problem, 1).evaluate(gains, samples)
+    with VectorEvaluator(problem, 1) as ev:
+        got = ev.evaluate(gains, samples)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
+
+
 def test_a_design_flown_alone():
     """One gain set × one sample (the engine's N = 1 case, flown as two): still the scalar's row."""
     problem, settings = _problem("pttsmm", duration_s=1.0)
@@ -53,10 +66,9 @@ def test_a_design_flown_alone():
 def test_engine_choice():
     torque, _ = _problem("ptfsmc")
     attitude, _ = _problem("ptfsmc", output="attitude")
-    assert unsupported(torque) is None and "attitude loop" in unsupported(attitude)
+    assert unsupported(torque) is None and unsupported(attitude) is None
     assert resolve_engine(torque, "auto") == ("vector", "tune: vector evaluator (batched simulator)")
-    name, msg = resolve_engine(attitude, "auto")
-    assert name == "scalar" and "cannot fly output 'attitude'" in msg
+    assert resolve_engine(attitude, "auto") == ("vector", "tune: vector evaluator (batched simulator)")
     assert resolve_engine(torque, "scalar")[0] == "scalar"
     name, msg = resolve_engine(torque, "auto", width=2)  # PTFSMC's per-alpha batches of the default sample
     assert name == "scalar" and "batches of 2 flights" in msg
@@ -67,8 +79,10 @@ def test_engine_choice():
     assert batch_width(pid, dict(settings, optimiser={"popsize": 40, "sigma0": 0.1}), 2) == 80
     assert isinstance(make_evaluator(torque, "vector", 1), VectorEvaluator)
     assert isinstance(make_evaluator(torque, "scalar", 1), ScalarEvaluator)
-    with pytest.raises(ConfigError, match="--engine vector cannot fly output 'attitude'"):
-        resolve_engine(attitude, "vector")
+    gl = _problem("ptfsmc")[0]
+    gl = type(gl)(**{**gl.__dict__, "fractional_method": "gl"})
+    with pytest.raises(ConfigError, match="--engine vector cannot fly fractional method 'gl'"):
+        resolve_engine(gl, "vector")
     with pytest.raises(ConfigError, match="--engine 'gpu' is not allowed"):
         resolve_engine(torque, "gpu")
 

@@ -1,6 +1,8 @@
 """`quadfo-mav sim --runs N`: the batched engine (default) and `--engine scalar` write the same results."""
 import json
 
+import pytest
+
 from quadfo_mav.cli import main
 
 
@@ -17,6 +19,25 @@ def test_vector_and_scalar_engines_write_the_same_batch(tmp_path):
     v, s = (json.loads((outs[e] / "batch.json").read_text()) for e in ("vector", "scalar"))
     assert v["runs"] == s["runs"]
     assert (outs["vector"] / "summary.json").read_bytes() == (outs["scalar"] / "summary.json").read_bytes()
+
+
+@pytest.mark.parametrize("extra", [["--sensors", "gps", "--controller", "pttsmm"],
+                                   ["--sensors", "mocap", "--controller", "pid"],
+                                   ["--output", "attitude", "--control-dt", "0.002", "--controller", "ptfsmc"]])
+def test_sensing_and_attitude_output_campaigns_are_vector_by_default(tmp_path, extra):
+    """--sensors gps / mocap and --output attitude campaigns: the batched engine by default, the scalar one's
+    results."""
+    args = ["--duration", "1.0", "--runs", "3", "--vary", "mass=0.8:1.2", "--vary", "initial_error=0:0.2",
+            "--vary", "disturbance=0:1.5", "--jobs", "1", *extra]
+    outs = {}
+    for engine in (None, "scalar"):
+        out = tmp_path / str(engine)
+        assert main(["sim", "--out", str(out), *args, *(["--engine", engine] if engine else [])]) == 0
+        outs[engine] = out
+    timing = json.loads((outs[None] / "timing.json").read_text())
+    assert timing["engine"] == "vector"
+    assert (outs[None] / "batch.csv").read_bytes() == (outs["scalar"] / "batch.csv").read_bytes()
+    assert (outs[None] / "summary.json").read_bytes() == (outs["scalar"] / "summary.json").read_bytes()
 
 
 def test_unknown_engine_is_one_clear_line(tmp_path, capsys):

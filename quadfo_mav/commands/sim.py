@@ -62,8 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="run the shards on this Dask distributed cluster instead (docs/campaigns.md)")
     batch.add_argument("--shard-size", metavar="K", help="flights per task (default: the engine's choice)")
     batch.add_argument("--engine", metavar="E",
-                       help="vector (the flights of a shard flown together as arrays; the default where it applies: "
-                            "torque output, perfect sensing) or scalar (one simulate() per flight)")
+                       help="vector (the flights of a shard flown together as arrays; the default: every output and "
+                            "sensing profile) or scalar (one simulate() per flight)")
 
 
 def _int(name: str, value: str | None, lo: int, default: int | None = None) -> int | None:

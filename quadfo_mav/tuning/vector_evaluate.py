@@ -14,7 +14,9 @@ What the engine takes per flight and what it does not:
 - the controller period (``sample.control_dt_s`` cycles 250 / 500 Hz): one per engine call, so the flights
   are split by period first;
 - the controller design: the engine itself runs one batch per design (kind, step and, for PTFSMC, the
-  fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed").
+  fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed");
+- attitude output: the controller wrapped as ``Problem.build`` wraps it, flown with the autopilot's attitude
+  loop every ``attitude_dt_s`` (the engine's :class:`~quadfo_mav.vector.engine.AutopilotAttitudeArrays`).
 
 A batch of one is flown as two, as :mod:`quadfo_mav.vector.runs` does: at N = 1 numpy takes a SIMD pow for
 PTTSMM's (3, 1) power terms, which rounds unlike libm's.
@@ -50,15 +52,13 @@ DEFAULT_CHUNK = 64
 
 def unsupported(problem: Problem) -> str | None:
     """Why the batched simulator cannot fly ``problem``'s flights as ``Problem.fly`` does (None: it can)."""
-    if problem.output != "torque":
-        return (f"output {problem.output!r} (the vector engine has no model of the autopilot's attitude loop; "
-                "it flies the controllers' own torque law only)")
     from ..vector.engine import CONTROLLER_ARRAYS
 
     try:
         c = problem.build(start_values(problem.gains, problem.space, problem.controller))
     except (ValueError, ArithmeticError) as e:
         return f"the starting gains do not build ({e})"
+    c = getattr(c, "outer", c)  # attitude output: the autopilot's attitude loop around the controller
     if type(c) not in CONTROLLER_ARRAYS:
         return f"controller {type(c).__name__} (no batched form)"
     ops = getattr(c, "_ops", None)
@@ -89,6 +89,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             ok.append(i)
     v = problem.vehicle
     prof = problem.noise_profile
+    sim_cdt = problem.attitude_dt_s if problem.output == "attitude" else control_dt_s  # as Problem.fly
     for c0 in range(0, len(ok), chunk):
         part = ok[c0:c0 + chunk]
         ctrls = [built[id(flights[i][0])] for i in part]
@@ -108,7 +109,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             noise_seed=[int(s["seed"]) for s in samples],
             sensor_noise=np.array([[sc.sensor_noise[k] for k in ("pos_m", "vel_m_s", "euler_rad", "euler_rate_rad_s")]
                                    for sc in scen]),
-            dt_s=problem.dt_s, control_dt_s=control_dt_s, land_detector=problem.land_detector, escape_m=100.0,
+            dt_s=problem.dt_s, control_dt_s=sim_cdt, land_detector=problem.land_detector, escape_m=100.0,
             record_every=1, record_columns=METRIC_COLUMNS)
         for j, i in enumerate(part):
             m = compute_metrics(res.series(j, scen[j]))

@@ -4,8 +4,9 @@
 the same true vehicle, start and disturbance per sample (``batch.sample``'s dicts), the controller designed for
 the nominal vehicle and scenario, and for each run the metrics dict of
 :func:`quadfo_mav.metrics.compute_metrics` on the flight's series plus ``diverged_reason``. Flights are
-simulated ``chunk`` at a time with only the columns the metrics read (:data:`.engine.METRIC_COLUMNS`):
-21 floats per sample and flight, 13 MB per 80 s flight.
+simulated ``chunk`` at a time with only the columns the metrics read (:func:`.engine.metric_columns`):
+21 floats per sample and flight (27 with a sensing regime), 13 MB per 80 s flight. Attitude output and the
+mocap / gps sensing regimes are flown as simulate() flies them (``Experiment.run``).
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..metrics import compute_metrics
-from .engine import METRIC_COLUMNS, simulate_flights
+from .engine import metric_columns, simulate_flights
 
 __all__ = ["run_samples", "run_shard", "unsupported", "DEFAULT_CHUNK"]
 
@@ -29,6 +30,8 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], ch
 
     ``design``: the controller to fly (default ``exp.build(controller)``, the nominal design)."""
     ctrl = exp.build(controller) if design is None else design
+    sensors = None if exp.sensor_profile == "perfect" else exp.sensors
+    cdt = exp.dt_s if exp.output == "attitude" else exp.control_dt_s  # attitude: the autopilot loop every step
     v = exp.vehicle
     sc = exp.scenario
     sx, sy, sz = sc.start_pos_nwu_m
@@ -47,8 +50,9 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], ch
                             sy + s["initial_error"] * math.sin(s["initial_error_dir_rad"]), sz) for s in part])
         res = simulate_flights([ctrl] * n, plants, sc, models=[v] * n, starts_nwu_m=starts,
                                disturbance_scale=np.array([s["disturbance"] for s in part]),
-                               noise_seed=[exp.seed] * n, dt_s=exp.dt_s, control_dt_s=exp.control_dt_s,
-                               land_detector=exp.land_detector, record_every=1, record_columns=METRIC_COLUMNS,
+                               noise_seed=[exp.seed] * n, dt_s=exp.dt_s, control_dt_s=cdt,
+                               land_detector=exp.land_detector, record_every=1,
+                               record_columns=metric_columns(sensors is not None), sensors=sensors,
                                meta={"controller": controller, "seed": exp.seed})
         for i, s in enumerate(part[:len(samples[c0:c0 + chunk])]):
             sci = sc.replace(disturbance_scale=sc.disturbance_scale * s["disturbance"],
@@ -60,11 +64,13 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], ch
 
 
 def unsupported(exp) -> str | None:
-    """Why the batched simulator cannot fly ``exp`` as simulate() would (None: it can)."""
-    if getattr(exp, "output", "torque") != "torque":
-        return f"output {exp.output!r} (the vector engine flies the controllers' own torque law only)"
-    if getattr(exp, "sensor_profile", "perfect") != "perfect":
-        return f"sensors {exp.sensor_profile!r} (the vector engine has perfect sensing and white noise only)"
+    """Why the batched simulator cannot fly ``exp`` as simulate() would (None: it can): every output and
+    sensing profile it can; not the PTFSMC operators without a batched form (``gl``)."""
+    if "ptfsmc" in exp.controllers:
+        c = exp.build("ptfsmc")
+        c = getattr(c, "outer", c)  # attitude output wraps the controller
+        if not hasattr(c._ops, "_w_slot"):
+            return f"fractional method {c.fractional_method!r} (the vector engine has sumexp and oustaloup)"
     return None
 
 
