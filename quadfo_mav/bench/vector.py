@@ -154,11 +154,66 @@ def campaign(flights: int = 1000, duration_s: float = 80.0, workers: int = 2, fl
             "rk4_floor_us": floor, "ratio_to_rk4_floor": floor / (1e6 / vs), "load_average": os.getloadavg()}
 
 
-if __name__ == "__main__":  # python -m quadfo_mav.bench.vector [campaign]
+REGIMES = (("torque", "perfect"), ("torque", "mocap"), ("torque", "gps"), ("attitude", "perfect"),
+           ("attitude", "gps"))
+"""(output, sensing profile) pairs timed by :func:`regimes`."""
+
+
+def regimes(n: int = 64, duration_s: float = 2.0, scalar_flights: int = 2, controller: str = "ptfsmc",
+            floor_steps: int = 20000, pairs: Sequence[tuple[str, str]] = REGIMES) -> dict:
+    """CPU µs per vehicle-step of the batched engine (one batch of ``n`` flights) and of simulate()
+    (``scalar_flights`` flights) for each (output, sensing profile) of ``pairs``: ``controller`` at 1 kHz
+    physics, the flights of :func:`_setup`, attitude output with the controller every 2 ms and the autopilot's
+    attitude loop every 1 ms step, each flight its own noise seed. CPU time, as the machine is shared; the
+    floor (plain-Python RK4 step, CPU) measured before and after."""
+    import copy
+
+    from ..experiment import prepare
+    from ..plant import Plant
+    from ..simulate import simulate
+    from ..vector import simulate_flights
+
+    load0 = os.getloadavg()
+    floor0 = rk4_floor_us(floor_steps, clock=time.process_time)
+    out = {}
+    for output, profile in pairs:
+        exp = prepare(controllers=[controller], output=output, sensors=profile,
+                      control_dt_s=0.002 if output == "attitude" else None)
+        _, _, plants, kw = _setup(n)
+        ctrl = exp.build(controller)
+        sensors = None if profile == "perfect" else exp.sensors
+        cdt = exp.dt_s if output == "attitude" else exp.control_dt_s
+        seeds = list(range(n))
+        sc = exp.scenario.replace(duration_s=duration_s)
+        c0 = time.process_time()
+        simulate_flights([ctrl] * n, plants, sc, control_dt_s=cdt, noise_seed=seeds, sensors=sensors, **kw)
+        vec = (time.process_time() - c0) * 1e6 / (n * round(duration_s / exp.dt_s))
+        c0 = time.process_time()
+        for i in range(scalar_flights):
+            sci = sc.replace(start_pos_nwu_m=tuple(kw["starts_nwu_m"][i].tolist()),
+                             disturbance_scale=sc.disturbance_scale * kw["disturbance_scale"][i])
+            simulate(copy.deepcopy(ctrl), Plant(plants[i]), sci, control_dt_s=cdt, seed=i, alloc_params=exp.vehicle,
+                     land_detector=exp.land_detector, sensors=sensors)
+        sca = (time.process_time() - c0) * 1e6 / (scalar_flights * round(duration_s / exp.dt_s))
+        out[f"{output}/{profile}"] = {"vector_cpu_us_per_vehicle_step": round(vec, 2),
+                                      "scalar_cpu_us_per_vehicle_step": round(sca, 2),
+                                      "speedup_cpu": round(sca / vec, 2)}
+    floor = 0.5 * (floor0 + rk4_floor_us(floor_steps, clock=time.process_time))
+    for r in out.values():
+        r["vector_ratio_to_rk4_floor"] = round(floor / r["vector_cpu_us_per_vehicle_step"], 3)
+        r["scalar_ratio_to_rk4_floor"] = round(floor / r["scalar_cpu_us_per_vehicle_step"], 3)
+    return {"controller": controller, "flights": n, "scalar_flights": scalar_flights, "simulated_s": duration_s,
+            "rk4_floor_cpu_us": round(floor, 2), "load_average_start_end": [load0, os.getloadavg()], "by_regime": out}
+
+
+if __name__ == "__main__":  # python -m quadfo_mav.bench.vector [campaign ARGS | regimes ARGS]
     import json
     import sys
 
+    args = [float(a) if "." in a else int(a) for a in sys.argv[2:]]
     if sys.argv[1:2] == ["campaign"]:
-        print(json.dumps(campaign(*(float(a) if "." in a else int(a) for a in sys.argv[2:])), indent=1))
+        print(json.dumps(campaign(*args), indent=1))
+    elif sys.argv[1:2] == ["regimes"]:
+        print(json.dumps(regimes(*args), indent=1))
     else:
         print(json.dumps(measure(), indent=1))

@@ -8,10 +8,16 @@ gains, limits) are arrays of shape (N,) or (rows, N) built once at the start fro
 
 One step, in this order (:func:`simulate_flights` composes it once, before the loop):
 
-    at a control tick:  sense → land detector → controller → idle the landed → allocate (rotor commands held)
-    every 100 samples:  divergence check
-    every sample:       record (optional)
-    every plant step:   plant (rotor lag, RK4 with the gyroscopic term and drag, ground contact)
+    every estimator period: sensing regime (optional: mocap or gps, :mod:`.sensing`; the estimate error held)
+    at a control tick:      sense → land detector → controller → idle the landed → allocate (rotor commands held)
+    every 100 samples:      divergence check
+    every sample:           record (optional)
+    every plant step:       plant (rotor lag, RK4 with the gyroscopic term and drag, ground contact)
+
+The controller stage is one of :data:`CONTROLLER_ARRAYS` (``make(controllers, N)`` then
+``update(arrays, meas, ref, run, all_run) -> outputs``): PTFSMC, PTTSMM, the cascade PID, and attitude output
+(:class:`AutopilotAttitudeArrays`: any of them as the outer law, its attitude setpoint and thrust flown by the
+autopilot's attitude loop, :func:`attitude_loop_update`, the stage the cascade PID also ends with).
 
 The array functions follow the scalar code's order of operations term by term, so that each flight's
 arithmetic is the reference's, bit for bit; the PTFSMC operator bank runs the scalar bank's own matrices
@@ -21,8 +27,10 @@ within 5 s). Controllers of landed flights are not stepped (their state is held 
 simulate(). Not matched: when a flight diverges, the time reported can differ from simulate()'s (it checks
 every 100 samples and at non-finite rotor commands; the scalar loop also stops at a math error).
 
-Sensing: ``sense`` adds each flight's own seeded white noise to the true state (the seam for an estimator:
-any function ``(X, t, tick) -> (pos, vel, euler, rate, residual)`` arrays can replace it).
+Sensing: ``sense`` adds the regime's estimate error (``sensors``: mocap or gps, each flight's noise from its
+own seed, after simulate()'s pre-roll, the scenario flown from the estimated start) and each flight's seeded
+white noise to the true state. A caller's ``sensing(t, X) -> (pos, vel, euler, rate, residual)`` can replace
+it instead.
 
 Memory: O(N) state plus the optional record (41 floats per recorded sample and flight).
 """
@@ -1196,6 +1204,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     """
     wall0 = time.perf_counter()
     n_flights = len(controllers)
+    if sensing is not None and sensors is not None and sensors.profile != "perfect":
+        raise ValueError("give a sensing function or a sensing profile (sensors), not both")
     if len(plants) != n_flights:
         raise ValueError(f"{len(plants)} plants for {n_flights} controllers")
     keys = [_group_key(c) for c in controllers]
