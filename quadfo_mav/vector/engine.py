@@ -9,7 +9,7 @@ gains, limits) are arrays of shape (N,) or (rows, N) built once at the start fro
 One step, in this order (:func:`simulate_flights` composes it once, before the loop):
 
     every estimator period: sensing regime (optional: mocap or gps, :mod:`.sensing`; the estimate error held)
-    at a control tick:      sense → land detector → controller → idle the landed → allocate (rotor commands held)
+    at a control tick:      sense → land detector → controller → idle the landed → allocate (held rotor commands)
     every 100 samples:      divergence check
     every sample:           record (optional)
     every plant step:       plant (rotor lag, RK4 with the gyroscopic term and drag, ground contact)
@@ -1001,10 +1001,9 @@ class FlightsResult:
         if self.origin_nwu_m is not None:  # the state is the estimate, the plant state the truth (as simulate())
             scenario = scenario.relative_to(tuple(self.origin_nwu_m[i].tolist()))
             off = self.truth_offset_m[i]
-            truth = {"true_pos_nwu_m": state["pos_nwu_m"] + off, "true_vel_nwu_m_s": state["vel_nwu_m_s"],
+            truth = {"true_pos_nwu_m": None if state["pos_nwu_m"] is None else state["pos_nwu_m"] + off,
+                     "true_vel_nwu_m_s": state["vel_nwu_m_s"],
                      "true_euler_rad": state["euler_rad"]}
-            if truth["true_vel_nwu_m_s"] is None:
-                del truth["true_vel_nwu_m_s"]
             for k, (a, b) in zip(state, (_ERR_POS, _ERR_VEL, _ERR_EUL, _ERR_RATE)):
                 err = cols(a, b)
                 state[k] = None if state[k] is None or err is None else state[k] + err
@@ -1014,8 +1013,9 @@ class FlightsResult:
         info.update(meta or {})
         ref = scenario.reference_arrays(t)
         return TimeSeries(
-            t_s=t, pos_nwu_m=state["pos_nwu_m"], vel_nwu_m_s=zeros3(state["vel_nwu_m_s"]), euler_rad=state["euler_rad"],
-            euler_rate_rad_s=zeros3(state["euler_rate_rad_s"]), **truth, ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"],
+            t_s=t, pos_nwu_m=state["pos_nwu_m"], vel_nwu_m_s=zeros3(state["vel_nwu_m_s"]),
+            euler_rad=state["euler_rad"], euler_rate_rad_s=zeros3(state["euler_rate_rad_s"]), **truth,
+            ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"],
             ref_acc_nwu_m_s2=ref["acc"], ref_yaw_rad=ref["yaw"], euler_sp_rad=cols(16, 19), thrust_n=cols(19),
             torque_flu_nm=cols(20, 23), saturation=cols(23, dtype=np.int64), ctrl_error=cols(28, 34),
             sigma=cols(34, 40), rotor_speed_rad_s=cols(12, 16), rotor_cmd_rad_s=cols(24, 28),
