@@ -69,3 +69,12 @@ def test_a_copied_ptfsmc_flies_like_the_original():
                 continue  # (controllers holding closures do not pickle; deepcopy is what batch mode uses)
             got = exp.run("ptfsmc", controller=c).series
             assert np.array_equal(got.torque_flu_nm, ref.torque_flu_nm), method
+
+
+def test_the_default_engine_is_scalar_only_for_operators_without_a_batched_form():
+    from quadfo_mav.batch import default_engine
+    from quadfo_mav.experiment import prepare
+
+    assert default_engine(prepare(controllers=["ptfsmc"], output="attitude", sensors="gps")) == "vector"
+    assert default_engine(prepare(controllers=["ptfsmc"], fractional_method="gl")) == "scalar"
+    assert default_engine(prepare(controllers=["pid"], fractional_method="gl")) == "vector"

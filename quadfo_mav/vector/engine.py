@@ -328,6 +328,9 @@ def filter_advance(F: FilterArrays, u: np.ndarray, run, all_run: bool):
 
 
 # ==================================================================================== fractional operators
+BATCHED_FRACTIONAL_METHODS = ("sumexp", "oustaloup")
+"""The PTFSMC operator designs :class:`OperatorSumArrays` batches (those whose bank has the slot matrices)."""
+
 _BLAS_FLIGHTS = 96
 """Flights per matrix product of the operator bank: one block's state (87 × 96·12 floats, 800 kB) fits the
 L2 cache. The products run with BLAS limited to one thread (threadpoolctl): multithreaded OpenBLAS rounds

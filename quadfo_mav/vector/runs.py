@@ -16,7 +16,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..metrics import compute_metrics
-from .engine import metric_columns, simulate_flights
+from .engine import BATCHED_FRACTIONAL_METHODS, metric_columns, simulate_flights
 
 __all__ = ["run_samples", "run_shard", "unsupported", "DEFAULT_CHUNK"]
 
@@ -66,11 +66,10 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], ch
 def unsupported(exp) -> str | None:
     """Why the batched simulator cannot fly ``exp`` as simulate() would (None: it can): every output and
     sensing profile it can; not the PTFSMC operators without a batched form (``gl``)."""
-    if "ptfsmc" in exp.controllers:
-        c = exp.build("ptfsmc")
-        c = getattr(c, "outer", c)  # attitude output wraps the controller
-        if not hasattr(c._ops, "_w_slot"):
-            return f"fractional method {c.fractional_method!r} (the vector engine has sumexp and oustaloup)"
+    if "ptfsmc" in exp.controllers:  # by name: building a PTFSMC to look costs a second, and this runs per shard
+        method = exp.fractional_method or exp.gains["ptfsmc"].get("fractional_method")
+        if method not in BATCHED_FRACTIONAL_METHODS:
+            return f"fractional method {method!r} (the vector engine has {', '.join(BATCHED_FRACTIONAL_METHODS)})"
     return None
 
 
