@@ -8,10 +8,16 @@ gains, limits) are arrays of shape (N,) or (rows, N) built once at the start fro
 
 One step, in this order (:func:`simulate_flights` composes it once, before the loop):
 
-    at a control tick:  sense → land detector → controller → idle the landed → allocate (rotor commands held)
-    every 100 samples:  divergence check
-    every sample:       record (optional)
-    every plant step:   plant (rotor lag, RK4 with the gyroscopic term and drag, ground contact)
+    every estimator period: sensing regime (optional: mocap or gps, :mod:`.sensing`; the estimate error held)
+    at a control tick:      sense → land detector → controller → idle the landed → allocate (held rotor commands)
+    every 100 samples:      divergence check
+    every sample:           record (optional)
+    every plant step:       plant (rotor lag, RK4 with the gyroscopic term and drag, ground contact)
+
+The controller stage is one of :data:`CONTROLLER_ARRAYS` (``make(controllers, N)`` then
+``update(arrays, meas, ref, run, all_run) -> outputs``): PTFSMC, PTTSMM, the cascade PID, and attitude output
+(:class:`AutopilotAttitudeArrays`: any of them as the outer law, its attitude setpoint and thrust flown by the
+autopilot's attitude loop, :func:`attitude_loop_update`, the stage the cascade PID also ends with).
 
 The array functions follow the scalar code's order of operations term by term, so that each flight's
 arithmetic is the reference's, bit for bit; the PTFSMC operator bank runs the scalar bank's own matrices
@@ -21,8 +27,10 @@ within 5 s). Controllers of landed flights are not stepped (their state is held 
 simulate(). Not matched: when a flight diverges, the time reported can differ from simulate()'s (it checks
 every 100 samples and at non-finite rotor commands; the scalar loop also stops at a math error).
 
-Sensing: ``sense`` adds each flight's own seeded white noise to the true state (the seam for an estimator:
-any function ``(X, t, tick) -> (pos, vel, euler, rate, residual)`` arrays can replace it).
+Sensing: ``sense`` adds the regime's estimate error (``sensors``: mocap or gps, each flight's noise from its
+own seed, after simulate()'s pre-roll, the scenario flown from the estimated start) and each flight's seeded
+white noise to the true state. A caller's ``sensing(t, X) -> (pos, vel, euler, rate, residual)`` can replace
+it instead.
 
 Memory: O(N) state plus the optional record (41 floats per recorded sample and flight).
 """
@@ -37,7 +45,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..controllers.pid import CascadePID
+from ..controllers.autopilot_attitude import AutopilotAttitude
+from ..controllers.pid import AttitudeLoop, CascadePID
 from ..controllers.ptfsmc import ERROR_LIMIT, PTFSMC
 from ..controllers.pttsmm import PTTSMM
 from ..land_detector import LandDetectorConfig
@@ -46,12 +55,25 @@ from ..scenario import Scenario, _min_jerk
 from ..simulate import _NCOL, check_steps
 from ..state import SAT_ROTOR, SAT_THRUST, SAT_TILT, SAT_TORQUE, SAT_VERTICAL
 from ..timeseries import TimeSeries
+from .sensing import preroll, regime_init, regime_step
 
-__all__ = ["simulate_flights", "FlightsResult", "METRIC_COLUMNS"]
+__all__ = ["simulate_flights", "FlightsResult", "METRIC_COLUMNS", "SENSED_COLUMNS", "metric_columns"]
 
 METRIC_COLUMNS = (0, 2, 4, 6, 8, 10, 16, 17, 18, 19, 20, 21, 22, 23, 34, 35, 36, 37, 38, 39, 40)
 """The columns of simulate()'s row that :func:`quadfo_mav.metrics.compute_metrics` reads (angles, positions,
 attitude setpoint, thrust, torques, saturation, σ, landed): 21 of 41, for campaigns that record only them."""
+
+SENSED_COLUMNS = tuple(range(_NCOL, _NCOL + 12))
+"""With a sensing regime the record has 12 more columns after simulate()'s 41: the estimate's error (estimate −
+truth) in position, velocity, Euler angles and body rates, as simulate() keeps it beside its row."""
+_ERR_POS, _ERR_VEL, _ERR_EUL, _ERR_RATE = (_NCOL, _NCOL + 3), (_NCOL + 3, _NCOL + 6), (_NCOL + 6, _NCOL + 9), \
+    (_NCOL + 9, _NCOL + 12)
+
+
+def metric_columns(sensed: bool) -> tuple[int, ...]:
+    """:data:`METRIC_COLUMNS`, plus the position and attitude estimate errors with a sensing regime (the metrics
+    are taken on what the controller saw, the estimate, as simulate()'s series has it)."""
+    return METRIC_COLUMNS + (tuple(range(*_ERR_POS)) + tuple(range(*_ERR_EUL)) if sensed else ())
 
 _L = ERROR_LIMIT
 _PI = math.pi
@@ -306,6 +328,9 @@ def filter_advance(F: FilterArrays, u: np.ndarray, run, all_run: bool):
 
 
 # ==================================================================================== fractional operators
+BATCHED_FRACTIONAL_METHODS = ("sumexp", "oustaloup")
+"""The PTFSMC operator designs :class:`OperatorSumArrays` batches (those whose bank has the slot matrices)."""
+
 _BLAS_FLIGHTS = 96
 """Flights per matrix product of the operator bank: one block's state (87 × 96·12 floats, 800 kB) fits the
 L2 cache. The products run with BLAS limited to one thread (threadpoolctl): multithreaded OpenBLAS rounds
@@ -645,22 +670,13 @@ def pttsmm_update(C: PTTSMMArrays, meas, ref, run, all_run: bool) -> dict:
 
 
 # =================================================================================================== PID
-class PIDArrays:
-    """Gains and state of :class:`~quadfo_mav.controllers.pid.CascadePID` for N flights."""
+class AttitudeLoopArrays:
+    """Gains and state of :class:`~quadfo_mav.controllers.pid.AttitudeLoop` (attitude P + rate PID) for N
+    flights: the cascade PID's inner loops, and the autopilot's attitude loop of attitude output."""
 
-    def __init__(self, ctrls: Sequence[CascadePID], n: int):
-        P = [c.position for c in ctrls]
-        A = [c.attitude for c in ctrls]
-        self.dt = _col([p.dt_s for p in P])
-        self.p_pos = _rows([p._p_pos for p in P]).T
-        self.vmax_xy = _col([p._vmax_xy for p in P])
-        self.vmax_up = _col([p._vmax_up for p in P])
-        self.vmax_dn = _col([p._vmax_dn for p in P])
-        self.v_kp, self.v_ki, self.v_kd = (_rows([getattr(p, k) for p in P]).T for k in ("_kp", "_ki", "_kd"))
-        self.v_lim = _rows([p._int_lim for p in P]).T
-        self.v_kf = _col([p._k_d for p in P])
-        self.g = _col([p.vehicle.gravity_m_s2 for p in P])
-        self.tv = ThrustVectorArrays([p._limits for p in P], [p.vehicle.mass_kg for p in P])
+    def __init__(self, loops: Sequence[AttitudeLoop], n: int):
+        A = loops
+        self.dt = _col([a.dt_s for a in A])
         self.p_att = _rows([a._p_att for a in A]).T
         self.rate_max = _rows([a._rate_max for a in A]).T
         self.r_kp, self.r_ki, self.r_kd = (_rows([getattr(a, k) for a in A]).T for k in ("_kp", "_ki", "_kd"))
@@ -671,9 +687,6 @@ class PIDArrays:
         self.t_max = _col([a.vehicle.thrust_max_n for a in A])
         self.t_min = _col([a.vehicle.thrust_min_n for a in A])
         self.tl = TorqueLimitArrays([a.vehicle for a in A])
-        self.v_int = np.zeros((3, n))
-        self.v_prev = np.zeros((3, n))
-        self.v_dot = np.zeros((3, n))
         self.r_int = np.zeros((3, n))
         self.r_prev = np.zeros((3, n))
         self.r_dot = np.zeros((3, n))
@@ -681,9 +694,78 @@ class PIDArrays:
         self.started = np.zeros(n, dtype=bool)
 
     def reset(self, idx: np.ndarray) -> None:
-        for a in (self.v_int, self.v_prev, self.v_dot, self.r_int, self.r_prev, self.r_dot, self.sat_sign):
+        for a in (self.r_int, self.r_prev, self.r_dot, self.sat_sign):
             a[:, idx] = 0.0
         self.started[idx] = False
+
+
+def attitude_loop_update(C: AttitudeLoopArrays, eul, rate, euler_sp, yaw_rate_ff, thrust, run, all_run: bool):
+    """AttitudeLoop.update for every flight: (thrust limited, torques (tx, ty, tz), torque saturated) of the
+    attitude setpoint ``euler_sp`` (φd, θd, ψd) and ``thrust``; the state advances where ``run``."""
+    keep = None if all_run else ~run
+
+    def commit(old, new):
+        return new if keep is None else np.where(keep, old, new)
+
+    phi_d, theta_d, yaw_sp = euler_sp
+    phi, theta, psi = eul
+    # attitude P → rate setpoint
+    ea = np.stack([phi_d - phi, theta_d - theta, _wrap(yaw_sp - psi)])
+    r = C.p_att * _finite(ea)
+    r[0] += 0.0
+    r[1] += 0.0
+    r[2] += yaw_rate_ff
+    r = np.where(r > C.rate_max, C.rate_max, np.where(r < -C.rate_max, -C.rate_max, r))
+    # rate PID
+    dt = C.dt
+    th = _finite(thrust, C.weight)
+    th = np.where(th > C.t_max, C.t_max, np.where(th < C.t_min, C.t_min, th))
+    meas_r = _finite(rate)
+    rprev = np.where(run & ~C.started, meas_r, C.r_prev)
+    er = _finite(r) - meas_r
+    r_dot = C.r_dot + C.r_kf * ((meas_r - rprev) / dt - C.r_dot)
+    s = C.sat_sign
+    frozen = (s != 0.0) & ((er > 0.0) == (s > 0.0))
+    ri = C.r_int + C.r_ki * er * dt
+    ri = np.where(ri > C.r_lim, C.r_lim, np.where(ri < -C.r_lim, -C.r_lim, ri))
+    r_int = np.where(frozen, C.r_int, ri)
+    u = C.r_kp * er + r_int - C.r_kd * r_dot
+    t = u * C.scale
+    cx, cy, cz, sat = clamp_torque(C.tl, th, t[0], t[1], t[2])
+    cc = np.stack([cx, cy, cz])
+    sat_sign = np.where(cc == t, 0.0, np.where(t > cc, 1.0, -1.0))
+    C.r_int, C.r_dot, C.r_prev = commit(C.r_int, r_int), commit(C.r_dot, r_dot), commit(C.r_prev, meas_r)
+    C.sat_sign = commit(C.sat_sign, sat_sign)
+    C.started |= run
+    return th, (cx, cy, cz), sat
+
+
+class PIDArrays:
+    """Gains and state of :class:`~quadfo_mav.controllers.pid.CascadePID` for N flights."""
+
+    def __init__(self, ctrls: Sequence[CascadePID], n: int):
+        P = [c.position for c in ctrls]
+        self.dt = _col([p.dt_s for p in P])
+        self.p_pos = _rows([p._p_pos for p in P]).T
+        self.vmax_xy = _col([p._vmax_xy for p in P])
+        self.vmax_up = _col([p._vmax_up for p in P])
+        self.vmax_dn = _col([p._vmax_dn for p in P])
+        self.v_kp, self.v_ki, self.v_kd = (_rows([getattr(p, k) for p in P]).T for k in ("_kp", "_ki", "_kd"))
+        self.v_lim = _rows([p._int_lim for p in P]).T
+        self.v_kf = _col([p._k_d for p in P])
+        self.g = _col([p.vehicle.gravity_m_s2 for p in P])
+        self.tv = ThrustVectorArrays([p._limits for p in P], [p.vehicle.mass_kg for p in P])
+        self.attitude = AttitudeLoopArrays([c.attitude for c in ctrls], n)
+        self.v_int = np.zeros((3, n))
+        self.v_prev = np.zeros((3, n))
+        self.v_dot = np.zeros((3, n))
+        self.started = np.zeros(n, dtype=bool)
+
+    def reset(self, idx: np.ndarray) -> None:
+        for a in (self.v_int, self.v_prev, self.v_dot):
+            a[:, idx] = 0.0
+        self.started[idx] = False
+        self.attitude.reset(idx)
 
 
 def _hypot_exact(vx, vy):
@@ -736,36 +818,12 @@ def pid_update(C: PIDArrays, meas, ref, run, all_run: bool) -> dict:
     vi = np.where(vi > C.v_lim[2], C.v_lim[2], np.where(vi < -C.v_lim[2], -C.v_lim[2], vi))
     v_int[2] = np.where(integ, vi, v_int[2])
     C.v_int, C.v_dot, C.v_prev = commit(C.v_int, v_int), commit(C.v_dot, v_dot), commit(C.v_prev, velf)
-    yaw_sp = ref["yaw"]
-    # attitude P → rate setpoint
-    phi, theta, psi = eul
-    ea = np.stack([phi_d - phi, theta_d - theta, _wrap(yaw_sp - psi)])
-    r = C.p_att * _finite(ea)
-    r[0] += 0.0
-    r[1] += 0.0
-    r[2] += ref["yaw_rate"]
-    r = np.where(r > C.rate_max, C.rate_max, np.where(r < -C.rate_max, -C.rate_max, r))
-    # rate PID
-    th = _finite(thrust, C.weight)
-    th = np.where(th > C.t_max, C.t_max, np.where(th < C.t_min, C.t_min, th))
-    meas_r = _finite(rate)
-    rprev = np.where(first, meas_r, C.r_prev)
-    er = _finite(r) - meas_r
-    r_dot = C.r_dot + C.r_kf * ((meas_r - rprev) / dt - C.r_dot)
-    s = C.sat_sign
-    frozen = (s != 0.0) & ((er > 0.0) == (s > 0.0))
-    ri = C.r_int + C.r_ki * er * dt
-    ri = np.where(ri > C.r_lim, C.r_lim, np.where(ri < -C.r_lim, -C.r_lim, ri))
-    r_int = np.where(frozen, C.r_int, ri)
-    u = C.r_kp * er + r_int - C.r_kd * r_dot
-    t = u * C.scale
-    cx, cy, cz, sat = clamp_torque(C.tl, th, t[0], t[1], t[2])
-    cc = np.stack([cx, cy, cz])
-    sat_sign = np.where(cc == t, 0.0, np.where(t > cc, 1.0, -1.0))
-    C.r_int, C.r_dot, C.r_prev = commit(C.r_int, r_int), commit(C.r_dot, r_dot), commit(C.r_prev, meas_r)
-    C.sat_sign = commit(C.sat_sign, sat_sign)
     C.started |= run
+    yaw_sp = ref["yaw"]
+    th, (cx, cy, cz), sat = attitude_loop_update(C.attitude, eul, rate, (phi_d, theta_d, yaw_sp), ref["yaw_rate"],
+                                                 thrust, run, all_run)
     flags = flags | np.where(sat, SAT_TORQUE, 0)
+    phi, theta, psi = eul
     err = np.empty((6,) + phi.shape)
     err[0:3] = pos - ref["pos"]
     err[3], err[4], err[5] = phi - phi_d, theta - theta_d, _wrap(psi - yaw_sp)
@@ -773,10 +831,64 @@ def pid_update(C: PIDArrays, meas, ref, run, all_run: bool) -> dict:
             "error": err, "sigma": np.zeros_like(err)}
 
 
+# ===================================================================================== attitude output
+class AutopilotAttitudeArrays:
+    """:class:`~quadfo_mav.controllers.autopilot_attitude.AutopilotAttitude` for N flights: the outer
+    controller's arrays (any kind of :data:`CONTROLLER_ARRAYS`), the autopilot's attitude loop, each flight's
+    call count (the outer law runs on every ``every``-th call since its last reset) and the held outer output."""
+
+    def __init__(self, ctrls: Sequence[AutopilotAttitude], n: int):
+        everies = {c.outer_every for c in ctrls}
+        if len(everies) != 1:
+            raise ValueError("attitude-output flights of one batch must share the outer controller's period")
+        self.every = everies.pop()
+        make, self.outer_update = CONTROLLER_ARRAYS[type(ctrls[0].outer)]
+        self.outer = make([c.outer for c in ctrls], n)
+        self.inner = AttitudeLoopArrays([c.inner for c in ctrls], n)
+        self.k = np.zeros(n, dtype=np.int64)
+        self.held: dict | None = None
+
+    def reset(self, idx: np.ndarray) -> None:
+        self.outer.reset(idx)
+        self.inner.reset(idx)
+        self.k[idx] = 0
+
+
+def _hold(held: dict | None, new: dict, due: np.ndarray, all_due: bool) -> dict:
+    """The outer output where ``due``, the held one elsewhere."""
+    if held is None or all_due:
+        return new
+    out = {}
+    for key, v in new.items():
+        if isinstance(v, tuple):
+            out[key] = tuple(np.where(due, a, b) for a, b in zip(v, held[key]))
+        else:
+            out[key] = np.where(due, v, held[key])
+    return out
+
+
+def autopilot_attitude_update(C: AutopilotAttitudeArrays, meas, ref, run, all_run: bool) -> dict:
+    """AutopilotAttitude.update for every flight: the outer law where its call is due (held elsewhere), then
+    the autopilot's attitude loop on its attitude setpoint and thrust; the command's flags are the outer
+    law's without its torque saturation, plus the attitude loop's."""
+    due = run & (C.k % C.every == 0)
+    if due.any():
+        all_due = bool(due.all())
+        C.held = _hold(C.held, C.outer_update(C.outer, meas, ref, due, all_due), due, all_due)
+    C.k += run
+    h = C.held
+    th, torque, sat = attitude_loop_update(C.inner, meas[2], meas[3], h["euler_sp"], ref["yaw_rate"], h["thrust"],
+                                           run, all_run)
+    flags = (h["flags"] & ~SAT_TORQUE) | np.where(sat, SAT_TORQUE, 0)
+    return {"thrust": th, "torque": torque, "euler_sp": h["euler_sp"], "flags": flags, "error": h["error"],
+            "sigma": h["sigma"]}
+
+
 CONTROLLER_ARRAYS: dict[type, tuple[type, Callable]] = {
     PTFSMC: (PTFSMCArrays, ptfsmc_update),
     PTTSMM: (PTTSMMArrays, pttsmm_update),
     CascadePID: (PIDArrays, pid_update),
+    AutopilotAttitude: (AutopilotAttitudeArrays, autopilot_attitude_update),
 }
 
 
@@ -856,6 +968,12 @@ class FlightsResult:
     wall_s: float
     steps: int
     meta: dict = field(default_factory=dict)
+    origin_nwu_m: np.ndarray | None = None
+    """(N, 3) with a sensing regime: where each flight's estimate put its start, the origin its scenario was
+    flown from (``scenario.relative_to``, as simulate() flies it); None without."""
+    truth_offset_m: np.ndarray | None = None
+    """(N, 3) with a sensing regime: each flight's mean position error over the pre-roll's last second
+    (simulate()'s ``meta.truth_offset_at_start_m``)."""
 
     def series(self, i: int, scenario: Scenario, meta: Mapping[str, Any] | None = None) -> TimeSeries:
         """Flight ``i`` as the TimeSeries simulate() would return (``scenario``: that flight's)."""
@@ -875,16 +993,32 @@ class FlightsResult:
         def zeros3(v):
             return np.broadcast_to(0.0, (m, 3)) if v is None else v
         t = self.t_s[:m]
-        ref = scenario.reference_arrays(t)
         info = dict(self.meta)
         info["diverged_at_s"] = None if math.isnan(self.diverged_at_s[i]) else float(self.diverged_at_s[i])
         info["diverged_reason"] = self.reason[i]
         if self.landed_at_s is not None:
             info["landed_at_s"] = None if math.isnan(self.landed_at_s[i]) else float(self.landed_at_s[i])
+        state = {"pos_nwu_m": cols(6, 11, 2), "vel_nwu_m_s": cols(7, 12, 2), "euler_rad": cols(0, 5, 2),
+                 "euler_rate_rad_s": cols(1, 6, 2)}
+        truth = {}
+        if self.origin_nwu_m is not None:  # the state is the estimate, the plant state the truth (as simulate())
+            scenario = scenario.relative_to(tuple(self.origin_nwu_m[i].tolist()))
+            off = self.truth_offset_m[i]
+            truth = {"true_pos_nwu_m": None if state["pos_nwu_m"] is None else state["pos_nwu_m"] + off,
+                     "true_vel_nwu_m_s": state["vel_nwu_m_s"],
+                     "true_euler_rad": state["euler_rad"]}
+            for k, (a, b) in zip(state, (_ERR_POS, _ERR_VEL, _ERR_EUL, _ERR_RATE)):
+                err = cols(a, b)
+                state[k] = None if state[k] is None or err is None else state[k] + err
+            if state["euler_rad"] is not None:
+                state["euler_rad"][:, 2] = (state["euler_rad"][:, 2] + np.pi) % (2 * np.pi) - np.pi
+            info["truth_offset_at_start_m"] = [float(v) for v in off]
         info.update(meta or {})
+        ref = scenario.reference_arrays(t)
         return TimeSeries(
-            t_s=t, pos_nwu_m=cols(6, 11, 2), vel_nwu_m_s=zeros3(cols(7, 12, 2)), euler_rad=cols(0, 5, 2),
-            euler_rate_rad_s=zeros3(cols(1, 6, 2)), ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"],
+            t_s=t, pos_nwu_m=state["pos_nwu_m"], vel_nwu_m_s=zeros3(state["vel_nwu_m_s"]),
+            euler_rad=state["euler_rad"], euler_rate_rad_s=zeros3(state["euler_rate_rad_s"]), **truth,
+            ref_pos_nwu_m=ref["pos"], ref_vel_nwu_m_s=ref["vel"],
             ref_acc_nwu_m_s2=ref["acc"], ref_yaw_rad=ref["yaw"], euler_sp_rad=cols(16, 19), thrust_n=cols(19),
             torque_flu_nm=cols(20, 23), saturation=cols(23, dtype=np.int64), ctrl_error=cols(28, 34),
             sigma=cols(34, 40), rotor_speed_rad_s=cols(12, 16), rotor_cmd_rad_s=cols(24, 28),
@@ -894,12 +1028,20 @@ class FlightsResult:
 
 class _References:
     """The scenario's references per flight (flights differ by their start, which the first waypoint's
-    segment starts from): the arrays of Scenario.reference_arrays, evaluated the same way."""
+    segment starts from, and, flown relative to an estimated start, by their waypoints): the arrays of
+    Scenario.reference_arrays, evaluated the same way."""
 
-    def __init__(self, scenario: Scenario, starts: np.ndarray):
+    def __init__(self, scenario: Scenario, starts: np.ndarray, origins: np.ndarray | None = None):
+        """``starts`` (N, 3): each flight's scenario start; ``origins`` (N, 3): fly flight i's scenario
+        ``relative_to(origins[i])`` (the waypoints keep their offsets from the start) instead."""
         self.sc = scenario
         n = starts.shape[0]
-        self.starts = starts.T.copy()  # (3, N)
+        wps = np.asarray(scenario.waypoint_pos_nwu_m, dtype=float).reshape(-1, 3)[:, :, None]  # (W, 3, 1)
+        if origins is None:
+            self.starts = starts.T.copy()  # (3, N)
+        else:  # Scenario.relative_to without a yaw: origin + (waypoint - start), coordinate by coordinate
+            self.starts = origins.T.copy()
+            wps = self.starts[None] + (wps - starts.T[None])
         self.times = list(scenario.waypoint_times_s)
         W = len(self.times)
         self.prev = np.zeros((W, 3, n))
@@ -907,10 +1049,10 @@ class _References:
         self.prev_yaw = np.zeros(W)
         self.dyaw = np.zeros(W)
         for k in range(W):
-            _, prev_yaw, pos, yaw = scenario._segment(k)
-            prev = self.starts if k == 0 else np.asarray(scenario.waypoint_pos_nwu_m[k - 1], dtype=float)[:, None]
+            _, prev_yaw, _, yaw = scenario._segment(k)
+            prev = self.starts if k == 0 else wps[k - 1]
             self.prev[k] = prev
-            self.delta[k] = np.asarray(pos, dtype=float)[:, None] - prev
+            self.delta[k] = wps[k] - prev
             self.prev_yaw[k], self.dyaw[k] = prev_yaw, yaw - prev_yaw
         self._cache_k = None
         self._cache = None
@@ -963,7 +1105,29 @@ class _Noise:
         return w
 
 
+def _sensing_start(sensors, seeds: Sequence[int], plants: Sequence[VehicleParams], X: np.ndarray, dt_s: float,
+                   preroll_s: float):
+    """(regime, plant steps per regime step, origins (N, 3), truth offsets (N, 3)) of a sensing regime, after
+    simulate()'s pre-roll on the vehicles at rest ``X``; (None, 0, None, None) without one."""
+    if sensors is None or sensors.profile == "perfect":
+        return None, 0, None, None
+    gravity = {p.gravity_m_s2 for p in plants}
+    if len(gravity) != 1:
+        raise ValueError("flights of one sensing batch must share the gravity (the estimator takes one)")
+    regime = regime_init(sensors, seeds, gravity.pop())
+    every = int(round(regime.period_us * 1e-6 / dt_s))
+    if every < 1 or abs(every * dt_s - regime.period_us * 1e-6) > 1e-9:
+        raise ValueError(f"estimator period {regime.period_us * 1e-6:g} s must be a whole multiple of the plant "
+                         f"step {dt_s!r} s")
+    offset = preroll(regime, X, preroll_s)
+    e0 = regime.err[0:3]
+    origins = np.stack([X[6] + e0[0], X[8] + e0[1], X[10] + e0[2]], axis=1)
+    return regime, every, origins, offset
+
+
 def _group_key(c) -> tuple:
+    if isinstance(c, AutopilotAttitude):
+        return ("attitude", c.outer_every, c.inner.dt_s) + _group_key(c.outer)
     if isinstance(c, PTFSMC):
         return ("ptfsmc", c.fractional_method, repr(c.fractional_options), c.gains["position"]["alpha"],
                 c.gains["attitude"]["alpha"], c.dt_s)
@@ -983,7 +1147,11 @@ def _merge(parts: list, n: int, wall: float) -> FlightsResult:
     landed = None if r0.landed_at_s is None else np.full(n, np.nan)
     reason = [""] * n
     t_s = r0.t_s
+    sensed = r0.origin_nwu_m is not None
+    origin, offset = (np.empty((n, 3)), np.empty((n, 3))) if sensed else (None, None)
     for idx, r in parts:
+        if sensed:
+            origin[idx], offset[idx] = r.origin_nwu_m, r.truth_offset_m
         if rec is not None:
             m = r.record.shape[0]
             rec[:m, :, idx] = r.record
@@ -996,7 +1164,8 @@ def _merge(parts: list, n: int, wall: float) -> FlightsResult:
         for j, i in enumerate(idx):
             reason[i] = r.reason[j]
     return FlightsResult(n=n, t_s=t_s, record=rec, columns=r0.columns, recorded=recorded, diverged_at_s=div,
-                         reason=reason, landed_at_s=landed, wall_s=wall, steps=r0.steps, meta=r0.meta)
+                         reason=reason, landed_at_s=landed, wall_s=wall, steps=r0.steps, meta=r0.meta,
+                         origin_nwu_m=origin, truth_offset_m=offset)
 
 
 def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams], scenario: Scenario, *,
@@ -1007,6 +1176,7 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                      escape_m: float = 1e3, record_every: int | None = None,
                      record_columns: Sequence[int] | None = None,
                      sensing: Callable[[float, np.ndarray], tuple] | None = None,
+                     sensors=None, sensing_preroll_s: float = 5.0,
                      meta: Mapping[str, Any] | None = None) -> FlightsResult:
     """Fly N flights together; flight i is ``simulate(controllers[i], Plant(plants[i]), scenario_i, ...)``.
 
@@ -1028,9 +1198,17 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
       see at each control tick, from the true state ``X`` (16, N); arrays (3, N) ×4 and (N,), NWU/FLU as
       :class:`~quadfo_mav.state.VehicleState`. Default: the truth plus each flight's seeded white noise. The
       seam for a sensor model and estimator (a function with a leading flight axis wraps with ``.T``).
+    - ``sensors``: a :class:`~quadfo_mav.sensing.SensorConfig` whose profile is ``mocap`` or ``gps`` (one profile
+      per call): the controllers and land detectors see that regime's estimate, each flight's noise from its own
+      ``noise_seed``, as ``simulate(..., sensors=sensors, seed=noise_seed[i], sensing_preroll_s=...)`` flies it
+      (pre-roll at rest, the scenario flown relative to the estimated start, :mod:`.sensing`); the record gets
+      :data:`SENSED_COLUMNS` and the result ``origin_nwu_m`` and ``truth_offset_m``, so that ``series(i)`` is
+      simulate()'s, estimate as the state and ``true_*`` beside it.
     """
     wall0 = time.perf_counter()
     n_flights = len(controllers)
+    if sensing is not None and sensors is not None and sensors.profile != "perfect":
+        raise ValueError("give a sensing function or a sensing profile (sensors), not both")
     if len(plants) != n_flights:
         raise ValueError(f"{len(plants)} plants for {n_flights} controllers")
     keys = [_group_key(c) for c in controllers]
@@ -1038,7 +1216,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         per_flight = dict(models=models, starts_nwu_m=starts_nwu_m, disturbance_scale=disturbance_scale,
                           noise_seed=noise_seed, sensor_noise=sensor_noise)
         common = dict(dt_s=dt_s, control_dt_s=control_dt_s, duration_s=duration_s, land_detector=land_detector,
-                      escape_m=escape_m, record_every=record_every, record_columns=record_columns, meta=meta)
+                      escape_m=escape_m, record_every=record_every, record_columns=record_columns, meta=meta,
+                      sensors=sensors, sensing_preroll_s=sensing_preroll_s)
         if sensing is not None:
             raise ValueError("a sensing function needs one controller design per call (it sees all N flights)")
         parts = []
@@ -1064,18 +1243,21 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     sn = scenario.sensor_noise
     noise4 = (np.tile([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], (N, 1))
               if sensor_noise is None else np.asarray(sensor_noise, dtype=float).reshape(N, 4))
-    noise = _Noise([0] * N if noise_seed is None else noise_seed, np.repeat(noise4, 3, axis=1))
+    seeds = [0] * N if noise_seed is None else [int(s) for s in noise_seed]
+    noise = _Noise(seeds, np.repeat(noise4, 3, axis=1))
 
     P = PlantArrays(plants, dt_s)
     C = make_arrays(controllers, N)
     A = AllocationArrays(models)
-    R = _References(scenario, starts)
     X = np.zeros((16, N))
     X[4] = scenario.start_yaw_rad
     X[6], X[8], X[10] = starts[:, 0], starts[:, 1], np.maximum(starts[:, 2], 0.0)
     X[12:16] = P.lo
+    regime, sense_every, origins, truth_offset = _sensing_start(sensors, seeds, plants, X, dt_s, sensing_preroll_s)
+    R = _References(scenario, starts, origins)
     D = None if land_detector is None else LandArrays(land_detector, [m.mass_kg for m in models],
-                                                      [m.gravity_m_s2 for m in models], X[10].copy())
+                                                      [m.gravity_m_s2 for m in models],
+                                                      X[10].copy() if origins is None else origins[:, 2].copy())
     landed_at = np.full(N, np.nan)
     last_thrust = np.full(N, np.inf)
     idle = np.tile(P.lo, (4, 1))
@@ -1093,19 +1275,26 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         rec_idx = np.arange(0, n, record_every)
         if rec_idx[-1] != n - 1:
             rec_idx = np.append(rec_idx, n - 1)
-        columns = tuple(range(_NCOL)) if record_columns is None else tuple(int(c) for c in record_columns)
+        ncol = _NCOL + (len(SENSED_COLUMNS) if regime is not None else 0)
+        columns = tuple(range(ncol)) if record_columns is None else tuple(int(c) for c in record_columns)
+        if any(not 0 <= c < ncol for c in columns):
+            raise ValueError(f"record_columns {columns!r}: columns must lie in 0..{ncol - 1}")
         rec = np.empty((rec_idx.shape[0], len(columns), N))
-        full = np.empty((_NCOL, N))
+        full = np.empty((ncol, N))
         keep = np.asarray(columns, dtype=np.intp)
-        every_column = columns == tuple(range(_NCOL))
+        every_column = columns == tuple(range(ncol))
     else:
         columns = ()
     nrec = 0
 
     # --------------------------------------------------------------------------- the step, as stages
     def sense(t: float) -> tuple:
-        """(pos, vel, euler, rate (3, N) each, residual (N,)): true state plus each flight's noise."""
+        """(pos, vel, euler, rate (3, N) each, residual (N,)): true state (plus the regime's estimate error)
+        plus each flight's noise."""
         pos, vel, eul, rate = X[6:12:2], X[7:12:2], X[0:6:2], X[1:6:2]
+        if regime is not None:
+            e = regime.err
+            pos, vel, eul, rate = pos + e[0:3], vel + e[3:6], eul + e[6:9], rate + e[9:12]
         if noise.noisy:
             w = noise.next()
             pos, vel, eul, rate = pos + w[0:3], vel + w[3:6], eul + w[6:9], rate + w[9:12]
@@ -1181,6 +1370,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
             t_block = (np.arange(b0, b1) * dt_s).tolist()
             dist = base.disturbance_array(np.arange(b0, b1) * dt_s)  # (block, 6) of the unscaled profile
             for i, ti, di in zip(range(b0, b1), t_block, dist):
+                if regime is not None and i % sense_every == 0:
+                    regime_step(regime, X)
                 if i % every == 0:
                     control_tick(ti)
                     bad = ~np.isfinite(omega).all(axis=0)
@@ -1199,6 +1390,8 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                     row[:16] = X
                     row[16:40] = ctrl_row
                     row[40] = landed_row
+                    if regime is not None:
+                        row[_NCOL:] = regime.err
                     if not every_column:
                         np.take(full, keep, axis=0, out=rec[nrec])
                     nrec += 1
@@ -1215,9 +1408,12 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
         info["land_detector"] = land_detector.as_config()
     if record_every is not None and record_every > 1:
         info["recorded_every"] = record_every
+    if regime is not None:
+        info.update(sensors=sensors.profile, truth_reference="simulation (plant state)",
+                    sensing_preroll_s=sensing_preroll_s)
     info.update(meta or {})
     return FlightsResult(n=N, t_s=None if rec is None else rec_idx[:nrec] * dt_s, record=rec, columns=columns,
                          recorded=recorded,
                          diverged_at_s=diverged_at, reason=reason,
                          landed_at_s=None if D is None else landed_at, wall_s=time.perf_counter() - wall0,
-                         steps=n - 1, meta=info)
+                         steps=n - 1, meta=info, origin_nwu_m=origins, truth_offset_m=truth_offset)
