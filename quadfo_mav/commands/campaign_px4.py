@@ -11,9 +11,11 @@ appended to ``OUT/flights.jsonl`` as soon as it ends (flushed), so an interrupte
 and a restarted one (same ``--out``) resumes with the flights still missing. The table gives, per controller:
 exit codes, flights landed (PX4's ON_GROUND) and disarmed, clean landings
 (:meth:`~quadfo_mav.testing.px4_flight.Px4Flight.landing_problems`, as tests/test_px4_sih.py), and the
-median [min, max] of the tracking RMSE on the estimate (EKF2's LOCAL_POSITION_NED), whole flight and 10-50 s.
-Tracking on SIH's ground truth needs ``quadfo-mav fly --truth`` (issue 11, part 2): its columns read "n/a" until
-then (``truth_rmse_cm`` in each record is the seam).
+median [min, max] of the tracking RMSE over 0-50 s of scenario time (up to the hand-over to PX4's LAND) on the
+estimate (EKF2's LOCAL_POSITION_NED, what the controller flies on) and on SIH's ground truth (HIL_STATE_QUATERNION,
+recorded per flight beside the client), EKF2's own error (estimate − truth), and the ground contacts in flight seen
+on the truth (:func:`quadfo_mav.testing.px4_flight.truth_window`). ``--reanalyse`` measures the flights already in
+``OUT`` again from their run directories (after the analysis changed) before flying the missing ones.
 
 PX4's UDP ports are fixed: run one campaign per host or network namespace.
 """
@@ -44,6 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run PX4, the client and the relay under SCHED_FIFO at PRIO (needs CAP_SYS_NICE)")
     parser.add_argument("--scenario", default="paper", metavar="NAME|FILE")
     parser.add_argument("--out", default=None, metavar="DIR", help="campaign directory (default runs/px4-<time>)")
+    parser.add_argument("--reanalyse", action="store_true",
+                        help="measure the flights already in --out again from their run directories")
 
 
 def flight_record(res, controller: str, index: int) -> dict:
@@ -55,7 +59,8 @@ def flight_record(res, controller: str, index: int) -> dict:
         "left_offboard": res.left_offboard, "excursion": "excursion" in res.flight_log, "clean_landing": not problems,
         "problems": problems,
         "rmse_cm": list(res.rmse_cm), "rmse_cm_10_50": list(res.rmse_cm_10_50),
-        "truth_rmse_cm": None, "truth_rmse_cm_10_50": None,
+        "est_rmse_cm_0_50": list(res.rmse_est_cm_0_50), "truth_rmse_cm": list(res.rmse_truth_cm_0_50),
+        "ekf2_error_cm": list(res.ekf2_error_cm_0_50), "contact_in_flight_s": res.contact_in_flight_s,
         "landing_s": L.duration_s, "drift_truth_m": L.drift_truth_m, "slide_truth_m": L.slide_truth_m,
         "after_on_ground_truth_m": L.after_on_ground_truth_m, "climb_truth_m": L.climb_truth_m,
         "wall_s": res.wall_s, "exit_line": _exit_line(res.flight_log) or res.stderr[-200:],
@@ -87,11 +92,17 @@ def _spread(values: list) -> str:
     return f"{np.median(v):.1f} [{v.min():.1f}, {v.max():.1f}]"
 
 
+def _axes(rs: list[dict], key: str) -> str:
+    """x / y / z of a per-flight (3,) figure as median [min, max]; n/a where the records lack it."""
+    return " / ".join(_spread([(r.get(key) or [None] * 3)[k] for r in rs]) for k in range(3))
+
+
 def table(records: list[dict], controllers: tuple[str, ...]) -> str:
-    """The markdown table of a campaign."""
-    head = ("| controller | flights | exit codes | landed / disarmed | clean landings | RMSE x / y / z, whole "
-            "flight (cm), median [min, max] | RMSE 10-50 s (cm) | on truth | slide below 0.2 m (m), max |\n"
-            "|---|---|---|---|---|---|---|---|---|")
+    """The markdown table of a campaign: cm, median [min, max] over the flights, scenario time 0-50 s."""
+    head = ("| controller | flights | exit codes | landed / disarmed | clean landings | RMSE x / y / z on the estimate "
+            "| RMSE x / y / z on the truth | EKF2 error (estimate − truth) RMS x / y / z | ground contact in flight "
+            "(truth): flights, longest | slide below 0.2 m (m), max |\n"
+            "|---|---|---|---|---|---|---|---|---|---|")
     rows = [head]
     for c in controllers:
         rs = [r for r in records if r["controller"] == c]
@@ -100,25 +111,32 @@ def table(records: list[dict], controllers: tuple[str, ...]) -> str:
         codes: dict = {}
         for r in rs:
             codes[r["rc"]] = codes.get(r["rc"], 0) + 1
-        whole = " / ".join(_spread([r["rmse_cm"][k] for r in rs]) for k in range(3))
-        mid = " / ".join(_spread([r["rmse_cm_10_50"][k] for r in rs]) for k in range(3))
         slides = [r["slide_truth_m"] for r in rs if r["slide_truth_m"] is not None and math.isfinite(r["slide_truth_m"])]
         slide = f"{max(slides):.2f}" if slides else "n/a"
+        contact = [r.get("contact_in_flight_s") for r in rs]
+        contact = [v for v in contact if v is not None and math.isfinite(v)]
+        touched = f"{sum(v > 0 for v in contact)} of {len(contact)}, {max(contact):.1f} s" if contact else "n/a"
         rows.append(
             f"| {c} | {len(rs)} | {', '.join(f'{k}: {v}' for k, v in sorted(codes.items(), key=str))} | "
             f"{sum(r['landed'] for r in rs)} / {sum(r['disarmed'] for r in rs)} | "
-            f"{sum(r['clean_landing'] for r in rs)} of {len(rs)} | {whole} | {mid} | n/a (needs fly --truth) | "
-            f"{slide} |")
+            f"{sum(r['clean_landing'] for r in rs)} of {len(rs)} | {_axes(rs, 'est_rmse_cm_0_50')} | "
+            f"{_axes(rs, 'truth_rmse_cm')} | {_axes(rs, 'ekf2_error_cm')} | {touched} | {slide} |")
     return "\n".join(rows)
 
 
 async def campaign(out: Path, controllers: tuple[str, ...], flights: int, speed: float, realtime: int,
-                   scenario: str, say=print) -> list[dict]:
-    from ..testing.px4_flight import fly_px4
+                   scenario: str, say=print, reanalyse: bool = False) -> list[dict]:
+    from ..testing.px4_flight import flight_from_dir, fly_px4
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / "flights.jsonl"
     records = load_records(path)
+    if reanalyse and records:
+        records = [flight_record(flight_from_dir(Path(r["run_dir"]).parent, r["controller"]), r["controller"],
+                                 r["index"]) | {"exit_line": r["exit_line"], "wall_s": r["wall_s"]} for r in records]
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in records))
+        tmp.replace(path)
     done = {(r["controller"], r["index"]) for r in records}
     for i in range(flights):  # interleaved, so that slow drifts of the machine's load spread over all controllers
         for c in controllers:
@@ -153,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     out = Path(args.out) if args.out else Path("runs") / datetime.datetime.now().strftime("px4-%Y%m%d-%H%M%S")
     records = asyncio.run(campaign(out, controllers, args.flights, args.speed, args.realtime, args.scenario,
-                                   say=lambda s: print(s, file=sys.stderr, flush=True)))
+                                   say=lambda s: print(s, file=sys.stderr, flush=True), reanalyse=args.reanalyse))
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%d %b %Y %H:%M UTC")
     text = (f"PX4 SIH campaign, {args.flights} flight(s) per controller, PX4_SIM_SPEED_FACTOR {args.speed:g}, "
             f"scenario {args.scenario}, {stamp}\n\n" + table(records, controllers))

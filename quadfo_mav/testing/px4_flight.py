@@ -22,8 +22,14 @@ What is measured, from the client's tlog (vehicle messages as received) and from
   included), how far the truth slid once within ``NEAR_GROUND_M`` of the ground, and how far it climbed above
   its height at the command (a bounce or a climb-back);
 - tracking RMSE (cm) on the estimate, whole flight (``metrics.json``) and 10-50 s of scenario time
-  (``ticks.npz``). Truth-based tracking belongs to ``quadfo-mav fly --truth`` (issue 11 part 2): this module
-  keeps the truth samples (:attr:`Px4Flight.truth`) so that it can be added beside the estimate.
+  (``ticks.npz``);
+- over scenario time 0-50 s (:func:`truth_window`): tracking RMSE on the estimate, on the truth, and EKF2's own
+  error (estimate − truth), the truth put on vehicle time through the tlog's ATTITUDE (arrival, ``time_boot_ms``)
+  pairs and shifted by the estimate's offset at the start (:mod:`quadfo_mav.truth`, as ``fly --truth`` does);
+- ground contacts in flight on the truth: the vehicle within ``CONTACT_HEIGHT_M`` of its height at the start,
+  after ``CONTACT_FROM_S`` of scenario time (the takeoff) and before the hand-over to PX4's LAND. EKF2's height
+  can be a metre off, and PX4's land detector does not see a vehicle that sits on the ground under a companion's
+  attitude setpoints (thrust above its low-thrust threshold).
 """
 from __future__ import annotations
 
@@ -60,6 +66,13 @@ GROUND_SLIDE_M = 0.05
 """Truth movement once PX4 says ON_GROUND: none (0.00 m in every flight measured)."""
 LANDING_CLIMB_M = 0.2
 """Truth climb above the height at the LAND command (a bounce or a climb-back; 0.00-0.04 m measured)."""
+CONTACT_HEIGHT_M = 0.05
+"""A truth sample at most this high above the truth at the start is on the ground (SIH freezes a grounded vehicle
+at 0.06-0.09 m *below* its start height)."""
+CONTACT_FROM_S = 5.0
+"""Ground contacts are counted from this scenario time (after the takeoff: liftoff and the 3 s ramp)."""
+WINDOW_S = (0.0, 50.0)
+"""Scenario time of the tracking and estimation figures on the truth: the paper scenario up to the hand-over."""
 _EARTH_M_PER_DEG = 6371000.0 * math.pi / 180.0
 
 
@@ -109,6 +122,14 @@ class Px4Flight:
     rmse_cm_10_50: tuple = (math.nan,) * 3
     truth: list = field(default_factory=list)
     """(time.time(), north m, east m, up m) of every HIL_STATE_QUATERNION, relative to the first one."""
+    rmse_est_cm_0_50: tuple = (math.nan,) * 3
+    """Tracking RMSE x / y / z (cm) on the estimate over ``WINDOW_S``."""
+    rmse_truth_cm_0_50: tuple = (math.nan,) * 3
+    """The same on the truth (shifted by the estimate's offset at the start)."""
+    ekf2_error_cm_0_50: tuple = (math.nan,) * 3
+    """RMS of EKF2's estimate − truth x / y / z (cm) over ``WINDOW_S``."""
+    contact_in_flight_s: float = math.nan
+    """Vehicle time the truth spent on the ground between ``CONTACT_FROM_S`` and the hand-over (0: none)."""
     relay_stats: dict = field(default_factory=dict)
     events: dict = field(default_factory=dict)
 
@@ -262,6 +283,21 @@ async def fly_px4(workdir: Path | str, controller: str = "ptfsmc", *, speed_fact
     return res
 
 
+def flight_from_dir(workdir: Path | str, controller: str) -> Px4Flight:
+    """The :class:`Px4Flight` of a flight flown earlier into ``workdir`` (by :func:`fly_px4`), measured again from
+    what it left there (tlog, ticks, truth, PX4's console): a campaign's figures after the analysis changed."""
+    workdir = Path(workdir)
+    run_dir = workdir / "run"
+    summary = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
+    tp = run_dir / "truth_wall_ned_m.npy"
+    log = workdir / "px4" / "px4.log"
+    res = Px4Flight(controller=controller, rc=summary.get("exit_code"), run_dir=run_dir, stdout="", stderr="",
+                    wall_s=float(summary.get("wall_s", math.nan)), px4_log=log.read_text(errors="replace") if log.exists() else "",
+                    truth=[tuple(r) for r in np.load(tp)] if tp.exists() else [])
+    analyse(res)
+    return res
+
+
 def analyse(res: Px4Flight) -> None:
     """Fill landed / disarmed / left_offboard / landing / RMSE from the run directory and the truth."""
     tlog = res.run_dir / "flight.tlog"
@@ -272,6 +308,7 @@ def analyse(res: Px4Flight) -> None:
     armed_seen = False
     last_hb_armed = None
     pos: list = []
+    att: list = []
     for rec in read_tlog(tlog):
         m = rec.msg
         if m is None:
@@ -295,6 +332,8 @@ def analyse(res: Px4Flight) -> None:
                 on_ground_t = t
         elif name == "LOCAL_POSITION_NED":
             pos.append((t, m.x, m.y, m.z))
+        elif name == "ATTITUDE":
+            att.append((t, m.time_boot_ms * 1e-3))
     res.landed = on_ground_t is not None
     # the client exits on the disarm's COMMAND_ACK, before PX4's next heartbeat: PX4's console says it
     log = res.px4_log
@@ -322,6 +361,9 @@ def analyse(res: Px4Flight) -> None:
     tp = res.run_dir / "ticks.npz"
     if tp.exists():
         res.rmse_cm_10_50 = window_rmse_cm(tp, 10.0, 50.0)
+        if res.truth and len(att) > 1:
+            tw = truth_window(tp, np.asarray(res.truth, float), np.asarray(att, float), *WINDOW_S)
+            res.rmse_est_cm_0_50, res.rmse_truth_cm_0_50, res.ekf2_error_cm_0_50, res.contact_in_flight_s = tw
 
 
 def _spread_m(samples: list) -> float:
@@ -330,6 +372,49 @@ def _spread_m(samples: list) -> float:
         return math.nan
     p = np.asarray(samples, dtype=float)
     return float(np.max(np.hypot(p[:, 1] - p[0, 1], p[:, 2] - p[0, 2])))
+
+
+def truth_window(ticks_npz: Path, truth_wall: np.ndarray, att_wall_stamp: np.ndarray, t0_s: float,
+                 t1_s: float) -> tuple:
+    """(RMSE on the estimate, RMSE on the truth, RMS of estimate − truth; cm, x / y / z) over scenario time
+    [t0_s, t1_s), and the vehicle time (s) the truth spent on the ground in flight (see the module docstring).
+
+    ``truth_wall``: rows (time.time(), north, east, up) as :class:`_TruthListener` records them;
+    ``att_wall_stamp``: rows (tlog time, ATTITUDE ``time_boot_ms`` in s) mapping arrival onto vehicle time."""
+    from quadfo_mav.truth import start_offset, vehicle_time_from_arrival
+
+    nan3 = (math.nan,) * 3
+    d = np.load(ticks_npz)
+    tv, ts = d["t_vehicle_s"], d["t_scenario_s"]
+    est, ref = d["pos_nwu_m"], d["ref_pos_nwu_m"]
+    t_truth = vehicle_time_from_arrival(truth_wall[:, 0], att_wall_stamp[:, 0], att_wall_stamp[:, 1])
+    ok = np.isfinite(t_truth)
+    started = np.flatnonzero(np.isfinite(ts))
+    if ok.sum() < 2 or started.size == 0:
+        return nan3, nan3, nan3, math.nan
+    order = np.argsort(t_truth[ok], kind="stable")
+    tt = t_truth[ok][order]
+    nwu = truth_wall[ok][order][:, 1:4] * np.array([1.0, -1.0, 1.0])  # north, east, up -> NWU
+    true = np.column_stack([np.interp(tv, tt, nwu[:, k], left=np.nan, right=np.nan) for k in range(3)])
+    t0_vehicle = float(tv[started[0]] - ts[started[0]])
+    off = start_offset(tv, est, true, t0_vehicle)
+    if off is None:
+        return nan3, nan3, nan3, math.nan
+    true = true + off
+    sel = np.isfinite(ts) & (ts >= t0_s) & (ts < t1_s) & np.isfinite(true).all(axis=1)
+    if not sel.any():
+        return nan3, nan3, nan3, math.nan
+
+    def rms_cm(e):
+        return tuple(float(v) for v in 100.0 * np.sqrt(np.mean(e * e, axis=0)))
+
+    # on the ground: the truth (in the estimate's frame) near its height at the start, after the takeoff
+    z_start = est[started[0], 2] if math.isfinite(est[started[0], 2]) else true[started[0], 2]
+    fly = sel & (ts >= CONTACT_FROM_S)
+    low = fly & (true[:, 2] - z_start <= CONTACT_HEIGHT_M)
+    dt = np.diff(tv, append=tv[-1])
+    return (rms_cm(est[sel] - ref[sel]), rms_cm(true[sel] - ref[sel]), rms_cm(est[sel] - true[sel]),
+            float(dt[low].sum()))
 
 
 def window_rmse_cm(ticks_npz: Path, t0_s: float, t1_s: float) -> tuple:
