@@ -65,6 +65,14 @@ landing:                    # how a scenario that ends on the ground is landed (
   handover_below_m: 0.1     # the final descent = the scenario's last waypoints at most this high above where
                             # the vehicle armed; the handover is at the first of them (ours: the paper's
                             # ground waypoint is z = 0, its flight level 0.6 m)
+  # Hand over only once the vehicle has settled over the last waypoint (quadfo_mav/offboard/handover.py): the
+  # autopilot's LAND damps on its own velocity estimate, which on PX4 SIH is 0.2-0.4 m/s RMS off the truth
+  # (GPS_RAW_INT's own velocity: 0.07 m/s), and handed over on a wrong one it lands sliding sideways.
+  settle_speed_m_s: 0.25    # GNSS ground speed at most this (the estimate's speed without GNSS)
+  settle_agree_m_s: 0.15    # the estimate's horizontal velocity within this of the GNSS velocity
+  settle_tilt_deg: 8.0      # tilt at most this
+  settle_timeout_s: 10.0    # vehicle time after the start of the final descent: then hand over anyway (0: at once)
+  settle_gnss_max_age_s: 0.5  # a GPS_RAW_INT older than this (vehicle time) is not used
 
 timeouts:                   # wall clock; each step fails with a clear message when it runs out
   heartbeat_s: 10.0

@@ -461,6 +461,35 @@ def test_final_descent_hands_over_to_the_vehicles_land_and_waits_for_its_landed_
     assert d.finish == Finish(EXIT_OK, "flight complete: landed and disarmed")
 
 
+def test_the_handover_waits_for_the_vehicle_to_settle_and_at_most_settle_timeout_s():
+    """From ``land_at_s`` the LAND waits for a sample on which the vehicle has settled (:mod:`.handover`), and
+    after ``settle_timeout_s`` of vehicle time hands over anyway, saying so."""
+    d = Driver(duration_s=30.0, land_at_s=1.0, settle_timeout_s=2.0)
+    d.to_fly()
+    d.tick(n=250)
+    for _ in range(100):  # 0.4 s past the start of the final descent, not settled: still ours
+        d.t += 0.004
+        assert d.seq.on_tick(d.t, d.now, settled=False) == Stream.CONTROL
+        d._keep(d.seq.take())
+    assert d.seq.phase == Phase.FLY and d.seq.handover_s is None
+    d.t += 0.004
+    d.seq.on_tick(d.t, d.now, settled=True, settle_detail="GNSS ground speed 0.05 m/s")
+    logs = [a.text for a in d.seq.take() if isinstance(a, Log)]
+    assert d.seq.phase == Phase.LAND and d.seq.handover_s == pytest.approx(1.404, abs=0.005)
+    assert any(t.startswith("settled over the last waypoint after 0.40") and "0.05 m/s" in t for t in logs), logs
+
+    d = Driver(duration_s=30.0, land_at_s=1.0, settle_timeout_s=2.0)
+    d.to_fly()
+    d.tick(n=250)
+    while d.seq.phase == Phase.FLY:
+        d.t += 0.004
+        d.seq.on_tick(d.t, d.now, settled=False, settle_detail="GNSS ground speed 0.60 m/s")
+        logs = [a for a in d.seq.take() if isinstance(a, Log)]
+    assert d.seq.handover_s == pytest.approx(3.0, abs=0.005)
+    assert any(a.level == "warning" and "not settled 2.00" in a.text and "handing over anyway" in a.text
+               for a in logs), logs
+
+
 # ---------------------------------------------------------------- issue 14: readiness, rate selection, hover thrust
 AP_HB = dict(autopilot=3, mode=0)  # ArduPilot, STABILIZE
 PREARM, AHRS = 0x10000000, 0x200000

@@ -11,8 +11,9 @@ folder that is there but cannot start PX4 is a failure.
 What is asserted, and why these bounds (measured 18 Dec 2026 on the 2-core machine with other sessions' tests
 running, load 4-7; see docs/offboard.md, "PX4 SIH"):
 
-- every controller: exit 0, PX4's own landed state ON_GROUND after the hand-over to its LAND at 50 s, disarmed,
-  never out of OFFBOARD before our LAND, no excursion failsafe;
+- every controller: exit 0, PX4's own landed state ON_GROUND after the hand-over to its LAND (from 50 s, once the
+  vehicle has settled over the last waypoint: ``landing.settle_*``, 10 s at most), disarmed, never out of
+  OFFBOARD before our LAND, no excursion failsafe;
 - the landing does not slide (:meth:`~quadfo_mav.testing.px4_flight.Px4Flight.landing_problems`; the bounds
   and their reasons are in ``quadfo_mav/testing/px4_flight.py``): on SIH's ground truth nothing moves once PX4
   says ON_GROUND, the last 0.2 m of the descent move at most 0.6 m horizontally, no climb after our LAND;
@@ -27,6 +28,7 @@ import warnings
 
 import pytest
 
+from quadfo_mav.offboard.settings import load_offboard
 from quadfo_mav.offboard.state_machine import EXIT_FAILSAFE, EXIT_LEFT_OFFBOARD, EXIT_OK
 from quadfo_mav.testing.autopilots import Px4Sih, can_realtime
 from quadfo_mav.testing.impair import Impairment
@@ -43,6 +45,7 @@ REALTIME = 10 if can_realtime() else 0
 at load 9-11 from other sessions, without it the client's latency p99 reached 18 ms of wall time and a PTFSMC
 flight diverged within 7 s."""
 RMSE_10_50_M = 0.8
+SETTLE_TIMEOUT_S = load_offboard().raw["landing"]["settle_timeout_s"]
 
 
 def fly(tmp_path, controller, **kw):
@@ -55,7 +58,7 @@ def assert_landed_cleanly(r):
     assert r.landed and r.disarmed and not r.left_offboard, r.describe()
     assert "s: handing over to the vehicle's LAND" in log
     t_handover = float(log.split("final descent at scenario time ")[1].split(" s")[0])
-    assert 50.0 <= t_handover < 50.02, t_handover
+    assert 50.0 <= t_handover < 50.0 + SETTLE_TIMEOUT_S + 0.02, t_handover
     assert "excursion" not in log
     assert not r.landing_problems(), (r.landing_problems(), r.describe())
 
@@ -118,6 +121,7 @@ def test_telemetry_cut_makes_the_client_command_land_and_exit_3(tmp_path):
 # times faster) and 2 % loss.
 IMPAIRED = Impairment(delay_s=0.010 / SPEED, jitter_s=0.004 / SPEED, loss=0.02)
 IMPAIRED_RMSE_10_50_M = 0.8
+SETTLE_TIMEOUT_S = load_offboard().raw["landing"]["settle_timeout_s"]
 
 
 def test_impaired_link_flight_completes_and_lands(tmp_path):

@@ -46,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run PX4, the client and the relay under SCHED_FIFO at PRIO (needs CAP_SYS_NICE)")
     parser.add_argument("--scenario", default="paper", metavar="NAME|FILE")
     parser.add_argument("--out", default=None, metavar="DIR", help="campaign directory (default runs/px4-<time>)")
+    parser.add_argument("--px4-param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a PX4 parameter set at each PX4's start (repeatable): a vehicle configuration other "
+                             "than SIH's default, e.g. EKF2_HGT_REF=0 (baro height); said in the table's title")
     parser.add_argument("--reanalyse", action="store_true",
                         help="measure the flights already in --out again from their run directories")
 
@@ -125,7 +128,7 @@ def table(records: list[dict], controllers: tuple[str, ...]) -> str:
 
 
 async def campaign(out: Path, controllers: tuple[str, ...], flights: int, speed: float, realtime: int,
-                   scenario: str, say=print, reanalyse: bool = False) -> list[dict]:
+                   scenario: str, say=print, reanalyse: bool = False, px4_params: dict | None = None) -> list[dict]:
     from ..testing.px4_flight import flight_from_dir, fly_px4
 
     out.mkdir(parents=True, exist_ok=True)
@@ -143,7 +146,7 @@ async def campaign(out: Path, controllers: tuple[str, ...], flights: int, speed:
             if (c, i) in done:
                 continue
             res = await fly_px4(out / f"{c}-{i:02d}", c, speed_factor=speed, realtime_priority=realtime,
-                                scenario=scenario)
+                                scenario=scenario, px4_params=px4_params)
             rec = flight_record(res, c, i)
             with path.open("a") as f:
                 f.write(json.dumps(rec) + "\n")
@@ -165,16 +168,25 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--flights {args.flights}: expected an integer >= 1")
     if not (0.1 <= args.speed <= 20):
         raise ConfigError(f"--speed {args.speed:g}: expected a number in [0.1, 20]")
+    params = {}
+    for item in args.px4_param:
+        name, sep, value = item.partition("=")
+        if not sep or not name.replace("_", "").isalnum() or not value:
+            raise ConfigError(f"--px4-param {item!r}: expected NAME=VALUE, e.g. EKF2_HGT_REF=0")
+        params[name.upper()] = value
     why = Px4Sih.unavailable()
     if why:
         print(f"quadfo-mav campaign-px4: {why}", file=sys.stderr)
         return 1
     out = Path(args.out) if args.out else Path("runs") / datetime.datetime.now().strftime("px4-%Y%m%d-%H%M%S")
     records = asyncio.run(campaign(out, controllers, args.flights, args.speed, args.realtime, args.scenario,
-                                   say=lambda s: print(s, file=sys.stderr, flush=True), reanalyse=args.reanalyse))
+                                   say=lambda s: print(s, file=sys.stderr, flush=True), reanalyse=args.reanalyse,
+                                   px4_params=params))
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%d %b %Y %H:%M UTC")
     text = (f"PX4 SIH campaign, {args.flights} flight(s) per controller, PX4_SIM_SPEED_FACTOR {args.speed:g}, "
-            f"scenario {args.scenario}, {stamp}\n\n" + table(records, controllers))
+            f"scenario {args.scenario}, {stamp}"
+            + (f", PX4 parameters {' '.join(f'{k}={v}' for k, v in params.items())} (not SIH's default)" if params else "")
+            + "\n\n" + table(records, controllers))
     (out / "table.md").write_text(text + "\n")
     print(text)
     ok = all(r["clean_landing"] for r in records)

@@ -24,10 +24,11 @@ from .settings import OUTPUTS, OffboardConfig, load_offboard, offboard_from_dict
 
 RATE_MIN_HZ, RATE_MAX_HZ = 1.0, 2000.0
 
-_BEFORE = {"telemetry": {"status_hz": 0.0}, "takeoff": {"hold_until_liftoff": False, "ramp_s": 0.0}}
+_BEFORE = {"telemetry": {"status_hz": 0.0}, "takeoff": {"hold_until_liftoff": False, "ramp_s": 0.0},
+           "landing": {"settle_timeout_s": 0.0}}
 """Offboard keys that change the setpoints, added after flights were recorded (issue 14), and the value that
 reproduces a recording without them: no SYS_STATUS/GPS_RAW_INT requests, no controller hold before liftoff, no
-takeoff ramp."""
+takeoff ramp, the handover to the vehicle's LAND at the start of the final descent (no wait to settle)."""
 
 
 @dataclass
@@ -132,6 +133,11 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
             # (nothing winds up: first-step overshoot 0.2-1.5 % for PTFSMC/PTTSMM, issue 14), and its flight
             # reproduces quadfo-mav sim's, which flies the scenario's first step as it is
             settings = offboard_from_dict(deep_merge(settings.raw, {"takeoff": tk}),
+                                          "config/offboard.yaml (embedded SITL)")
+        if "settle_timeout_s" not in (user.get("landing", {}) or {}):
+            # no EKF whose velocity can be off the truth (quadfo_mav/offboard/handover.py): hand over at the start
+            # of the final descent, so that the bundled flight stays the one it was
+            settings = offboard_from_dict(deep_merge(settings.raw, {"landing": {"settle_timeout_s": 0.0}}),
                                           "config/offboard.yaml (embedded SITL)")
         if "tick_on" not in user.get("telemetry", {}):
             # the SITL's lockstep frame carries ATTITUDE then LOCAL_POSITION_NED of one stamp (docs/sitl.md):

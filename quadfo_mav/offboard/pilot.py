@@ -23,7 +23,8 @@ reproduces every setpoint bit for bit (:mod:`.replay`):
   has then, and its time is the vehicle time since then;
 - a scenario that ends on the ground has its final descent handed over to the vehicle's LAND
   (``landing.handover: autopilot``, :meth:`~quadfo_mav.scenario.Scenario.final_descent_s`): from that time on the
-  reference is held at its pre-descent value until the vehicle accepts the LAND;
+  reference is held at its pre-descent value until the vehicle has settled over it (:mod:`.handover`, GNSS
+  velocity from GPS_RAW_INT) and then until it accepts the LAND;
 - with a land detector (:mod:`quadfo_mav.land_detector`), checked at every sample of the flight on the state, the
   reference and the thrust the controller demanded last: a landed vehicle ends the scenario there (the sequence
   streams idle setpoints, lands and disarms, as at the scenario's end) instead of being pushed into the ground;
@@ -51,6 +52,7 @@ from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attit
 from .state_machine import (Finish, FlightSequence, Log, Phase, RequestParam, SelectRate, SendCommand, Stream,
                             UseHoverThrust, VehicleStatus)
 from .excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit, tilt_limit_cos
+from .handover import SettleConfig, SettleGate
 from .record import TickRecorder
 from .takeoff import LiftoffDetector, TakeoffConfig, TakeoffRamp
 from .telemetry import TelemetryAssembler
@@ -127,7 +129,9 @@ class Pilot:
         self.descent_s = scenario.final_descent_s(landing["handover_below_m"], until_s=setup.duration_s)
         """Scenario time of the start of the final descent, or None (the scenario does not end on the ground)."""
         self.land_at_s = self.descent_s if landing["handover"] == "autopilot" else None
-        """Scenario time of the handover to the vehicle's LAND (the start of the final descent), or None."""
+        """Scenario time of the start of the final descent, from which the flight is handed over to the vehicle's
+        LAND (once settled: :attr:`settle`), or None."""
+        self.settle = SettleGate(SettleConfig.from_settings(landing))
         self.seq = FlightSequence(settings.sequence(duration_s=setup.duration_s, rate_hz=setup.rate_hz,
                                                     dry_run=setup.dry_run, allow_takeover=setup.allow_takeover,
                                                     land_at_s=self.land_at_s,
@@ -342,6 +346,8 @@ class Pilot:
             self._run(seq.on_sys_status(int(msg.onboard_control_sensors_present),
                                         int(msg.onboard_control_sensors_health), now), out)
         elif name == "GPS_RAW_INT":
+            if msg.vel != 0xFFFF and (msg.cog != 0xFFFF or msg.vel == 0):
+                self.settle.on_gnss(msg.time_usec * 1e-6, msg.vel * 0.01, 0.0 if msg.cog == 0xFFFF else msg.cog * 0.01)
             self._run(seq.on_gps(int(msg.fix_type), int(msg.satellites_visible), now), out)
         elif name == "PARAM_VALUE":
             pid = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
@@ -372,7 +378,13 @@ class Pilot:
             self._check_ground_contact(state, now, out)
         if seq.phase is _FLY and self.land is not None:
             self._check_landed(state, now, out)
-        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None)
+        settled, detail = True, ""
+        if phase is _FLY and self.land_at_s is not None and self._t0 is not None \
+                and state.t_s - self._t0 >= self.land_at_s:
+            settled = self.settle.settled(state.t_s, state.vel_nwu_m_s, state.euler_rad)
+            detail = self.settle.last
+        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None,
+                             settled, detail)
         self._run(seq.take(), out)
         if stream is not _NO_STREAM:
             self._answer(stream, out)

@@ -99,6 +99,11 @@ SCHEMA = {
     "landing": {
         "handover": Choice(LANDING_HANDOVERS),
         "handover_below_m": Num(0.0, 100.0, unit="m"),
+        "settle_speed_m_s": Num(0.0, 10.0, lo_open=True, unit="m/s"),
+        "settle_agree_m_s": Num(0.0, 10.0, lo_open=True, unit="m/s"),
+        "settle_tilt_deg": Num(0.0, 90.0, lo_open=True, unit="deg"),
+        "settle_timeout_s": Num(0.0, 600.0, unit="s, 0: hand over at once"),
+        "settle_gnss_max_age_s": Num(0.0, 60.0, lo_open=True, unit="s"),
     },
     "timeouts": {
         "heartbeat_s": _S, "precheck_s": _S, "ready_s": _S, "rates_s": _S, "prestream_s": _S, "offboard_s": _S, "arm_s": _S,
@@ -196,7 +201,7 @@ class OffboardConfig:
             command_retries=t["command_retries"], allowed_types=tuple(s["allowed_vehicle_types"]),
             allow_takeover=s["allow_takeover"] if allow_takeover is None else allow_takeover,
             failsafe_action=f["action"], rate_requests=tuple(reqs), duration_s=duration_s, dry_run=dry_run,
-            land_at_s=land_at_s)
+            land_at_s=land_at_s, settle_timeout_s=self.raw["landing"]["settle_timeout_s"])
 
 
 def offboard_from_dict(data: Mapping[str, Any], source: str) -> OffboardConfig:

@@ -205,6 +205,9 @@ class SequenceConfig:
     land_at_s: float | None = None
     """Scenario time of the handover to the vehicle's LAND (``landing.handover: autopilot``: the start of the
     scenario's final descent); None: fly the scenario to its end (or to the land detector's touchdown)."""
+    settle_timeout_s: float = 0.0
+    """From ``land_at_s``, the handover waits at most this long (vehicle time) for the vehicle to have settled
+    (:meth:`FlightSequence.on_tick`'s ``settled``, :mod:`.handover`); 0: hand over at ``land_at_s``."""
     dry_run: bool = False
 
 
@@ -576,8 +579,12 @@ class FlightSequence:
                 self.stream = Stream.IDLE
         return self._drain()
 
-    def on_tick(self, t_s: float, now: float, vehicle_rate_hz: float | None = None) -> Stream:
+    def on_tick(self, t_s: float, now: float, vehicle_rate_hz: float | None = None, settled: bool = True,
+                settle_detail: str = "") -> Stream:
         """A new state sample at vehicle time ``t_s``: what to answer it with (its actions: :meth:`take`).
+
+        ``settled``: the vehicle has settled over the last waypoint (:mod:`.handover`; ``settle_detail`` says how
+        it was judged): from ``land_at_s`` on, the handover waits for it, ``settle_timeout_s`` at most.
 
         ``vehicle_rate_hz``: the rate the vehicle's own stamps say its samples are taken at (received ones, in
         order or not: :meth:`.telemetry.TelemetryAssembler.stream_rate_hz`), checked against the controller's
@@ -633,10 +640,17 @@ class FlightSequence:
                 self._log(f"scenario complete at vehicle time {t_s:.3f} s")
                 self._start_land(now)
             elif self.cfg.land_at_s is not None and t_s - self.fly_t0_s >= self.cfg.land_at_s:
-                self.handover_s = t_s - self.fly_t0_s
-                self._log(f"final descent at scenario time {self.handover_s:.3f} s: handing over to the vehicle's "
-                          f"LAND")
-                self._start_land(now)
+                waited = t_s - self.fly_t0_s - self.cfg.land_at_s
+                timed_out = waited >= self.cfg.settle_timeout_s
+                if settled or timed_out:
+                    self.handover_s = t_s - self.fly_t0_s
+                    if self.cfg.settle_timeout_s > 0:
+                        self._log(f"settled over the last waypoint after {waited:.3f} s: {settle_detail}" if settled
+                                  else f"not settled {waited:.3f} s after the start of the final descent "
+                                       f"({settle_detail}); handing over anyway", "info" if settled else "warning")
+                    self._log(f"final descent at scenario time {self.handover_s:.3f} s: handing over to the "
+                              f"vehicle's LAND")
+                    self._start_land(now)
         return self.stream
 
     def _to_offboard(self, span: float, rate: float, now: float) -> None:

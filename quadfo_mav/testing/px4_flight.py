@@ -210,12 +210,15 @@ async def fly_px4(workdir: Path | str, controller: str = "ptfsmc", *, speed_fact
                   scenario: str = "paper", duration_s: Optional[float] = None, args: tuple = (),
                   to_vehicle: Optional[Impairment] = None, to_controller: Optional[Impairment] = None,
                   during: Optional[Callable[[ImpairmentRelay, dict], Awaitable[None]]] = None, seed: int = 0,
-                  timeout_s: float = 300.0, linger_s: float = 1.0, realtime_priority: int = 0) -> Px4Flight:
+                  timeout_s: float = 300.0, linger_s: float = 1.0, realtime_priority: int = 0,
+                  px4_params: Optional[dict] = None) -> Px4Flight:
     """Start PX4 SIH in ``workdir/px4``, fly ``controller`` (attitude output) with ``quadfo-mav --connect``
     into ``workdir/run``, stop PX4 and measure; see the module docstring. ``linger_s``: wall time the truth
     is still recorded after the client exits (the vehicle settling). ``realtime_priority`` > 0: PX4, the client
     (``control.realtime_priority``) and this event loop (the relay, the truth) run under SCHED_FIFO, as on a
-    flight computer, so that other load on the machine does not starve the control loop (CAP_SYS_NICE)."""
+    flight computer, so that other load on the machine does not starve the control loop (CAP_SYS_NICE).
+    ``px4_params``: PX4 parameters set at its start (``PX4_PARAM_<name>``, PX4's rcS), for a vehicle configuration
+    other than SIH's default, measured separately (``campaign-px4 --px4-param``)."""
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     run_dir = workdir / "run"
@@ -224,7 +227,8 @@ async def fly_px4(workdir: Path | str, controller: str = "ptfsmc", *, speed_fact
     relay = None
     events: dict = {"speed_factor": speed_factor}
     t0 = time.monotonic()
-    px4_sitl = Px4Sih(workdir / "px4", speed_factor=speed_factor, realtime_priority=realtime_priority)
+    px4_sitl = Px4Sih(workdir / "px4", speed_factor=speed_factor, realtime_priority=realtime_priority,
+                      env={f"PX4_PARAM_{k}": str(v) for k, v in (px4_params or {}).items()})
     rt = contextlib.ExitStack()
     try:
         if realtime_priority:
