@@ -73,6 +73,8 @@ landing:                    # how a scenario that ends on the ground is landed (
   settle_tilt_deg: 8.0      # tilt at most this
   settle_timeout_s: 10.0    # vehicle time after the start of the final descent: then hand over anyway (0: at once)
   settle_gnss_max_age_s: 0.5  # a GPS_RAW_INT older than this (vehicle time) is not used
+  settle_max_error_m: 0.5   # a vehicle this far (horizontally) from the last waypoint is handed over at once: one
+                            # that drifts is better off in the autopilot's position hold than waiting in ours
 
 timeouts:                   # wall clock; each step fails with a clear message when it runs out
   heartbeat_s: 10.0

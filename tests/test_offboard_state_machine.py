@@ -473,10 +473,10 @@ def test_the_handover_waits_for_the_vehicle_to_settle_and_at_most_settle_timeout
         d._keep(d.seq.take())
     assert d.seq.phase == Phase.FLY and d.seq.handover_s is None
     d.t += 0.004
-    d.seq.on_tick(d.t, d.now, settled=True, settle_detail="GNSS ground speed 0.05 m/s")
+    d.seq.on_tick(d.t, d.now, settled=True, settle_detail="settled: GNSS ground speed 0.05 m/s")
     logs = [a.text for a in d.seq.take() if isinstance(a, Log)]
     assert d.seq.phase == Phase.LAND and d.seq.handover_s == pytest.approx(1.404, abs=0.005)
-    assert any(t.startswith("settled over the last waypoint after 0.40") and "0.05 m/s" in t for t in logs), logs
+    assert any(t.startswith("0.40") and "after the start of the final descent, settled: GNSS" in t for t in logs), logs
 
     d = Driver(duration_s=30.0, land_at_s=1.0, settle_timeout_s=2.0)
     d.to_fly()

@@ -13,7 +13,10 @@ goes on holding the last waypoint until, on one state sample:
   start by braking against a velocity that is not there);
 - the tilt is at most ``tilt_deg`` (not in the middle of a manoeuvre);
 
-or ``timeout_s`` of vehicle time has passed (then it hands over as before, and says so). Without GNSS velocity
+or at once when the vehicle is more than ``max_error_m`` (horizontally) from the waypoint it holds: a controller
+that drifts (PTTSMM on PX4 SIH drifts at 0.3-0.5 m/s on EKF2's velocity error, and waiting let it reach the 2 m
+excursion limit in 2 of 3 flights) is better off in the autopilot's position hold; or once ``timeout_s`` of
+vehicle time has passed (then it hands over as before, and says so). Without GNSS velocity
 (no GPS_RAW_INT, or one older than ``max_age_s``) the estimate's own horizontal speed stands in for it.
 ``timeout_s`` 0 hands over at the start of the final descent (the bundled SITL: no EKF whose velocity can be off).
 
@@ -33,11 +36,12 @@ class SettleConfig:
     tilt_deg: float = 8.0
     timeout_s: float = 10.0
     max_age_s: float = 0.5
+    max_error_m: float = 0.5
 
     @classmethod
     def from_settings(cls, landing: Mapping[str, Any]) -> "SettleConfig":
         return cls(landing["settle_speed_m_s"], landing["settle_agree_m_s"], landing["settle_tilt_deg"],
-                   landing["settle_timeout_s"], landing["settle_gnss_max_age_s"])
+                   landing["settle_timeout_s"], landing["settle_gnss_max_age_s"], landing["settle_max_error_m"])
 
 
 class SettleGate:
@@ -57,17 +61,25 @@ class SettleGate:
         c = math.radians(course_deg)
         self._gnss = (t_s, speed_m_s * math.cos(c), -speed_m_s * math.sin(c))
 
-    def settled(self, t_s: float, vel_nwu_m_s, euler_rad) -> bool:
-        """True when the vehicle may be handed over on the sample at vehicle time ``t_s`` (see the module)."""
+    def settled(self, t_s: float, vel_nwu_m_s, euler_rad, pos_nwu_m=None, hold_nwu_m=None) -> bool:
+        """True when the vehicle may be handed over on the sample at vehicle time ``t_s`` (see the module):
+        settled, or drifting more than ``max_error_m`` from ``hold_nwu_m`` (the waypoint it holds)."""
         c = self.cfg
+        if pos_nwu_m is not None and hold_nwu_m is not None:
+            off = math.hypot(pos_nwu_m[0] - hold_nwu_m[0], pos_nwu_m[1] - hold_nwu_m[1])
+            if off > c.max_error_m:
+                self.last = (f"{off:.2f} m from the last waypoint (more than {c.max_error_m:g} m): the vehicle's "
+                             f"own position hold takes over")
+                return True
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(euler_rad[0]) * math.cos(euler_rad[1])))))
         g = self._gnss
         if g is not None and abs(t_s - g[0]) <= c.max_age_s:
             speed = math.hypot(g[1], g[2])
             agree = math.hypot(vel_nwu_m_s[0] - g[1], vel_nwu_m_s[1] - g[2])
-            self.last = (f"GNSS ground speed {speed:.2f} m/s, estimate − GNSS velocity {agree:.2f} m/s, tilt "
-                         f"{tilt:.1f}°")
+            detail = f"GNSS ground speed {speed:.2f} m/s, estimate − GNSS velocity {agree:.2f} m/s, tilt {tilt:.1f}°"
         else:
             speed, agree = math.hypot(vel_nwu_m_s[0], vel_nwu_m_s[1]), 0.0
-            self.last = f"no fresh GNSS velocity; estimated ground speed {speed:.2f} m/s, tilt {tilt:.1f}°"
-        return speed <= c.speed_m_s and agree <= c.agree_m_s and tilt <= c.tilt_deg
+            detail = f"no fresh GNSS velocity; estimated ground speed {speed:.2f} m/s, tilt {tilt:.1f}°"
+        ok = speed <= c.speed_m_s and agree <= c.agree_m_s and tilt <= c.tilt_deg
+        self.last = ("settled: " if ok else "") + detail
+        return ok

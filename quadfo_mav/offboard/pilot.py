@@ -381,8 +381,11 @@ class Pilot:
         settled, detail = True, ""
         if phase is _FLY and self.land_at_s is not None and self._t0 is not None \
                 and state.t_s - self._t0 >= self.land_at_s:
-            settled = self.settle.settled(state.t_s, state.vel_nwu_m_s, state.euler_rad)
+            hold = self._reference(state.t_s - self._t0).pos_nwu_m
+            settled = self.settle.settled(state.t_s, state.vel_nwu_m_s, state.euler_rad, state.pos_nwu_m, hold)
             detail = self.settle.last
+            if seq.landed_state == px4.MAV_LANDED_STATE_ON_GROUND:  # down already (the estimate was off)
+                settled, detail = True, "the vehicle says it is on the ground"
         stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None,
                              settled, detail)
         self._run(seq.take(), out)

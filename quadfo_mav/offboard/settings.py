@@ -104,6 +104,7 @@ SCHEMA = {
         "settle_tilt_deg": Num(0.0, 90.0, lo_open=True, unit="deg"),
         "settle_timeout_s": Num(0.0, 600.0, unit="s, 0: hand over at once"),
         "settle_gnss_max_age_s": Num(0.0, 60.0, lo_open=True, unit="s"),
+        "settle_max_error_m": Num(0.0, 100.0, lo_open=True, unit="m"),
     },
     "timeouts": {
         "heartbeat_s": _S, "precheck_s": _S, "ready_s": _S, "rates_s": _S, "prestream_s": _S, "offboard_s": _S, "arm_s": _S,

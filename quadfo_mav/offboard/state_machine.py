@@ -645,7 +645,7 @@ class FlightSequence:
                 if settled or timed_out:
                     self.handover_s = t_s - self.fly_t0_s
                     if self.cfg.settle_timeout_s > 0:
-                        self._log(f"settled over the last waypoint after {waited:.3f} s: {settle_detail}" if settled
+                        self._log(f"{waited:.3f} s after the start of the final descent, {settle_detail}" if settled
                                   else f"not settled {waited:.3f} s after the start of the final descent "
                                        f"({settle_detail}); handing over anyway", "info" if settled else "warning")
                     self._log(f"final descent at scenario time {self.handover_s:.3f} s: handing over to the "

@@ -413,7 +413,8 @@ def truth_window(ticks_npz: Path, truth_wall: np.ndarray, att_wall_stamp: np.nda
         return tuple(float(v) for v in 100.0 * np.sqrt(np.mean(e * e, axis=0)))
 
     # on the ground: the truth (in the estimate's frame) near its height at the start, after the takeoff
-    z_start = est[started[0], 2] if math.isfinite(est[started[0], 2]) else true[started[0], 2]
+    before = (tv >= t0_vehicle - 1.0) & (tv <= t0_vehicle) & np.isfinite(est[:, 2])
+    z_start = float(est[before, 2].mean()) if before.any() else float(est[started[0], 2])
     fly = sel & (ts >= CONTACT_FROM_S)
     low = fly & (true[:, 2] - z_start <= CONTACT_HEIGHT_M)
     dt = np.diff(tv, append=tv[-1])
