@@ -77,3 +77,14 @@ def test_px4_truth_window_measures_tracking_on_the_truth_ekf2s_error_and_ground_
     assert contact_s == pytest.approx(2.0, abs=0.05)
     assert truth_window(tmp_path / "ticks.npz", tw[:1], att, 0.0, 50.0)[3] != truth_window(  # one sample: no truth
         tmp_path / "ticks.npz", tw, att, 0.0, 50.0)[3]
+
+
+def test_campaign_px4_params_are_name_value_pairs():
+    from quadfo_mav.commands.campaign_px4 import parse_px4_params
+    from quadfo_mav.config import ConfigError
+
+    assert parse_px4_params(["ekf2_hgt_ref=0", "EKF2_GPS_V_NOISE=0.1"]) == {"EKF2_HGT_REF": "0",
+                                                                            "EKF2_GPS_V_NOISE": "0.1"}
+    for bad in ("EKF2_HGT_REF", "=1", "EKF2 HGT=1", "X="):
+        with pytest.raises(ConfigError, match="--px4-param"):
+            parse_px4_params([bad])

@@ -53,6 +53,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="measure the flights already in --out again from their run directories")
 
 
+def parse_px4_params(items: list[str]) -> dict[str, str]:
+    """``--px4-param`` values (``NAME=VALUE``) as {NAME: VALUE}; ConfigError naming the bad one."""
+    params = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name or not name.replace("_", "").isalnum() or not value.strip():
+            raise ConfigError(f"--px4-param {item!r}: expected NAME=VALUE, e.g. EKF2_HGT_REF=0")
+        params[name.upper()] = value.strip()
+    return params
+
+
 def flight_record(res, controller: str, index: int) -> dict:
     """The JSON line of one flight."""
     L = res.landing
@@ -168,12 +179,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--flights {args.flights}: expected an integer >= 1")
     if not (0.1 <= args.speed <= 20):
         raise ConfigError(f"--speed {args.speed:g}: expected a number in [0.1, 20]")
-    params = {}
-    for item in args.px4_param:
-        name, sep, value = item.partition("=")
-        if not sep or not name.replace("_", "").isalnum() or not value:
-            raise ConfigError(f"--px4-param {item!r}: expected NAME=VALUE, e.g. EKF2_HGT_REF=0")
-        params[name.upper()] = value
+    params = parse_px4_params(args.px4_param)
     why = Px4Sih.unavailable()
     if why:
         print(f"quadfo-mav campaign-px4: {why}", file=sys.stderr)
