@@ -66,10 +66,12 @@ def assert_landed_cleanly(r):
 def fly_and_land(tmp_path, controller, rmse_10_50_m, **kw):
     """A full flight that must land cleanly, flown a second time (and said so) only if the first missed.
 
-    PX4's own estimate makes about 1 flight in 10 miss whatever the client does (docs/offboard.md, "PX4 SIH":
-    EKF2's height drifting a metre in flight, its LAND touching down sliding on an estimated position); the
-    strict count is ``test_ten_of_ten_clean_landings_per_controller`` (``-m slow``). Two misses in a row fail,
-    with the first one's reason in the message."""
+    With the settled hand-over 30 of 30 campaign flights landed cleanly (docs/offboard.md, "PX4 SIH"), but the
+    retry stays: EKF2's height (21-42 cm RMS off the truth) puts the vehicle on the ground in flight in most
+    flights, and when the controller leans on the ground to its tilt limit the excursion check ends the flight
+    (1 of 30 before); no client logic removes that. The strict count is
+    ``test_ten_of_ten_clean_landings_per_controller`` (``-m slow``). Two misses in a row fail, with the first
+    one's reason in the message."""
     first = ""
     for attempt in (1, 2):
         r = fly(tmp_path / f"attempt{attempt}", controller, **kw)
