@@ -59,3 +59,17 @@ def test_first_step_within_10_percent_on_the_bundled_sitl_with_the_takeoff_of_re
     over = _first_step_overshoot(tmp_path, controller, output, {"takeoff": {"hold_until_liftoff": True,
                                                                             "ramp_s": 3.0}})
     assert all(v is not None and v <= 0.10 for v in over.values()), over
+
+
+@pytest.mark.parametrize("controller", ["ptfsmc", "pttsmm", "pid"])
+def test_first_step_within_10_percent_on_the_bundled_sitl_as_flown_by_default(tmp_path, controller):
+    """Issue 14 on the bundled SITL: ``quadfo-mav --controller X`` as it is (torque output, the paper's eq. 50
+    disturbances, the scenario's first step without a takeoff ramp), the first step's window. Measured 18 Dec 2026:
+    PTFSMC 0.4 / 0.4 / 0.4 %, PTTSMM 0.6 / 0.9 / 0.0 %, the PID 2.8 / 7.4 / 4.8 % with pid.yaml's tuned
+    position and velocity gains (15.4 / 28.1 / 0.0 % with PX4's defaults)."""
+    plan = plan_from_options(connect=None, controller=controller, duration_s=9.9)  # 10 s: the next step at the end
+    r = asyncio.run(run_flight(plan, tmp_path / "run", plots=False))
+    assert r.code == 0, r.reason
+    m = r.metrics["controllers"][controller]
+    over = {k: m[k]["overshoot"][0] for k in "xyz"}
+    assert all(v is not None and v <= 0.10 for v in over.values()), over

@@ -1,17 +1,29 @@
 # Cascade PID in the style of PX4's multicopter controller (SPEC §6), the practitioner's baseline.
-# Defaults are PX4's (v1.14 parameter names in brackets); where PX4 normalises, the code applies this
-# vehicle's scale (rate loop: output 1 = full-scale torque of config/vehicle.yaml, as PX4's mixer does).
+# Attitude and rate loops: PX4's defaults (v1.14 parameter names in brackets); where PX4 normalises, the code
+# applies this vehicle's scale (rate loop: output 1 = full-scale torque of config/vehicle.yaml, as PX4's mixer does).
+# Position and velocity loops: PX4's structure, gains from quadfo-mav tune (config/presets/paper-torque-pid.yaml:
+# --controller pid --output torque --budget 34 --seed 0, its provenance block says how; held-out score 0.175 ->
+# 0.126), PX4's defaults beside them. Why (issue 14, first-step overshoot within 10 %): PX4's defaults expect PX4's
+# smoothed trajectories, not raw steps. On the bundled SITL they overshot the paper's steps by 12-15 % without its
+# disturbances, and its 0.2 m/s² y push from t = 0 held the vehicle 0.12 m past the first target (0.2 / (0.95 x
+# 1.8)) until the 0.4 1/s² integrator caught up: first-step overshoot x / y / z 15.4 / 28.1 / 0.0 %, with these
+# 2.8 / 7.4 / 4.8 % (either output). On PX4 SIH (one flight each, attitude output) 23.7 / 42.8 / 4.5 % -> 0.3 / 0.0
+# / 7.4 %: the stiffer loop follows EKF2's wandering estimate more closely; on ArduCopter SITL 7.8 / 6.8 / 0.0 % ->
+# 4.2 / 3.5 / 0.0 %, phi/theta RMSE 4.5 -> 11.7 mrad. Costs: more tilt (0.22 rad on a step from the ground, PX4's
+# 0.08), and far from the setpoint (tilt saturated) PX4's velocity anti-windup settles the integrator at
+# a_max - kp e / 2, which with this kp lies past int_lim (tests/test_pid.py).
 
 position:                       # position P -> velocity setpoint (mc_pos_control)
-  p: [0.95, 0.95, 1.0]          # 1/s, x y z [MPC_XY_P, MPC_XY_P, MPC_Z_P]
+  p: [1.2794, 1.2794, 3.1908]   # 1/s, x y z [MPC_XY_P, MPC_XY_P, MPC_Z_P]; PX4 0.95, 0.95, 1.0
   vel_max_xy_m_s: 12.0          # m/s [MPC_XY_VEL_MAX]
   vel_max_up_m_s: 3.0           # m/s [MPC_Z_VEL_MAX_UP]
   vel_max_down_m_s: 1.0         # m/s [MPC_Z_VEL_MAX_DN]
 
 velocity:                       # velocity PID -> acceleration setpoint (mc_pos_control)
-  p: [1.8, 1.8, 4.0]            # (m/s²)/(m/s) [MPC_XY_VEL_P_ACC, MPC_Z_VEL_P_ACC]
-  i: [0.4, 0.4, 2.0]            # (m/s²)/m [MPC_XY_VEL_I_ACC, MPC_Z_VEL_I_ACC]
-  d: [0.2, 0.2, 0.0]            # (m/s²)/(m/s²) [MPC_XY_VEL_D_ACC, MPC_Z_VEL_D_ACC], on measured acceleration
+  p: [3.6558, 3.6558, 6.1514]   # (m/s²)/(m/s) [MPC_XY_VEL_P_ACC, MPC_Z_VEL_P_ACC]; PX4 1.8, 1.8, 4.0
+  i: [0.32432, 0.32432, 1.4111] # (m/s²)/m [MPC_XY_VEL_I_ACC, MPC_Z_VEL_I_ACC]; PX4 0.4, 0.4, 2.0
+  d: [0.14831, 0.14831, 0.0]    # (m/s²)/(m/s²) [MPC_XY_VEL_D_ACC, MPC_Z_VEL_D_ACC], on measured acceleration;
+                                #   PX4 0.2, 0.2, 0.0
   int_lim_m_s2: [9.8, 9.8, 9.8] # m/s², integrator clamp (PX4 limits the z integrator to g; same for xy here)
   d_cutoff_hz: 5.0              # Hz, low-pass of the velocity derivative [MPC_VELD_LP]
 
@@ -36,7 +48,7 @@ limits:                         # thrust vector (SPEC §3)
 
 tuning:                         # quadfo-mav tune (docs/tuning.md): the gains it searches, bounds and scale, per
                                 # --output. [0,1] = one value for x and y (roll and pitch): the vehicle is
-                                # symmetric. Bounds ours: about a decade either side of PX4's defaults above.
+                                # symmetric. Bounds ours: about a decade either side of PX4's defaults.
                                 # Gains that are 0 above (D of z and yaw) stay 0: a log scale cannot start there.
   torque:
     - {key: "position.p[0,1]", lo: 0.2,  hi: 5.0,  scale: log}    # 1/s
