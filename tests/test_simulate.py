@@ -191,10 +191,13 @@ def test_nominal_allocation_with_a_different_plant(paper):
 # now it is landed (rotors idle) where it is, 0.177 m off in y (it descends slowly and was still recovering
 # from the dy sign change at 50 s): its y RMSE rose 0.094 -> 0.137 m and the landed window's final error is
 # bounded by "landed_pos" (airborne windows keep "steady_pos"). PTFSMC/PTTSMM land within 1.1 cm / 0.6 cm.
+# 18 Dec 2026, pid.yaml's tuned position/velocity gains (issue 14): PID RMSE x/y/z 0.070/0.082/0.052 m, steady
+# 0.037 m / 0.040 rad, landed 51.87 s 0.072 m off in y, saturated 0.10 s; its stiffer position loop moves the attitude
+# setpoint faster, and the max airborne angle error after 1 s rose 0.059 -> 0.146 rad (bound 0.075 -> 0.18).
 PAPER_BOUNDS = {
     "ptfsmc": {"rmse_pos": 0.085, "steady_pos": 0.014, "steady_ang": 0.0075, "max_ang": 0.11},
     "pttsmm": {"rmse_pos": 0.075, "steady_pos": 0.009, "steady_ang": 0.012, "max_ang": 0.02},
-    "pid": {"rmse_pos": 0.17, "steady_pos": 0.052, "steady_ang": 0.05, "max_ang": 0.075, "landed_pos": 0.22},
+    "pid": {"rmse_pos": 0.17, "steady_pos": 0.052, "steady_ang": 0.05, "max_ang": 0.18, "landed_pos": 0.22},
 }
 
 

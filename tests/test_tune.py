@@ -104,7 +104,7 @@ def test_normalisation_round_trip(name):
 def test_vector_group_sets_each_element():
     space = load_space("pid", "torque")
     g = apply(load_gains("pid"), space, dict(start_values(load_gains("pid"), space, "pid"), **{"velocity.p[0,1]": 3.0}))
-    assert tuple(g["velocity"]["p"]) == (3.0, 3.0, 4.0)
+    assert tuple(g["velocity"]["p"]) == (3.0, 3.0, 6.1514)  # z: pid.yaml's
 
 
 def test_robust_scores_and_penalties():
