@@ -52,8 +52,8 @@ EKF3's height stays within 2 cm of the SITL's true height (SIM_STATE) through th
 0.04-0.24 m/s, faster the more thrust PTTSMM asks above hover, to ~0.1 m, then accelerates at ~5 m/s² to 1.1-1.3 m/s
 while the thrust sent stays at or below 1.1 x hover and falls; PTTSMM (no integral action, its relay's boundary layer,
 the soft attitude-output position loop) brakes that 0.2-0.35 m too late. PTFSMC and the PID brake the same jump within
-1 %. Tried, one flight each: a climb reference before liftoff at 0.2 / 0.5 m/s (29.9 / 53.3 %), the true hover
-thrust 0.362 instead of MOT_THST_HOVER 0.39 (17.9 %). Kept as a bound that still fails on a regression (the windup
+1 %. Tried, one flight each: a climb reference before liftoff at 0.2 / 0.5 m/s (29.9 / 53.3 %), the ramp from 0.05 m
+(55.6 %), the true hover thrust 0.362 instead of MOT_THST_HOVER 0.39 (17.9 %). Kept as a bound that still fails on a regression (the windup
 before the hold: 166 %)."""
 ARMED = 128
 SETPOINT = "SET_ATTITUDE_TARGET"
