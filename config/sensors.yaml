@@ -46,12 +46,12 @@ gps:                    # GPS-grade: IMU + GPS + barometer fused by a loosely co
     vel_noise_m_s: [0.06, 0.077, 0.158]  # m/s; white, per world axis: SensorGpsSim noiseGauss3f(0.06, 0.077, 0.158)
                                     #   (measured N 0.053-0.064, W 0.074-0.083)
   baro:
-    rate_hz: 50                     # Hz; ours (PX4 SIH's barometer runs at 50 Hz... we assume the same)
-    noise_m: 0.1                    # m; white altitude noise (ours; a BMP388 class sensor: ~0.1 m RMS)
-    drift_sigma_m: 0.35             # m; 1 sigma of the slow drift, a Gauss-Markov process (tuned: with SIH's IMU noise in,
-                                    #   0.35 m gives PX4 SIH's z error on PX4's own recorded trajectories, docs/sensing.md;
-                                    #   SIH's own baro has no drift, so this stands for EKF2's height error we do not model)
-    drift_time_constant_s: 30.0     # s; correlation time of the drift (ours: weather/thermal drift is slower still)
+    rate_hz: 20                     # Hz; PX4 SIH v1.16's SensorBaroSim (ScheduleOnInterval 50 ms)
+    noise_m: 0.085                  # m; white: SensorBaroSim adds 1 Pa RMS, 1 / (rho g) = 0.085 m at SIH's 489 m
+    drift_sigma_m: 0.35             # m; 1 sigma of a slow drift, a Gauss-Markov process (ours: SIH's baro has none, a
+                                    #   real one drifts with weather and temperature; it is what the filter's baro bias is
+                                    #   for, and what made the estimate meet the ground while the baro was trusted over GNSS)
+    drift_time_constant_s: 30.0     # s; correlation time of the drift (ours)
   filter:                     # the Kalman filter's own tuning (what it assumes, not what the sensors do)
     accel_process_noise_m_s2_rt_hz: 0.035  # m/s²/√Hz; EKF2_ACC_NOISE 0.35 m/s² at EKF2's 100 Hz: 0.35·√0.01
     accel_bias_process_noise_m_s3_rt_hz: 0.0003  # m/s³/√Hz; EKF2_ACC_B_NOISE 0.003 at 100 Hz: 0.003·√0.01
@@ -61,4 +61,12 @@ gps:                    # GPS-grade: IMU + GPS + barometer fused by a loosely co
                                     #   ~2x PX4's y error: docs/sensing.md)
     gps_pos_v_m: 0.75               # m; EKF2 uses 1.5 x EKF2_GPS_P_NOISE vertically
     gps_vel_m_s: 0.3                # m/s; EKF2_GPS_V_NOISE (EKF2 takes max(it, sAcc) = 0.4 m/s with SIH's GPS, see above)
-    baro_m: 1.0                     # m; tuned (docs/sensing.md); EKF2_BARO_NOISE is 3.5
+    gps_vel_v_m_s: 0.3              # m/s; vertical: EKF2_GPS_V_NOISE as horizontally (EKF2 itself takes 1.5 x max(it, sAcc)
+                                    #   = 0.6 m/s; at 0.45 the height error grows from 13 to 17 cm RMS and the estimate
+                                    #   wanders 0.45 m above the truth in 30 % of 55 s hovers instead of 15 %: docs/sensing.md)
+    baro_m: 3.5                     # m; EKF2_BARO_NOISE
+    height_reference: gnss          # gnss | baro: the height sensor fused as it is; the other is fused through a bias of its
+                                    #   own. EKF2_HGT_REF, GNSS by default since PX4 1.14 (EKF2 also has range finder, vision)
+    height_bias_nsd_m_s_rt_hz: 0.13 # m/s/√Hz; random walk of the other sensor's bias: EKF2's baro_bias_nsd (and
+                                    #   gps_hgt_bias_nsd), 0.13 (ekf2 common.h); its variance is capped at the
+                                    #   sensor's own measurement variance (setMaxStateNoise)

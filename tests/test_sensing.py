@@ -10,7 +10,7 @@ import pytest
 
 from quadfo_mav.config import ConfigError
 from quadfo_mav.sensing import gps_init, gps_step, load_sensors, mocap_step
-from quadfo_mav.sensing.estimator import POS, kf_init, kf_predict, kf_update
+from quadfo_mav.sensing.estimator import POS, bias_fuse, bias_predict, kf_init, kf_predict, kf_update
 from quadfo_mav.truth import estimation_error
 
 
@@ -49,8 +49,21 @@ def test_kalman_update_pulls_toward_the_measurement_and_shrinks_the_variance():
     assert u.P[0, 0, POS, POS] == pytest.approx(0.5, rel=1e-3)
 
 
-def _hover_batch(n, seconds, seed=3):
-    cfg = load_sensors(profile="gps").gps
+def test_height_bias_follows_a_sensor_offset_and_its_variance_stays_capped():
+    """EKF2's single-state bias estimator: it converges on a constant offset, rejects a 3-sigma outlier, and its
+    variance never exceeds the cap (the sensor's own measurement variance)."""
+    b, v = np.zeros(2), np.full(2, 1e-8)
+    for _ in range(2000):
+        v = bias_predict(v, 0.13, 0.05, 12.25)
+        b, v = bias_fuse(b, v, np.array([1.0, 1.0]), np.full(2, 12.25), 12.25)
+    assert b == pytest.approx([1.0, 1.0], abs=0.1) and (v <= 12.25).all()
+    b2, v2 = bias_fuse(b, v, np.array([1.0, 1e3]), np.full(2, 12.25), 12.25)
+    assert b2[1] == b[1] and v2[1] == v[1]  # outside the gate: not fused
+    assert (bias_predict(np.full(2, 12.0), 10.0, 1.0, 12.25) == 12.25).all()
+
+
+def _hover_batch(n, seconds, seed=3, overrides=None):
+    cfg = load_sensors(overrides, "gps").gps
     rng = np.random.default_rng(seed)
     st = gps_init(rng, n, cfg)
     k = int(seconds * cfg.estimator_rate_hz)
@@ -66,8 +79,8 @@ def _hover_batch(n, seconds, seed=3):
 
 def test_gps_estimate_error_is_tens_of_centimetres_and_low_frequency():
     """Seeded batch of 16 hovers, 45 s: the error is PX4-SIH-like, within a factor of 2 of EKF2's medians on
-    each axis (docs/sensing.md: 9 / 22 / 30 cm, τ 3-7 s), y larger than x as in every PX4 SIH flight (its IMU is
-    noisier along body y), and far slower than the GPS samples."""
+    each axis (docs/sensing.md: 11 / 18 / 22 cm, τ 4-5 s), y larger than x as in every PX4 SIH flight (its IMU
+    is noisier along body y), and far slower than the GPS samples."""
     t, est, pos = _hover_batch(16, 45.0)
     keep = t > 5.0
     rms, tau = [], []
@@ -76,10 +89,31 @@ def test_gps_estimate_error_is_tens_of_centimetres_and_low_frequency():
         rms.append([e[a]["rms"] for a in "xyz"])
         tau.append([e[a]["tau_s"] or np.inf for a in "xyz"])
     rms, tau = np.median(rms, axis=0), np.median(tau, axis=0)
-    assert 0.046 < rms[0] < 0.184 and 0.111 < rms[1] < 0.444, rms
+    assert 0.055 < rms[0] < 0.22 and 0.0915 < rms[1] < 0.366, rms
     assert rms[1] > 1.5 * rms[0], rms
-    assert 0.15 < rms[2] < 0.6, rms
+    assert 0.11 < rms[2] < 0.44, rms
     assert (tau > 1.0).all(), tau
+
+
+def _height_error(overrides, n=16, seconds=60.0):
+    t, est, pos = _hover_batch(n, seconds, seed=11, overrides={"gps": overrides})
+    return (est[t > 5.0, :, 2] - pos[:, 2])
+
+
+def test_a_drifting_barometer_moves_its_bias_not_the_height_estimate():
+    """The baro-drift ground contact (docs/offboard.md "Landing on the gps profile"): with the barometer fused as
+    the height reference, the estimate followed its drift and flew the vehicle into the ground while it read
+    0.6 m. With GNSS as the reference (EKF2_HGT_REF, the default) a barometer drifting 1.5 m (1 sigma) leaves the
+    height error as it is without drift, and never as large as the paper's 0.6 m flight level; the same drift with
+    the barometer as the reference is followed (the check fails for the old design)."""
+    drift = {"drift_sigma_m": 1.5, "drift_time_constant_s": 30.0}
+    quiet = _height_error({"baro": {"drift_sigma_m": 0.0}})
+    gnss = _height_error({"baro": drift})
+    baro = _height_error({"baro": drift, "filter": {"height_reference": "baro"}})
+    rms = lambda e: float(np.median(np.sqrt((e * e).mean(axis=0))))
+    assert rms(gnss) < 1.15 * rms(quiet), (rms(gnss), rms(quiet))
+    assert np.abs(gnss).max() < 0.6, np.abs(gnss).max()
+    assert rms(baro) > 2 * rms(gnss) and np.abs(baro).max() > 1.0, (rms(baro), rms(gnss))
 
 
 def test_gps_pipeline_is_deterministic_and_batch_rows_are_independent_flights():

@@ -13,6 +13,11 @@ error δθ (N, 3: roll, pitch, yaw) integrates the gyro's residual bias and whit
 the accelerometer-tilt / magnetometer reference (itself noisy) with time constants τ_tilt, τ_heading. That is
 the error a gyro-integrating filter with reference corrections has, without running the quaternion algebra
 every step; it is not a full attitude Kalman filter.
+
+Height: one height sensor is the reference, GNSS by default, as EKF2's ``EKF2_HGT_REF`` (GNSS since PX4 1.14);
+the other gets a bias state of its own, a single-state Kalman filter (EKF2's ``HeightBiasEstimator``,
+``src/modules/ekf2/EKF/bias_estimator.cpp``, :func:`bias_predict`, :func:`bias_fuse`). Its measurement is fused
+with that bias removed and the bias's variance added, so a barometer that drifts moves its bias, not the height.
 """
 from __future__ import annotations
 
@@ -77,3 +82,22 @@ def attitude_error_step(err_rad: np.ndarray, residual_bias_rad_s: np.ndarray, ta
     """One step of the complementary filter's error: δθ ← δθ + dt (b + σ_g w_g − (δθ − σ_ref w_ref) / τ).
     Shapes (N, 3); ``tau_s``, ``ref_noise_rad`` and ``gyro_sigma_rad_s`` (3,) (roll, pitch, yaw)."""
     return err_rad + dt_s * (residual_bias_rad_s + gyro_sigma_rad_s * w_gyro - (err_rad - ref_noise_rad * w_ref) / tau_s)
+
+
+def bias_predict(bias_var_m2: np.ndarray, nsd_m_s_rt_hz: float, dt_s: float, var_max_m2: float) -> np.ndarray:
+    """A height sensor's bias variance (N,) after ``dt_s``: a random walk of density ``nsd_m_s_rt_hz`` (EKF2's
+    ``baro_bias_nsd`` / ``gps_hgt_bias_nsd``, 0.13 m/s/√Hz), kept in [1e-8, ``var_max_m2``] (EKF2 caps it at the
+    sensor's own measurement variance, ``setMaxStateNoise``)."""
+    return np.clip(bias_var_m2 + nsd_m_s_rt_hz * nsd_m_s_rt_hz * dt_s, 1e-8, var_max_m2)
+
+
+def bias_fuse(bias_m: np.ndarray, bias_var_m2: np.ndarray, offset_m: np.ndarray, offset_var_m2: np.ndarray,
+              var_max_m2: float, gate_sigma: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """Fuse one observation of the bias (N,): ``offset_m`` = the sensor's height − the filter's height, of variance
+    ``offset_var_m2`` (the sensor's + the filter's height variance). As EKF2's ``BiasEstimator::fuseBias``: an
+    innovation beyond ``gate_sigma`` standard deviations is not fused (EKF2 then boosts the process noise when
+    the innovations keep one sign for 10 s; not modelled). Returns (bias, variance)."""
+    innov_var = bias_var_m2 + offset_var_m2
+    innov = offset_m - bias_m
+    k = np.where(innov * innov < gate_sigma * gate_sigma * innov_var, bias_var_m2 / innov_var, 0.0)
+    return bias_m + k * innov, np.clip(bias_var_m2 - k * bias_var_m2, 1e-8, var_max_m2)

@@ -12,6 +12,12 @@ Every step draws one (N, :data:`NOISE_COLUMNS`) block of standard normals from t
 3. Prediction: the measured specific force rotated by the *estimated* attitude, gravity removed.
 4. GPS (every 1/rate_hz): position and velocity fused; the first fix initialises the filter.
 5. Barometer (every 1/rate_hz): height + Gauss–Markov drift + noise, fused on z.
+
+Height as EKF2 >= 1.14 does it (``EKF2_HGT_REF``, ``filter.height_reference``): the reference sensor (GNSS by
+default) is fused as it is; the other one through a bias of its own (:func:`~.estimator.bias_fuse`, EKF2's
+``controlBaroHeightFusion`` / ``controlGnssHeightFusion``): its bias is set from its first sample, observed as
+(sensor − estimated height) at every sample, and the sensor is fused with the bias removed and the bias variance
+added. A drifting barometer then moves its bias rather than the estimate.
 """
 from __future__ import annotations
 
@@ -20,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .estimator import POS, VEL, KalmanState, attitude_error_step, kf_init, kf_predict, kf_update
+from .estimator import (POS, VEL, KalmanState, attitude_error_step, bias_fuse, bias_predict, kf_init, kf_predict,
+                        kf_update)
 from .profiles import GpsProfile, MocapProfile
 from .sensors import accelerometer, baro, gauss_markov, gps, gyro, mocap, rotation_body_to_world
 
@@ -51,6 +58,11 @@ class GpsState:
     baro_drift_m: np.ndarray
     att_err_rad: np.ndarray
     kf: KalmanState | None
+    hgt_bias_m: np.ndarray | None = None
+    """(N,) bias of the height sensor that is not the reference (``filter.height_reference``; the barometer's by
+    default): None until its first sample."""
+    hgt_bias_var_m2: np.ndarray | None = None
+    """(N,) its variance."""
 
 
 def gps_init(rng: np.random.Generator, n: int, profile: GpsProfile) -> GpsState:
@@ -80,9 +92,31 @@ def _constants(p: GpsProfile) -> dict:
         "gps_pos_sigma": np.array(gm.pos_noise_m),
         "gps_vel_sigma": np.array(gm.vel_noise_m_s),
         "r_pos": np.array([f.gps_pos_h_m, f.gps_pos_h_m, f.gps_pos_v_m]) ** 2,
-        "r_vel": np.full(3, f.gps_vel_m_s ** 2),
-        "r_baro": np.array([np.inf, np.inf, f.baro_m ** 2]),
+        "r_pos_h": np.array([f.gps_pos_h_m ** 2, f.gps_pos_h_m ** 2, np.inf]),
+        "r_vel": np.array([f.gps_vel_m_s, f.gps_vel_m_s, f.gps_vel_v_m_s]) ** 2,
+        "r_baro": f.baro_m ** 2,
+        "r_gps_z": f.gps_pos_v_m ** 2,
+        "gnss_ref": f.height_reference == "gnss",
     }
+
+
+def _fuse_height(kf: KalmanState, z_m: np.ndarray, var_m2: float, reference: bool, bias: np.ndarray | None,
+                 bias_var: np.ndarray | None) -> tuple[KalmanState, np.ndarray | None, np.ndarray | None]:
+    """Fuse one height measurement (N,): directly for the reference sensor; otherwise as EKF2 fuses a
+    non-reference height source, through its bias (set from the first sample: the sensor then agrees with
+    the estimate), the bias observed before the filter is corrected (EKF2's order)."""
+    zero = np.zeros((z_m.shape[0], 3))
+    if reference:
+        zero[:, 2] = z_m
+        return kf_update(kf, POS, zero, np.array([np.inf, np.inf, var_m2])), bias, bias_var
+    h, p_hh = kf.x[:, 2, POS], kf.P[:, 2, POS, POS]
+    if bias is None:
+        bias, bias_var = z_m - h, np.full(z_m.shape, 1e-8)
+    zero[:, 2] = z_m - bias
+    var = np.full((z_m.shape[0], 3), np.inf)
+    var[:, 2] = var_m2 + bias_var
+    bias, bias_var = bias_fuse(bias, bias_var, z_m - h, var_m2 + p_hh, var_m2)
+    return kf_update(kf, POS, zero, var), bias, bias_var
 
 
 def gps_step(state: GpsState, rng: np.random.Generator, profile: GpsProfile, pos_nwu_m: np.ndarray,
@@ -110,21 +144,25 @@ def gps_step(state: GpsState, rng: np.random.Generator, profile: GpsProfile, pos
     acc_meas[:, 2] -= gravity_m_s2
 
     f = p.filter
-    kf = state.kf
+    kf, bias, bias_var = state.kf, state.hgt_bias_m, state.hgt_bias_var_m2
+    gnss_ref = c["gnss_ref"]
     if kf is not None:
         kf = kf_predict(kf, acc_meas, dt, f.accel_process_noise_m_s2_rt_hz, f.accel_bias_process_noise_m_s3_rt_hz)
+    if bias_var is not None:
+        bias_var = bias_predict(bias_var, f.height_bias_nsd_m_s_rt_hz, dt, c["r_baro" if gnss_ref else "r_gps_z"])
     if state.k % c["gps_every"] == 0:
         zp, zv = gps(pos_nwu_m, vel_nwu_m_s, c["gps_pos_sigma"], c["gps_vel_sigma"], w[:, 12:18])
         if kf is None:
             kf = kf_init(zp, zv, c["r_pos"], c["r_vel"], f.accel_bias_init_m_s2 ** 2)
         else:
-            kf = kf_update(kf_update(kf, POS, zp, c["r_pos"]), VEL, zv, c["r_vel"])
+            kf = kf_update(kf_update(kf, POS, zp, c["r_pos_h"]), VEL, zv, c["r_vel"])
+            kf, bias, bias_var = _fuse_height(kf, zp[:, 2], c["r_gps_z"], gnss_ref, bias, bias_var)
     drift = gauss_markov(state.baro_drift_m, p.baro.drift_sigma_m, p.baro.drift_time_constant_s, dt, w[:, 19])
     if state.k % c["baro_every"] == 0:
-        z = np.zeros((n, 3))
-        z[:, 2] = baro(pos_nwu_m[:, 2], drift, p.baro.noise_m, w[:, 18])
-        kf = kf_update(kf, POS, z, c["r_baro"])
-    new = GpsState(state.k + 1, state.accel_bias_m_s2, state.gyro_bias_rad_s, state.att_bias_rad_s, drift, att_err, kf)
+        kf, bias, bias_var = _fuse_height(kf, baro(pos_nwu_m[:, 2], drift, p.baro.noise_m, w[:, 18]), c["r_baro"],
+                                          not gnss_ref, bias, bias_var)
+    new = GpsState(state.k + 1, state.accel_bias_m_s2, state.gyro_bias_rad_s, state.att_bias_rad_s, drift, att_err, kf,
+                   bias, bias_var)
     return new, Estimate(kf.x[:, :, POS].copy(), kf.x[:, :, VEL].copy(), euler_est, rates)
 
 

@@ -7,6 +7,8 @@ from typing import Any, Mapping
 from ..config import CONFIG_DIR, Choice, ConfigError, Num, Vec, load_yaml, validate, with_overrides
 
 PROFILES = ("perfect", "mocap", "gps")
+HEIGHT_REFERENCES = ("gnss", "baro")
+"""EKF2_HGT_REF's choices that the ``gps`` profile has (EKF2 also has range finder and vision)."""
 
 SENSORS_SCHEMA = {
     "profile": Choice(PROFILES),
@@ -50,7 +52,10 @@ SENSORS_SCHEMA = {
             "gps_pos_h_m": Num(0.0, 100.0, lo_open=True, unit="m"),
             "gps_pos_v_m": Num(0.0, 100.0, lo_open=True, unit="m"),
             "gps_vel_m_s": Num(0.0, 10.0, lo_open=True, unit="m/s"),
+            "gps_vel_v_m_s": Num(0.0, 10.0, lo_open=True, unit="m/s"),
             "baro_m": Num(0.0, 100.0, lo_open=True, unit="m"),
+            "height_reference": Choice(HEIGHT_REFERENCES),
+            "height_bias_nsd_m_s_rt_hz": Num(0.0, 10.0, unit="m/s/√Hz"),
         },
     },
 }
@@ -110,7 +115,13 @@ class FilterTuning:
     gps_pos_h_m: float
     gps_pos_v_m: float
     gps_vel_m_s: float
+    gps_vel_v_m_s: float
     baro_m: float
+    height_reference: str
+    """``gnss`` (EKF2_HGT_REF's default since PX4 1.14) or ``baro``: the height sensor fused as it is; the other
+    is fused through a bias of its own."""
+    height_bias_nsd_m_s_rt_hz: float
+    """The other sensor's bias random walk (EKF2's baro_bias_nsd and gps_hgt_bias_nsd, both 0.13)."""
 
 
 @dataclass(frozen=True)
