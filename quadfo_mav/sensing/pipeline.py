@@ -105,18 +105,18 @@ def _fuse_height(kf: KalmanState, z_m: np.ndarray, var_m2: float, reference: boo
     """Fuse one height measurement (N,): directly for the reference sensor; otherwise as EKF2 fuses a
     non-reference height source, through its bias (set from the first sample: the sensor then agrees with
     the estimate), the bias observed before the filter is corrected (EKF2's order)."""
-    zero = np.zeros((z_m.shape[0], 3))
+    meas = np.zeros((z_m.shape[0], 3))
     if reference:
-        zero[:, 2] = z_m
-        return kf_update(kf, POS, zero, np.array([np.inf, np.inf, var_m2])), bias, bias_var
+        meas[:, 2] = z_m
+        return kf_update(kf, POS, meas, np.array([np.inf, np.inf, var_m2])), bias, bias_var
     h, p_hh = kf.x[:, 2, POS], kf.P[:, 2, POS, POS]
     if bias is None:
         bias, bias_var = z_m - h, np.full(z_m.shape, 1e-8)
-    zero[:, 2] = z_m - bias
+    meas[:, 2] = z_m - bias
     var = np.full((z_m.shape[0], 3), np.inf)
     var[:, 2] = var_m2 + bias_var
     bias, bias_var = bias_fuse(bias, bias_var, z_m - h, var_m2 + p_hh, var_m2)
-    return kf_update(kf, POS, zero, var), bias, bias_var
+    return kf_update(kf, POS, meas, var), bias, bias_var
 
 
 def gps_step(state: GpsState, rng: np.random.Generator, profile: GpsProfile, pos_nwu_m: np.ndarray,
