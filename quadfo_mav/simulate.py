@@ -42,6 +42,7 @@ import numpy as np
 from .land_detector import LandDetector, LandDetectorConfig
 from .model import VehicleParams, allocate
 from .plant import Plant
+from .sensing.regime import PREROLL_S
 from .scenario import Scenario
 from .state import SAT_ROTOR, Reference, VehicleState
 from .timeseries import TimeSeries
@@ -113,7 +114,7 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
              alloc_params: VehicleParams | None = None, escape_m: float = 1e3, record_every: int = 1,
              progress: Callable[[int, int], None] | None = None, progress_every: int = 2000,
              meta: dict | None = None, land_detector: LandDetectorConfig | None = None,
-             sensors=None, sensing_preroll_s: float = 5.0) -> SimResult:
+             sensors=None, sensing_preroll_s: float = PREROLL_S) -> SimResult:
     """Fly ``controller`` on ``plant`` through ``scenario``; see the module docstring.
 
     ``duration_s`` defaults to the scenario's; ``seed`` seeds the sensor noise (unused when the scenario
@@ -164,15 +165,7 @@ def simulate(controller: Controller, plant: Plant, scenario: Scenario, *, dt_s: 
         if sense_every < 1 or abs(sense_every * dt_s - regime.period_us * 1e-6) > 1e-9:
             raise ValueError(f"estimator period {regime.period_us * 1e-6:g} s must be a whole multiple of the plant "
                              f"step {dt_s!r} s")
-        k_pre = int(round(sensing_preroll_s * 1e6 / regime.period_us))
-        k_avg = max(1, int(round(1e6 / regime.period_us)))
-        errs = []
-        for k in range(k_pre):
-            regime.update(regime.next_us, x)
-            if k >= k_pre - k_avg:
-                errs.append(regime.err[0])
-        truth_offset = np.mean(errs, axis=0) if errs else np.zeros(3)
-        regime.next_us = 0
+        truth_offset = regime.preroll(x, sensing_preroll_s)
         e0 = regime.err[0]
         scenario = scenario.relative_to((x[6] + e0[0], x[8] + e0[1], x[10] + e0[2]))
         est_rec = np.empty((rec_idx.shape[0], 12))

@@ -126,7 +126,8 @@ class SimVehicle:
         self.armed = False
         self.sensing = sensing
         """A :class:`quadfo_mav.sensing.regime.SensedState` (``mocap`` or ``gps`` profile), or None: the true state is published."""
-        if sensing is not None:
+        if sensing is not None:  # powered and at rest before the clock starts, as simulate() does
+            sensing.preroll(self.x)
             sensing.update(self.t_us, self.x)
 
     # ------------------------------------------------------------------ configuration

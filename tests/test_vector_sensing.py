@@ -59,14 +59,25 @@ def test_each_sensed_flight_equals_simulate(name, profile):
         sci = sc.replace(start_pos_nwu_m=starts[i], disturbance_scale=sc.disturbance_scale * scale[i])
         ref = simulate(ctrls[i], Plant(plants[i]), sci, seed=seeds[i], alloc_params=v,
                        land_detector=exp.land_detector, sensors=sensors)
-        got = res.series(i, sci)
-        assert ref.diverged_at_s is None and math.isnan(res.diverged_at_s[i])
-        assert len(got) == len(ref.series)
+        got, want = res.series(i, sci), ref.series
+        if ref.diverged_at_s is None:
+            assert math.isnan(res.diverged_at_s[i])
+            assert len(got) == len(want)
+        else:
+            # A flight that diverges (sampled gains on the gps estimate) diverges in both engines, the batched one
+            # at its non-finite rotor command, simulate() at its next escape check (every 100 steps); up to
+            # there the two trajectories are the same.
+            assert abs(res.diverged_at_s[i] - ref.diverged_at_s) <= 0.1, (res.diverged_at_s[i], ref.diverged_at_s)
+            k = min(len(got), len(want)) - 1
+            got, want = got.head(k), want.head(k)
         for k in ("landed_at_s", "truth_offset_at_start_m", "sensors"):
             assert got.meta[k] == ref.series.meta[k], k
         landings += ref.series.meta["landed_at_s"] is not None
-        _close(got, ref.series, SENSED_FIELDS, (name, profile, i))
-    if (name, profile) != ("pid", "gps"):  # (this sample's PID flights on gps are still descending at 8 s)
+        _close(got, want, SENSED_FIELDS, (name, profile, i))
+    # This sample's PID flights on gps are still descending at 8 s; since GNSS is the gps profile's height reference
+    # (EKF2_HGT_REF), its PTFSMC flights are too, and one of them diverges at 6.6 s (sampled gains). Landing on gps
+    # is covered by PTTSMM here and by tests/test_gps_landing.py.
+    if (name, profile) not in (("pid", "gps"), ("ptfsmc", "gps")):
         assert landings >= 1  # the land detector on the estimate, and the frozen controller
     assert len({tuple(res.truth_offset_m[i]) for i in range(n)}) == n  # each flight its own noise
 
@@ -134,7 +145,10 @@ def test_attitude_output_equals_simulate(name, profile):
         ref = simulate(ctrls[i], Plant(plants[i]), sci, seed=seeds[i], alloc_params=v,
                        land_detector=exp.land_detector, sensors=sensors)
         got = res.series(i, sci)
-        assert ref.diverged_at_s is None and math.isnan(res.diverged_at_s[i])
+        if ref.diverged_at_s is None:
+            assert math.isnan(res.diverged_at_s[i])
+        else:  # a diverging flight (sampled gains on the gps estimate) must diverge the same way
+            assert res.diverged_at_s[i] == ref.diverged_at_s and res.reason[i] == ref.reason, (ref.reason, res.reason[i])
         assert got.meta["landed_at_s"] == ref.series.meta["landed_at_s"]
         landings += ref.series.meta["landed_at_s"] is not None
         _close(got, ref.series, SENSED_FIELDS if profile != "perfect" else FIELDS, (name, profile, i))

@@ -20,6 +20,13 @@ from .pipeline import gps_init, gps_step, mocap_step
 from .profiles import SensorConfig
 
 
+PREROLL_S = 5.0
+"""s: how long the regime runs on the vehicle at rest before its clock starts (t = 0): a vehicle is powered, its
+estimator converging, before anyone arms it (PX4's EKF2 fuses GNSS only after its checks have passed for 10 s,
+``EKF2_REQ_*``). Without it the bundled SITL's gps estimate was still 0.3 m below the truth when the client armed
+1 s in, and the scenario was flown 0.3 m nearer the ground (seeds 0 and 2 of the 10-seed gps landing table)."""
+
+
 class SensedState:
     """Estimate − truth of the published state, refreshed by :meth:`update` every :attr:`period_us`."""
 
@@ -53,3 +60,18 @@ class SensedState:
         self.err = tuple(tuple(a[0].tolist()) for a in (est.pos_nwu_m - pos, est.vel_nwu_m_s - vel, de,
                                                          est.rates_flu_rad_s - rates))
         self.next_us = t_us + self.period_us
+
+    def preroll(self, x: tuple, seconds: float = PREROLL_S) -> np.ndarray:
+        """Run the regime ``seconds`` on the resting state ``x`` before t = 0, then restart its clock at 0.
+
+        Returns the mean position error (estimate − truth, NWU m) over the pre-roll's last second: the offset of
+        the estimate's frame at the start (:mod:`quadfo_mav.truth`)."""
+        k_pre = int(round(seconds * 1e6 / self.period_us))
+        k_avg = max(1, int(round(1e6 / self.period_us)))
+        errs = []
+        for k in range(k_pre):
+            self.update(self.next_us, x)
+            if k >= k_pre - k_avg:
+                errs.append(self.err[0])
+        self.next_us = 0
+        return np.mean(errs, axis=0) if errs else np.zeros(3)

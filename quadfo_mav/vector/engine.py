@@ -52,6 +52,7 @@ from ..controllers.pttsmm import PTTSMM
 from ..land_detector import LandDetectorConfig
 from ..model import Coefficients, VehicleParams
 from ..scenario import Scenario, _min_jerk
+from ..sensing.regime import PREROLL_S
 from ..simulate import _NCOL, check_steps
 from ..state import SAT_ROTOR, SAT_THRUST, SAT_TILT, SAT_TORQUE, SAT_VERTICAL
 from ..timeseries import TimeSeries
@@ -1176,7 +1177,7 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
                      escape_m: float = 1e3, record_every: int | None = None,
                      record_columns: Sequence[int] | None = None,
                      sensing: Callable[[float, np.ndarray], tuple] | None = None,
-                     sensors=None, sensing_preroll_s: float = 5.0,
+                     sensors=None, sensing_preroll_s: float = PREROLL_S,
                      meta: Mapping[str, Any] | None = None) -> FlightsResult:
     """Fly N flights together; flight i is ``simulate(controllers[i], Plant(plants[i]), scenario_i, ...)``.
 
