@@ -4,9 +4,13 @@
 
 flight:                     # the flight every evaluation flies (the gains' own controller files say what is tuned)
   scenario: paper           # bundled scenario name or a YAML path
-  duration_s: 20.0          # s; the first 20 s of the paper scenario: two position steps (0 s, 10 s), take-off,
-                            #   the disturbance jumps at 10 s. The full 80 s costs 4x as much per evaluation with
-                            #   the scalar engine (about 3 s per flight per core at 1 kHz); 0 = the scenario's own
+  duration_s: 0.0           # s; 0 = the scenario's own (80 s for paper), the held-out flight's length. Not the first
+                            #   20 s: that window has the take-off, two steps and the 10 s disturbance jump, but not
+                            #   the 40-80 s disturbances (theta 0.4 + cos, psi 1 rad/s^2, z -0.3 m/s^2) nor the 50 s
+                            #   descent, and it weighs the take-off transient 4x. PTFSMC gains tuned on it lost on
+                            #   the 80 s held-out flights (0.124 -> 0.142, 18 Dec 2026). dt 2 ms against held-out's
+                            #   1 ms is not a cause: the starting gains score 0.1405 on the tuning sample at both.
+                            #   Cost: about 4x the 20 s window (2-3 CPU s per 80 s flight with the scalar engine)
   dt_s: 0.002               # s, plant step (RK4; the 20-50 ms motor lag is integrated exactly)
   control_dt_s: 0.004       # s, controller period when the sample gives none (sample.control_dt_s below)
   autopilot_attitude_dt_s: 0.002   # s, --output attitude: the autopilot's attitude loop period (the SITL's 500 Hz)
