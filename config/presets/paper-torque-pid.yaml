@@ -1,36 +1,36 @@
 # quadfo-mav tune preset: pid, --output torque, vehicle config/vehicle.yaml.
 # Use with --config (quadfo-mav sim / fly).
-# Budget 34 evaluations (34 used, 136 flights of 20 s, scalar engine, 267.3 s wall); score 0.2426 -> 0.1864 on the tuning sample.
+# Budget 23 evaluations (23 used, 92 flights of 80 s, scalar engine, 2021.3 s wall); score 0.1463 -> 0.1153 on the tuning sample.
 pid:
   attitude:
     p:
-    - 6.2474
-    - 6.2474
-    - 3.9731
+    - 10.346
+    - 10.346
+    - 2.3933
     rate_max_deg_s:
     - 220.0
     - 220.0
     - 200.0
   position:
     p:
-    - 1.2794
-    - 1.2794
-    - 3.1908
+    - 3.4914
+    - 3.4914
+    - 0.58079
     vel_max_xy_m_s: 12.0
     vel_max_up_m_s: 3.0
     vel_max_down_m_s: 1.0
   rate:
     p:
-    - 0.16721
-    - 0.16721
-    - 0.29803
+    - 0.29839
+    - 0.29839
+    - 0.24062
     i:
-    - 0.17733
-    - 0.17733
+    - 0.56618
+    - 0.56618
     - 0.25
     d:
-    - 0.006337
-    - 0.006337
+    - 0.0065424
+    - 0.0065424
     - 0.0
     int_lim:
     - 0.3
@@ -39,16 +39,16 @@ pid:
     d_cutoff_hz: 30.0
   velocity:
     p:
-    - 3.6558
-    - 3.6558
-    - 6.1514
+    - 2.9532
+    - 2.9532
+    - 6.1683
     i:
-    - 0.32432
-    - 0.32432
-    - 1.4111
+    - 0.40463
+    - 0.40463
+    - 3.0072
     d:
-    - 0.14831
-    - 0.14831
+    - 0.17035
+    - 0.17035
     - 0.0
     int_lim_m_s2:
     - 9.8
@@ -62,13 +62,13 @@ provenance:
   output: torque
   vehicle: config/vehicle.yaml
   seed: 0
-  budget: 34
-  evaluations: 34
-  generations: 3
+  budget: 23
+  evaluations: 23
+  generations: 2
   popsize: 11
   flights_per_evaluation: 4
-  flights: 136
-  wall_s: 267.3
+  flights: 92
+  wall_s: 2021.3
   jobs: 2
   objective:
     weights:
@@ -82,7 +82,7 @@ provenance:
     cvar_level: 0.5
   flight:
     scenario: paper
-    duration_s: 20.0
+    duration_s: 0.0
     dt_s: 0.002
     control_dt_s: 0.004
     autopilot_attitude_dt_s: 0.002
@@ -130,22 +130,22 @@ provenance:
     rate.i[0,1]: 0.2
     rate.d[0,1]: 0.003
   tuned_gains:
-    position.p[0,1]: 1.2794
-    position.p[2]: 3.1908
-    velocity.p[0,1]: 3.6558
-    velocity.p[2]: 6.1514
-    velocity.i[0,1]: 0.32432
-    velocity.i[2]: 1.4111
-    velocity.d[0,1]: 0.14831
-    attitude.p[0,1]: 6.2474
-    attitude.p[2]: 3.9731
-    rate.p[0,1]: 0.16721
-    rate.p[2]: 0.29803
-    rate.i[0,1]: 0.17733
-    rate.d[0,1]: 0.006337
-  start_score: 0.24260678476841047
-  best_score: 0.18643166378709175
-  best_found_at_evaluation: 13
+    position.p[0,1]: 3.4914
+    position.p[2]: 0.58079
+    velocity.p[0,1]: 2.9532
+    velocity.p[2]: 6.1683
+    velocity.i[0,1]: 0.40463
+    velocity.i[2]: 3.0072
+    velocity.d[0,1]: 0.17035
+    attitude.p[0,1]: 10.346
+    attitude.p[2]: 2.3933
+    rate.p[0,1]: 0.29839
+    rate.p[2]: 0.24062
+    rate.i[0,1]: 0.56618
+    rate.d[0,1]: 0.0065424
+  start_score: 0.14631072138008872
+  best_score: 0.11530532485517361
+  best_found_at_evaluation: 20
   held_out:
     size: 8
     seed: 1000003
@@ -163,13 +163,13 @@ provenance:
       max_pos_err_m: 0.5991762254878221
       failed: 0
     tuned:
-      score: 0.12620998938684666
-      mean_cost: 0.10826143027599168
-      worst_cost: 0.14559575962931
-      iae_pos_per_s_m: 0.09126293405344513
-      iae_att_per_s_rad: 0.013127825096418234
-      tv_torque_fs_per_s: 2.9956711261283435
-      saturation_fraction: 0.001749999999999953
-      max_pos_err_m: 0.5986616423203591
+      score: 0.11061018193988975
+      mean_cost: 0.10064979296862187
+      worst_cost: 0.1265230437590304
+      iae_pos_per_s_m: 0.07208768626379441
+      iae_att_per_s_rad: 0.022296136460702602
+      tv_torque_fs_per_s: 5.114407744124857
+      saturation_fraction: 0.002303125
+      max_pos_err_m: 0.5981863741117173
       failed: 0
     tuned_beats_start: true

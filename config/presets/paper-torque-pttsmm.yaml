@@ -1,6 +1,6 @@
 # quadfo-mav tune preset: pttsmm, --output torque, vehicle config/vehicle.yaml.
 # Use with --config (quadfo-mav sim / fly).
-# Budget 34 evaluations (31 used, 124 flights of 20 s, scalar engine, 210.7 s wall); score 0.2398 -> 0.1957 on the tuning sample.
+# Budget 23 evaluations (21 used, 84 flights of 80 s, scalar engine, 1510.2 s wall); score 0.1874 -> 0.1458 on the tuning sample.
 pttsmm:
   attitude:
     Tc: 1.3273
@@ -25,13 +25,13 @@ provenance:
   output: torque
   vehicle: config/vehicle.yaml
   seed: 0
-  budget: 34
-  evaluations: 31
-  generations: 3
+  budget: 23
+  evaluations: 21
+  generations: 2
   popsize: 10
   flights_per_evaluation: 4
-  flights: 124
-  wall_s: 210.7
+  flights: 84
+  wall_s: 1510.2
   jobs: 2
   objective:
     weights:
@@ -45,7 +45,7 @@ provenance:
     cvar_level: 0.5
   flight:
     scenario: paper
-    duration_s: 20.0
+    duration_s: 0.0
     dt_s: 0.002
     control_dt_s: 0.004
     autopilot_attitude_dt_s: 0.002
@@ -100,8 +100,8 @@ provenance:
     attitude.q: 0.61174
     attitude.qs: 0.53427
     attitude.eps: 0.020208
-  start_score: 0.239761574269391
-  best_score: 0.19567677935066657
+  start_score: 0.1873930623909541
+  best_score: 0.14582152905044232
   best_found_at_evaluation: 6
   held_out:
     size: 8
