@@ -24,8 +24,10 @@ import asyncio
 import math
 import os
 import warnings
+from pathlib import Path
 
 import pytest
+import yaml
 
 from quadfo_mav.offboard.state_machine import EXIT_FAILSAFE, EXIT_LEFT_OFFBOARD, EXIT_OK
 from quadfo_mav.testing.autopilots import Px4Sih, can_realtime
@@ -86,6 +88,35 @@ def fly_and_land(tmp_path, controller, rmse_10_50_m, **kw):
 @pytest.mark.parametrize("controller", ["ptfsmc", "pttsmm", "pid"])
 def test_every_controller_flies_the_paper_scenario_and_px4_lands_it(tmp_path, controller):
     fly_and_land(tmp_path, controller, RMSE_10_50_M)
+
+
+PRESETS = Path(__file__).resolve().parent.parent / "config" / "presets"
+
+
+def preset_args(tmp_path, name):
+    """``--config`` for a shipped preset, with this run's real-time priority merged in: fly_px4 passes its own
+    ``--config realtime.yaml`` first, and the client reads only the last ``--config`` it is given."""
+    doc = yaml.safe_load((PRESETS / f"{name}.yaml").read_text())
+    if REALTIME:
+        doc.setdefault("offboard", {}).setdefault("control", {})["realtime_priority"] = REALTIME
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    cfg = tmp_path / f"{name}.yaml"
+    cfg.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return ("--config", str(cfg))
+
+
+@pytest.mark.parametrize("controller", [
+    "ptfsmc",
+    pytest.param("pttsmm", marks=pytest.mark.slow),
+    pytest.param("pid", marks=pytest.mark.slow),
+])
+def test_tuned_sih_preset_flies_px4_and_lands(tmp_path, controller):
+    """Issue 13: every tuned PX4 SIH preset (``config/presets/px4-sih-attitude-*.yaml``, tuned in the model) flies
+    PX4 SIH and lands cleanly, with the same bounds as today's gains. One flight in the default run (PTFSMC, the
+    paper's controller); the other two are ``-m slow`` (the suite's CI budget). Their tracking against the
+    starting gains is in docs/tuning-results/px4-sih-flights.md."""
+    fly_and_land(tmp_path, controller, RMSE_10_50_M,
+                 args=preset_args(tmp_path, f"px4-sih-attitude-{controller}"))
 
 
 def test_setpoint_stream_stopping_makes_px4_leave_offboard_and_the_client_exit_4(tmp_path):
