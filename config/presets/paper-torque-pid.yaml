@@ -1,36 +1,36 @@
 # quadfo-mav tune preset: pid, --output torque, vehicle config/vehicle.yaml.
 # Use with --config (quadfo-mav sim / fly).
-# Budget 23 evaluations (23 used, 92 flights of 80 s, scalar engine, 2021.3 s wall); score 0.1463 -> 0.1153 on the tuning sample.
+# Budget 45 evaluations (45 used, 180 flights of 80 s, scalar engine, 2761.6 s wall); score 0.1463 -> 0.08526 on the tuning sample.
 pid:
   attitude:
     p:
-    - 10.346
-    - 10.346
-    - 2.3933
+    - 5.3585
+    - 5.3585
+    - 5.3097
     rate_max_deg_s:
     - 220.0
     - 220.0
     - 200.0
   position:
     p:
-    - 3.4914
-    - 3.4914
-    - 0.58079
+    - 1.8633
+    - 1.8633
+    - 1.2228
     vel_max_xy_m_s: 12.0
     vel_max_up_m_s: 3.0
     vel_max_down_m_s: 1.0
   rate:
     p:
-    - 0.29839
-    - 0.29839
-    - 0.24062
+    - 0.15687
+    - 0.15687
+    - 0.44379
     i:
-    - 0.56618
-    - 0.56618
+    - 0.37988
+    - 0.37988
     - 0.25
     d:
-    - 0.0065424
-    - 0.0065424
+    - 0.0063786
+    - 0.0063786
     - 0.0
     int_lim:
     - 0.3
@@ -39,16 +39,16 @@ pid:
     d_cutoff_hz: 30.0
   velocity:
     p:
-    - 2.9532
-    - 2.9532
-    - 6.1683
+    - 2.6806
+    - 2.6806
+    - 3.7814
     i:
-    - 0.40463
-    - 0.40463
-    - 3.0072
+    - 1.5906
+    - 1.5906
+    - 2.1597
     d:
-    - 0.17035
-    - 0.17035
+    - 0.076989
+    - 0.076989
     - 0.0
     int_lim_m_s2:
     - 9.8
@@ -62,14 +62,14 @@ provenance:
   output: torque
   vehicle: config/vehicle.yaml
   seed: 0
-  budget: 23
-  evaluations: 23
-  generations: 2
+  budget: 45
+  evaluations: 45
+  generations: 4
   popsize: 11
   flights_per_evaluation: 4
-  flights: 92
-  wall_s: 2021.3
-  jobs: 2
+  flights: 180
+  wall_s: 2761.6
+  jobs: 1
   objective:
     weights:
       iae_pos: 1.0
@@ -130,22 +130,22 @@ provenance:
     rate.i[0,1]: 0.2
     rate.d[0,1]: 0.003
   tuned_gains:
-    position.p[0,1]: 3.4914
-    position.p[2]: 0.58079
-    velocity.p[0,1]: 2.9532
-    velocity.p[2]: 6.1683
-    velocity.i[0,1]: 0.40463
-    velocity.i[2]: 3.0072
-    velocity.d[0,1]: 0.17035
-    attitude.p[0,1]: 10.346
-    attitude.p[2]: 2.3933
-    rate.p[0,1]: 0.29839
-    rate.p[2]: 0.24062
-    rate.i[0,1]: 0.56618
-    rate.d[0,1]: 0.0065424
+    position.p[0,1]: 1.8633
+    position.p[2]: 1.2228
+    velocity.p[0,1]: 2.6806
+    velocity.p[2]: 3.7814
+    velocity.i[0,1]: 1.5906
+    velocity.i[2]: 2.1597
+    velocity.d[0,1]: 0.076989
+    attitude.p[0,1]: 5.3585
+    attitude.p[2]: 5.3097
+    rate.p[0,1]: 0.15687
+    rate.p[2]: 0.44379
+    rate.i[0,1]: 0.37988
+    rate.d[0,1]: 0.0063786
   start_score: 0.14631072138008872
-  best_score: 0.11530532485517361
-  best_found_at_evaluation: 20
+  best_score: 0.08526205229947818
+  best_found_at_evaluation: 25
   held_out:
     size: 8
     seed: 1000003
@@ -163,13 +163,13 @@ provenance:
       max_pos_err_m: 0.5991762254878221
       failed: 0
     tuned:
-      score: 0.11061018193988975
-      mean_cost: 0.10064979296862187
-      worst_cost: 0.1265230437590304
-      iae_pos_per_s_m: 0.07208768626379441
-      iae_att_per_s_rad: 0.022296136460702602
-      tv_torque_fs_per_s: 5.114407744124857
-      saturation_fraction: 0.002303125
-      max_pos_err_m: 0.5981863741117173
+      score: 0.08421997542171022
+      mean_cost: 0.07703551752807217
+      worst_cost: 0.09387335462101115
+      iae_pos_per_s_m: 0.06012221304442247
+      iae_att_per_s_rad: 0.01449267830277328
+      tv_torque_fs_per_s: 2.4206261808764205
+      saturation_fraction: 0.0
+      max_pos_err_m: 0.599637987647347
       failed: 0
     tuned_beats_start: true

@@ -1,26 +1,26 @@
 # quadfo-mav tune preset: ptfsmc, --output torque, vehicle config/vehicle.yaml.
 # Use with --config (quadfo-mav sim / fly).
-# Budget 23 evaluations (23 used, 92 flights of 80 s, scalar engine, 2093.5 s wall); score 0.1405 -> 0.11 on the tuning sample.
+# Budget 45 evaluations (45 used, 180 flights of 80 s, scalar engine, 2929.9 s wall); score 0.1405 -> 0.1045 on the tuning sample.
 ptfsmc:
   preset: tuned
   presets:
     tuned:
       attitude:
-        Tc: 2.9145
-        Td: 0.67351
-        gamma: 10.37
-        alpha: 0.49156
-        q: 0.51611
-        qs: 0.59451
+        Tc: 4.9958
+        Td: 0.47374
+        gamma: 4.9297
+        alpha: 0.33121
+        q: 0.51075
+        qs: 0.48492
         h: auto
         h_jump_window_s: 1.0
       position:
-        Tc: 2.4061
-        Td: 6.1997
-        gamma: 2.1002
-        alpha: 0.41853
-        q: 0.44397
-        qs: 0.77025
+        Tc: 3.8661
+        Td: 4.0046
+        gamma: 2.2247
+        alpha: 0.36735
+        q: 0.27494
+        qs: 0.69489
         h: auto
         h_jump_window_s: 1.0
 provenance:
@@ -30,14 +30,14 @@ provenance:
   output: torque
   vehicle: config/vehicle.yaml
   seed: 0
-  budget: 23
-  evaluations: 23
-  generations: 2
+  budget: 45
+  evaluations: 45
+  generations: 4
   popsize: 11
   flights_per_evaluation: 4
-  flights: 92
-  wall_s: 2093.5
-  jobs: 2
+  flights: 180
+  wall_s: 2929.9
+  jobs: 1
   objective:
     weights:
       iae_pos: 1.0
@@ -97,21 +97,21 @@ provenance:
     attitude.q: 0.5
     attitude.qs: 0.5
   tuned_gains:
-    position.Tc: 2.4061
-    position.Td: 6.1997
-    position.gamma: 2.1002
-    position.alpha: 0.41853
-    position.q: 0.44397
-    position.qs: 0.77025
-    attitude.Tc: 2.9145
-    attitude.Td: 0.67351
-    attitude.gamma: 10.37
-    attitude.alpha: 0.49156
-    attitude.q: 0.51611
-    attitude.qs: 0.59451
+    position.Tc: 3.8661
+    position.Td: 4.0046
+    position.gamma: 2.2247
+    position.alpha: 0.36735
+    position.q: 0.27494
+    position.qs: 0.69489
+    attitude.Tc: 4.9958
+    attitude.Td: 0.47374
+    attitude.gamma: 4.9297
+    attitude.alpha: 0.33121
+    attitude.q: 0.51075
+    attitude.qs: 0.48492
   start_score: 0.14054877385797565
-  best_score: 0.11002812856020897
-  best_found_at_evaluation: 21
+  best_score: 0.104532502357955
+  best_found_at_evaluation: 38
   held_out:
     size: 8
     seed: 1000003
@@ -129,13 +129,13 @@ provenance:
       max_pos_err_m: 0.600100464500647
       failed: 0
     tuned:
-      score: 0.08940437669706805
-      mean_cost: 0.08009250244165614
-      worst_cost: 0.10380899201166607
-      iae_pos_per_s_m: 0.055177049727154315
-      iae_att_per_s_rad: 0.004018710210740108
-      tv_torque_fs_per_s: 20.401430003761703
-      saturation_fraction: 0.0009906250000000086
-      max_pos_err_m: 0.6003481230755797
+      score: 0.08734816978391427
+      mean_cost: 0.07894717368821312
+      worst_cost: 0.10372793059427828
+      iae_pos_per_s_m: 0.058382733830820134
+      iae_att_per_s_rad: 0.005763390576683704
+      tv_torque_fs_per_s: 13.461986780709235
+      saturation_fraction: 0.002678125000000095
+      max_pos_err_m: 0.6012493564327481
       failed: 0
     tuned_beats_start: true
