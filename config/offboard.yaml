@@ -115,6 +115,21 @@ takeoff:                    # quadfo_mav/offboard/takeoff.py (issue 14)
                             # PX4's takeoff ramp (MPC_TKO_RAMP_T, 3 s); before liftoff it holds the horizontal
                             # position where the vehicle armed. 0: the scenario's first step as it is
 
+estimate:                   # the height the controller flies (quadfo_mav/offboard/baro_height.py, docs/offboard.md)
+  height_source: autopilot  # autopilot: LOCAL_POSITION_NED z as the vehicle estimates it. baro: the barometer's
+                            # height since the scenario started (ALTITUDE altitude_monotonic), complementary-
+                            # filtered with the autopilot's vertical velocity. On PX4 SIH EKF2's height was 21-42 cm
+                            # RMS off the truth at 0.6 m, the barometer 6-8 cm (measured, 30 flights); the
+                            # autopilot's LAND and landed state are used either way
+  baro_rate_hz: 25.0        # rate asked for ALTITUDE with height_source baro (PX4's onboard default is 10 Hz)
+  baro_time_constant_s: 0.2 # filter crossover: EKF2's vertical velocity carries the drift of its height, so a
+                            # short one (0.1-0.2 s: 8 cm RMS on the truth, 1 s: 18 cm, 3 s: 43 cm; replayed on 6
+                            # recorded SIH flights) trusts the barometer most
+  baro_ground_average_s: 1.0  # the barometer's reference: its average over about this long before the start
+  baro_max_age_s: 0.5       # vehicle time without an ALTITUDE sample: fly the autopilot's z again (and say so)
+  baro_max_disagreement_m: 2.0  # barometer height this far from the autopilot's: fly the autopilot's z again.
+                            # EKF2's own error reached 1.0-1.4 m on SIH, so a tighter bound would trip on EKF2
+
 thrust_model:               # normalised SET_ATTITUDE_TARGET thrust (quadfo_mav/offboard/thrust_model.py)
   hover_thrust: 0.5         # PX4 MPC_THR_HOVER on its simulated quad (about 0.5, MAVLINK.md); equals
                             # weight / thrust_max of config/vehicle.yaml (thrust_to_weight 2), the bundled

@@ -46,6 +46,7 @@ from ..mavlink.codec import mavlink2
 from ..model import VehicleParams
 from ..state import SAT_TILT, ZERO3, Reference, VehicleState
 from .autopilot import MULTIROTOR_TYPES
+from .baro_height import BaroHeight, BaroHeightConfig
 from .settings import OffboardConfig
 from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attitude_setpoint, idle_actuator,
                         idle_attitude, limit_tilt)
@@ -138,6 +139,9 @@ class Pilot:
                                                     select_rate=controller_factory is not None,
                                                     hover_param=setup.hover_param))
         self.thrust = ThrustModel(settings.thrust_model(setup.hover_thrust), vehicle.mass_kg, vehicle.gravity_m_s2)
+        est = settings["estimate"]
+        self.baro = BaroHeight(BaroHeightConfig.from_settings(est)) if est["height_source"] == "baro" else None
+        """The barometer height flown instead of the autopilot's z (``estimate.height_source: baro``), or None."""
         self.tilt_max_rad = math.radians(settings["control"]["tilt_max_deg"])
         self._tilt_limit_cos = tilt_limit_cos(self.tilt_max_rad)
         self.guard = SetpointGuard()
@@ -323,10 +327,18 @@ class Pilot:
             return out
         state = self.telemetry.feed(msg, now)
         if state is not None:
+            if self.baro is not None:
+                state = self._baro_height(state)
             self._on_state(state, now, out)
             return out
         seq = self.seq
         name = msg.get_type()
+        if name == "ALTITUDE" and self.baro is not None:
+            try:
+                self.baro.on_baro(int(msg.time_usec), float(msg.altitude_monotonic))
+            except (TypeError, ValueError, OverflowError):
+                self.counters["altitude_malformed"] += 1
+            return out
         if name == "HEARTBEAT":
             try:
                 st = VehicleStatus(int(msg.type), int(msg.autopilot), int(msg.base_mode), int(msg.custom_mode),
@@ -366,6 +378,24 @@ class Pilot:
         self._answer_pending(out)
         self._release_lockstep(out)
         return out
+
+    def _baro_height(self, state: VehicleState) -> VehicleState:
+        """``state`` with the barometer height (:mod:`.baro_height`) as z, from the scenario's start on."""
+        baro, stamp = self.baro, self.telemetry.tick_stamp_us
+        if not baro.anchored:
+            if self._t0 is None and self.seq.phase is not _FLY:
+                return state
+            why = baro.anchor(stamp, state.pos_nwu_m[2])
+            self._say("warning" if why else "info", f"height source: {why}; flying the autopilot's z" if why else
+                      f"height source: barometer from here (reference {baro.baro_ref_m:.2f} m, autopilot z "
+                      f"{baro.z_ref_m:.2f} m)")
+            return state
+        was = baro.fallback
+        z = baro.height(stamp, state.pos_nwu_m[2], state.vel_nwu_m_s[2])
+        if baro.fallback is not None and was is None:
+            self._say("warning", f"height source: {baro.fallback}; flying the autopilot's z from here")
+        p = state.pos_nwu_m
+        return dataclasses.replace(state, pos_nwu_m=(p[0], p[1], z))
 
     def _on_state(self, state: VehicleState, now: float, out: list) -> None:
         """A new state sample (a tick): the land detector, the sequence, the answer if streaming."""

@@ -13,6 +13,7 @@ from typing import Any, Mapping
 
 from ..config import CONFIG_DIR, Choice, ConfigError, Flag, Num, load_yaml, validate, with_overrides
 from ..mavlink.codec import mavlink2
+from .baro_height import HEIGHT_SOURCES
 from .state_machine import SequenceConfig
 from .telemetry import ATTITUDE_SOURCES, POSITION_SOURCES, TICK_RULES
 from .thrust_model import ThrustModelConfig
@@ -123,6 +124,14 @@ SCHEMA = {
         "liftoff_height_m": Num(0.0, 100.0, unit="m"),
         "ramp_s": Num(0.0, 600.0, unit="s (0: off)"),
     },
+    "estimate": {
+        "height_source": Choice(HEIGHT_SOURCES),
+        "baro_rate_hz": Num(1.0, 1000.0, unit="Hz"),
+        "baro_time_constant_s": Num(0.0, 100.0, lo_open=True, unit="s"),
+        "baro_ground_average_s": Num(0.0, 100.0, lo_open=True, unit="s"),
+        "baro_max_age_s": Num(0.01, 60.0, unit="s"),
+        "baro_max_disagreement_m": Num(0.0, 1000.0, lo_open=True, unit="m"),
+    },
     "thrust_model": {
         "hover_thrust": Num(0.0, 1.0, lo_open=True, hi_open=True),
         "thrust_min": _FRAC,
@@ -185,6 +194,9 @@ class OffboardConfig:
         if r["status_hz"] > 0:  # readiness: EKF and pre-arm health, GPS fix (ArduPilot streams nothing unasked)
             reqs.append((mavlink2.MAVLINK_MSG_ID_SYS_STATUS, 1e6 / r["status_hz"]))
             reqs.append((mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, 1e6 / r["status_hz"]))
+        e = self.raw["estimate"]
+        if e["height_source"] == "baro":  # ALTITUDE altitude_monotonic: the barometer's height (baro_height.py)
+            reqs.append((mavlink2.MAVLINK_MSG_ID_ALTITUDE, 1e6 / e["baro_rate_hz"]))
         if position_msg != attitude_msg:
             reqs.append((position_msg, 1e6 / pos_hz))
         reqs.append((attitude_msg, period_us))
@@ -225,6 +237,10 @@ def offboard_from_dict(data: Mapping[str, Any], source: str) -> OffboardConfig:
             and r["position_source"] != "ODOMETRY":
         raise ConfigError(f"{source}: key 'telemetry.tick_on' = 'attitude_and_position' is not allowed with "
                           f"ODOMETRY attitude and {r['position_source']} position (their stamps never match)")
+    e = v["estimate"]
+    if e["height_source"] == "baro" and "ALTITUDE" in r["streams_off"]:
+        raise ConfigError(f"{source}: key 'telemetry.streams_off' lists ALTITUDE, which estimate.height_source = "
+                          f"'baro' reads")
     return OffboardConfig(v)
 
 
