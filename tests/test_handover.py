@@ -79,6 +79,19 @@ def test_px4_truth_window_measures_tracking_on_the_truth_ekf2s_error_and_ground_
         tmp_path / "ticks.npz", tw, att, 0.0, 50.0)[3]
 
 
+def test_a_px4_flight_that_sits_on_the_ground_in_flight_is_not_a_clean_landing(tmp_path):
+    from quadfo_mav.testing.px4_flight import CONTACT_MAX_S, Px4Flight
+
+    def flight(contact_s):
+        r = Px4Flight("pid", 0, tmp_path, "", "", 1.0, "", landed=True, disarmed=True, contact_in_flight_s=contact_s)
+        r.landing.slide_truth_m = r.landing.after_on_ground_truth_m = r.landing.climb_truth_m = 0.0
+        return r.landing_problems()
+
+    assert flight(0.0) == [] and flight(CONTACT_MAX_S) == []
+    assert flight(2.0) == [f"on the ground in flight for 2.0 s on the truth (limit {CONTACT_MAX_S:g} s)"]
+    assert flight(math.nan)  # no truth: not judged clean
+
+
 def test_campaign_px4_params_are_name_value_pairs():
     from quadfo_mav.commands.campaign_px4 import parse_px4_params
     from quadfo_mav.config import ConfigError

@@ -13,8 +13,9 @@ exit codes, flights landed (PX4's ON_GROUND) and disarmed, clean landings
 (:meth:`~quadfo_mav.testing.px4_flight.Px4Flight.landing_problems`, as tests/test_px4_sih.py), and the
 median [min, max] of the tracking RMSE over 0-50 s of scenario time (up to the hand-over to PX4's LAND) on the
 estimate (EKF2's LOCAL_POSITION_NED, what the controller flies on) and on SIH's ground truth (HIL_STATE_QUATERNION,
-recorded per flight beside the client), EKF2's own error (estimate − truth), and the ground contacts in flight seen
-on the truth (:func:`quadfo_mav.testing.px4_flight.truth_window`). ``--reanalyse`` measures the flights already in
+recorded per flight beside the client), the flown estimate's error (estimate − truth: EKF2's, with the barometer's
+height as z under ``--height-source baro``), and the ground contacts in flight seen on the truth (more than
+``CONTACT_MAX_S`` of them is not a clean landing) (:func:`quadfo_mav.testing.px4_flight.truth_window`). ``--reanalyse`` measures the flights already in
 ``OUT`` again from their run directories (after the analysis changed) before flying the missing ones.
 
 PX4's UDP ports are fixed: run one campaign per host or network namespace.
@@ -49,6 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--px4-param", action="append", default=[], metavar="NAME=VALUE",
                         help="a PX4 parameter set at each PX4's start (repeatable): a vehicle configuration other "
                              "than SIH's default, e.g. EKF2_HGT_REF=0 (baro height); said in the table's title")
+    parser.add_argument("--height-source", choices=("autopilot", "baro"), default="autopilot",
+                        help="the client's estimate.height_source: autopilot (EKF2's z, default) or baro (the "
+                             "barometer's height since the start, docs/offboard.md); said in the table's title")
     parser.add_argument("--reanalyse", action="store_true",
                         help="measure the flights already in --out again from their run directories")
 
@@ -114,7 +118,7 @@ def _axes(rs: list[dict], key: str) -> str:
 def table(records: list[dict], controllers: tuple[str, ...]) -> str:
     """The markdown table of a campaign: cm, median [min, max] over the flights, scenario time 0-50 s."""
     head = ("| controller | flights | exit codes | landed / disarmed | clean landings | RMSE x / y / z on the estimate "
-            "| RMSE x / y / z on the truth | EKF2 error (estimate − truth) RMS x / y / z | ground contact in flight "
+            "| RMSE x / y / z on the truth | estimate error (flown estimate − truth) RMS x / y / z | ground contact in flight "
             "(truth): flights, longest | slide below 0.2 m (m), max |\n"
             "|---|---|---|---|---|---|---|---|---|---|")
     rows = [head]
@@ -139,7 +143,8 @@ def table(records: list[dict], controllers: tuple[str, ...]) -> str:
 
 
 async def campaign(out: Path, controllers: tuple[str, ...], flights: int, speed: float, realtime: int,
-                   scenario: str, say=print, reanalyse: bool = False, px4_params: dict | None = None) -> list[dict]:
+                   scenario: str, say=print, reanalyse: bool = False, px4_params: dict | None = None,
+                   height_source: str = "autopilot") -> list[dict]:
     from ..testing.px4_flight import flight_from_dir, fly_px4
 
     out.mkdir(parents=True, exist_ok=True)
@@ -157,7 +162,7 @@ async def campaign(out: Path, controllers: tuple[str, ...], flights: int, speed:
             if (c, i) in done:
                 continue
             res = await fly_px4(out / f"{c}-{i:02d}", c, speed_factor=speed, realtime_priority=realtime,
-                                scenario=scenario, px4_params=px4_params)
+                                scenario=scenario, px4_params=px4_params, height_source=height_source)
             rec = flight_record(res, c, i)
             with path.open("a") as f:
                 f.write(json.dumps(rec) + "\n")
@@ -187,10 +192,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / datetime.datetime.now().strftime("px4-%Y%m%d-%H%M%S")
     records = asyncio.run(campaign(out, controllers, args.flights, args.speed, args.realtime, args.scenario,
                                    say=lambda s: print(s, file=sys.stderr, flush=True), reanalyse=args.reanalyse,
-                                   px4_params=params))
+                                   px4_params=params, height_source=args.height_source))
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%d %b %Y %H:%M UTC")
     text = (f"PX4 SIH campaign, {args.flights} flight(s) per controller, PX4_SIM_SPEED_FACTOR {args.speed:g}, "
             f"scenario {args.scenario}, {stamp}"
+            + (f", client height source {args.height_source}" if args.height_source != "autopilot" else "")
             + (f", PX4 parameters {' '.join(f'{k}={v}' for k, v in params.items())} (not SIH's default)" if params else "")
             + "\n\n" + table(records, controllers))
     (out / "table.md").write_text(text + "\n")

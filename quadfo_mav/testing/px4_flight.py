@@ -69,6 +69,10 @@ LANDING_CLIMB_M = 0.2
 CONTACT_HEIGHT_M = 0.05
 """A truth sample at most this high above the truth at the start is on the ground (SIH freezes a grounded vehicle
 at 0.06-0.09 m *below* its start height)."""
+CONTACT_MAX_S = 0.5
+"""A clean flight spends at most this long (vehicle time) on the ground in flight, on the truth: with EKF2's height
+24 of 30 flights sat there up to 12 s (docs/offboard.md) while every other check passed; the barometer height
+source (``estimate.height_source: baro``) took it to 0 s in every flight measured."""
 CONTACT_FROM_S = 5.0
 """Ground contacts are counted from this scenario time (after the takeoff: liftoff and the 3 s ramp)."""
 WINDOW_S = (0.0, 50.0)
@@ -127,7 +131,8 @@ class Px4Flight:
     rmse_truth_cm_0_50: tuple = (math.nan,) * 3
     """The same on the truth (shifted by the estimate's offset at the start)."""
     ekf2_error_cm_0_50: tuple = (math.nan,) * 3
-    """RMS of EKF2's estimate − truth x / y / z (cm) over ``WINDOW_S``."""
+    """RMS of the flown estimate − truth x / y / z (cm) over ``WINDOW_S``: EKF2's, with the barometer's height as z
+    under ``height_source`` baro."""
     contact_in_flight_s: float = math.nan
     """Vehicle time the truth spent on the ground between ``CONTACT_FROM_S`` and the hand-over (0: none)."""
     relay_stats: dict = field(default_factory=dict)
@@ -161,6 +166,9 @@ class Px4Flight:
             why.append(f"slid {L.after_on_ground_truth_m:.2f} m on the ground (limit {GROUND_SLIDE_M:g})")
         if not L.climb_truth_m <= LANDING_CLIMB_M:
             why.append(f"climbed {L.climb_truth_m:.2f} m after the LAND command (limit {LANDING_CLIMB_M:g})")
+        if not self.contact_in_flight_s <= CONTACT_MAX_S:  # also NaN: no truth to judge it on
+            why.append(f"on the ground in flight for {self.contact_in_flight_s:.1f} s on the truth "
+                       f"(limit {CONTACT_MAX_S:g} s)")
         return why
 
     def describe(self) -> str:
@@ -211,14 +219,15 @@ async def fly_px4(workdir: Path | str, controller: str = "ptfsmc", *, speed_fact
                   to_vehicle: Optional[Impairment] = None, to_controller: Optional[Impairment] = None,
                   during: Optional[Callable[[ImpairmentRelay, dict], Awaitable[None]]] = None, seed: int = 0,
                   timeout_s: float = 300.0, linger_s: float = 1.0, realtime_priority: int = 0,
-                  px4_params: Optional[dict] = None) -> Px4Flight:
+                  px4_params: Optional[dict] = None, height_source: str = "autopilot") -> Px4Flight:
     """Start PX4 SIH in ``workdir/px4``, fly ``controller`` (attitude output) with ``quadfo-mav --connect``
     into ``workdir/run``, stop PX4 and measure; see the module docstring. ``linger_s``: wall time the truth
     is still recorded after the client exits (the vehicle settling). ``realtime_priority`` > 0: PX4, the client
     (``control.realtime_priority``) and this event loop (the relay, the truth) run under SCHED_FIFO, as on a
     flight computer, so that other load on the machine does not starve the control loop (CAP_SYS_NICE).
     ``px4_params``: PX4 parameters set at its start (``PX4_PARAM_<name>``, PX4's rcS), for a vehicle configuration
-    other than SIH's default, measured separately (``campaign-px4 --px4-param``)."""
+    other than SIH's default, measured separately (``campaign-px4 --px4-param``). ``height_source``: the client's
+    ``estimate.height_source`` (``baro``: the barometer's height, :mod:`quadfo_mav.offboard.baro_height`)."""
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     run_dir = workdir / "run"
@@ -231,10 +240,15 @@ async def fly_px4(workdir: Path | str, controller: str = "ptfsmc", *, speed_fact
                       env={f"PX4_PARAM_{k}": str(v) for k, v in (px4_params or {}).items()})
     rt = contextlib.ExitStack()
     try:
+        client: dict = {}
         if realtime_priority:
             rt.enter_context(realtime(realtime_priority))
-            cfg = workdir / "realtime.yaml"
-            cfg.write_text(f"offboard: {{control: {{realtime_priority: {realtime_priority}}}}}\n")
+            client["control"] = {"realtime_priority": realtime_priority}
+        if height_source != "autopilot":
+            client["estimate"] = {"height_source": height_source}
+        if client:
+            cfg = workdir / "client.yaml"
+            cfg.write_text(json.dumps({"offboard": client}) + "\n")  # JSON is YAML
             args = ("--config", str(cfg), *args)
         await loop.run_in_executor(None, px4_sitl.start)
         url = px4_sitl.client_url
