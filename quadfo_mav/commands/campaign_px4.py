@@ -6,7 +6,8 @@
     quadfo-mav campaign-px4 --controllers pttsmm --flights 10 --speed 2 --realtime 10 --out runs/pttsmm10
 
 Each flight starts a PX4 SIH of its own from the shared folder (``$QUADFO_SHARED`` or ``../shared``) and flies
-the paper scenario with attitude output (:func:`quadfo_mav.testing.px4_flight.fly_px4`). One line per flight is
+the paper scenario with attitude output (:func:`quadfo_mav.testing.px4_flight.fly_px4`), the client on the
+barometer's height (``--height-source baro``, the default; ``autopilot``: EKF2's). One line per flight is
 appended to ``OUT/flights.jsonl`` as soon as it ends (flushed), so an interrupted campaign keeps what it flew
 and a restarted one (same ``--out``) resumes with the flights still missing. The table gives, per controller:
 exit codes, flights landed (PX4's ON_GROUND) and disarmed, clean landings
@@ -50,9 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--px4-param", action="append", default=[], metavar="NAME=VALUE",
                         help="a PX4 parameter set at each PX4's start (repeatable): a vehicle configuration other "
                              "than SIH's default, e.g. EKF2_HGT_REF=0 (baro height); said in the table's title")
-    parser.add_argument("--height-source", choices=("autopilot", "baro"), default="autopilot",
-                        help="the client's estimate.height_source: autopilot (EKF2's z, default) or baro (the "
-                             "barometer's height since the start, docs/offboard.md); said in the table's title")
+    parser.add_argument("--height-source", choices=("autopilot", "baro"), default="baro",
+                        help="the client's estimate.height_source: baro (default: the barometer's height since "
+                             "the start; on EKF2's the vehicle sat on the ground in flight in 24 of 30 flights, "
+                             "docs/offboard.md) or autopilot (EKF2's z); said in the table's title")
     parser.add_argument("--reanalyse", action="store_true",
                         help="measure the flights already in --out again from their run directories")
 
@@ -144,7 +146,7 @@ def table(records: list[dict], controllers: tuple[str, ...]) -> str:
 
 async def campaign(out: Path, controllers: tuple[str, ...], flights: int, speed: float, realtime: int,
                    scenario: str, say=print, reanalyse: bool = False, px4_params: dict | None = None,
-                   height_source: str = "autopilot") -> list[dict]:
+                   height_source: str = "baro") -> list[dict]:
     from ..testing.px4_flight import flight_from_dir, fly_px4
 
     out.mkdir(parents=True, exist_ok=True)
@@ -196,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%d %b %Y %H:%M UTC")
     text = (f"PX4 SIH campaign, {args.flights} flight(s) per controller, PX4_SIM_SPEED_FACTOR {args.speed:g}, "
             f"scenario {args.scenario}, {stamp}"
-            + (f", client height source {args.height_source}" if args.height_source != "autopilot" else "")
+            + f", client height source {args.height_source}"
             + (f", PX4 parameters {' '.join(f'{k}={v}' for k, v in params.items())} (not SIH's default)" if params else "")
             + "\n\n" + table(records, controllers))
     (out / "table.md").write_text(text + "\n")
