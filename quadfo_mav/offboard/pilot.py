@@ -28,6 +28,8 @@ reproduces every setpoint bit for bit (:mod:`.replay`):
 - with a land detector (:mod:`quadfo_mav.land_detector`), checked at every sample of the flight on the state, the
   reference and the thrust the controller demanded last: a landed vehicle ends the scenario there (the sequence
   streams idle setpoints, lands and disarms, as at the scenario's end) instead of being pushed into the ground;
+- with ``estimate.height_source: baro`` the state's z is the barometer's height from the scenario's start on
+  (:mod:`.baro_height`, fed with every ALTITUDE; the autopilot's z again, said in the log, if it stops or disagrees);
 - while the sequence streams, the latest state sample is answered exactly once (also when streaming starts
   between two samples: a lockstep vehicle waits for that answer before it steps again).
 
