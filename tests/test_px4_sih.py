@@ -48,11 +48,11 @@ at load 9-11 from other sessions, without it the client's latency p99 reached 18
 flight diverged within 7 s."""
 RMSE_10_50_M = {"ptfsmc": 0.8, "pttsmm": 1.2, "pid": 0.8}
 """PTTSMM drifts in y on EKF2's horizontal velocity error: its 10-50 s y RMSE on the estimate was 0.32-0.94 m in the
-30-flight campaign of 18 Dec (4 of 10 above 0.8 m) and 0.39-1.02 m in the 8 flights of 16:41-16:57 (3 above 0.8,
+30-flight campaign of 18 Dec (4 of 10 above 0.8 m) and 0.35-1.02 m in the 13 flights of 16:41-17:16 (4 above 0.8,
 on EKF2's and on the barometer's height alike): 0.8 m failed a third of its flights, twice in a row at 16:58."""
 HEIGHT_SOURCE = "baro"
 """The client flies the barometer's height (``estimate.height_source``, docs/offboard.md "Height source"): on EKF2's
-height the truth sat on the ground in flight in 24 of 30 flights (up to 12 s), on the barometer's in none of 15,
+height the truth sat on the ground in flight in 24 of 30 flights (up to 12 s), on the barometer's in none of 30,
 and such a flight is not a clean landing (``px4_flight.CONTACT_MAX_S``)."""
 SETTLE_TIMEOUT_S = load_offboard().raw["landing"]["settle_timeout_s"]
 

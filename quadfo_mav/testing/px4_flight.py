@@ -72,7 +72,7 @@ at 0.06-0.09 m *below* its start height)."""
 CONTACT_MAX_S = 0.5
 """A clean flight spends at most this long (vehicle time) on the ground in flight, on the truth: with EKF2's height
 24 of 30 flights sat there up to 12 s (docs/offboard.md) while every other check passed; the barometer height
-source (``estimate.height_source: baro``) took it to 0 s in every flight measured."""
+source (``estimate.height_source: baro``) took it to 0 s in all 30 flights measured."""
 CONTACT_FROM_S = 5.0
 """Ground contacts are counted from this scenario time (after the takeoff: liftoff and the 3 s ramp)."""
 WINDOW_S = (0.0, 50.0)
