@@ -132,25 +132,21 @@ def _task(gain_set: Mapping[str, float], samples: Sequence[Mapping[str, Any]]) -
     return _PROBLEM.evaluate_one(gain_set, samples)
 
 
-class ScalarEvaluator:
-    """The evaluator on the scalar simulator: one task per gain set, over ``jobs`` worker processes (1: in
-    this process). A context manager; the pool lives until :meth:`close`."""
+class PooledEvaluator:
+    """What both evaluators share: ``jobs`` worker processes set up with the problem by ``init`` (none for 1),
+    a map over them that stops them at once when it fails, and the context manager around them."""
 
-    def __init__(self, problem: Problem, jobs: int = 1):
+    def __init__(self, problem: Problem, jobs: int, init) -> None:
         self.problem, self.jobs = problem, max(1, int(jobs))
-        self._pool = (ProcessPoolExecutor(max_workers=self.jobs, initializer=_init, initargs=(problem,))
+        self._pool = (ProcessPoolExecutor(max_workers=self.jobs, initializer=init, initargs=(problem,))
                       if self.jobs > 1 else None)
 
-    def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
-        if self._pool is None:
-            rows = [self.problem.evaluate_one(g, samples) for g in gain_sets]
-        else:
-            try:
-                rows = list(self._pool.map(_task, gain_sets, [samples] * len(gain_sets)))
-            except BaseException:  # Ctrl-C or a kill of a worker: the batch is lost, the checkpoint is not
-                self.close(abort=True)
-                raise
-        return np.stack(rows) if rows else np.empty((0, len(samples), len(METRICS)))
+    def _map(self, fn, *iterables) -> list:
+        try:
+            return list(self._pool.map(fn, *iterables))
+        except BaseException:  # Ctrl-C or a kill of a worker: the batch is lost, the checkpoint is not
+            self.close(abort=True)
+            raise
 
     def close(self, abort: bool = False) -> None:
         """Stop the workers; ``abort``: at once, without finishing the flights they are flying."""
@@ -162,8 +158,23 @@ class ScalarEvaluator:
         else:
             pool.shutdown(wait=True)
 
-    def __enter__(self) -> "ScalarEvaluator":
+    def __enter__(self):
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class ScalarEvaluator(PooledEvaluator):
+    """The evaluator on the scalar simulator: one task per gain set, over ``jobs`` worker processes (1: in
+    this process). A context manager; the pool lives until :meth:`close`."""
+
+    def __init__(self, problem: Problem, jobs: int = 1):
+        super().__init__(problem, jobs, _init)
+
+    def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
+        if self._pool is None:
+            rows = [self.problem.evaluate_one(g, samples) for g in gain_sets]
+        else:
+            rows = self._map(_task, gain_sets, [samples] * len(gain_sets))
+        return np.stack(rows) if rows else np.empty((0, len(samples), len(METRICS)))

@@ -29,15 +29,13 @@ from __future__ import annotations
 
 import math
 import signal
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from ..metrics import compute_metrics
-from ..pools import stop_now
 from . import sample as sampling
-from .evaluate import Problem, failed_row
+from .evaluate import PooledEvaluator, Problem, failed_row
 from .objective import METRICS, flight_metrics
 from .space import start_values
 
@@ -147,7 +145,7 @@ def _split(items: list, parts: int, boundary) -> list[list]:
     return [p for p in out if p]
 
 
-class VectorEvaluator:
+class VectorEvaluator(PooledEvaluator):
     """The evaluator on the batched simulator, over ``jobs`` worker processes (1: in this process). A context
     manager; the pool lives until :meth:`close`."""
 
@@ -155,9 +153,8 @@ class VectorEvaluator:
         why = unsupported(problem)
         if why:
             raise ValueError(f"the vector engine cannot fly {why}")
-        self.problem, self.jobs, self.chunk = problem, max(1, int(jobs)), int(chunk)
-        self._pool = (ProcessPoolExecutor(max_workers=self.jobs, initializer=_init, initargs=(problem,))
-                      if self.jobs > 1 else None)
+        super().__init__(problem, jobs, _init)
+        self.chunk = int(chunk)
 
     def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
         G, S = len(gain_sets), len(samples)
@@ -176,32 +173,11 @@ class VectorEvaluator:
         if self._pool is None:
             rows = [fly_flights(self.problem, cdt, fl, self.chunk) for cdt, fl in payload]
         else:
-            try:
-                rows = list(self._pool.map(_task, [p[0] for p in payload], [p[1] for p in payload],
-                                           [self.chunk] * len(payload)))
-            except BaseException:  # Ctrl-C or a killed worker: the batch is lost, the checkpoint is not
-                self.close(abort=True)
-                raise
+            rows = self._map(_task, [p[0] for p in payload], [p[1] for p in payload], [self.chunk] * len(payload))
         for (_, part), r in zip(tasks, rows):
             for (g, s), row in zip(part, r):
                 out[g, s] = row
         return out
-
-    def close(self, abort: bool = False) -> None:
-        """Stop the workers; ``abort``: at once, without finishing the flights they are flying."""
-        pool, self._pool = self._pool, None
-        if pool is None:
-            return
-        if abort:
-            stop_now(pool)
-        else:
-            pool.shutdown(wait=True)
-
-    def __enter__(self) -> "VectorEvaluator":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def tasks_per_period(jobs: int, periods: int) -> int:
