@@ -1,6 +1,5 @@
 """quadfo-mav tune: the declared search space, normalisation, the objective, a tiny tune, resume, the preset."""
 import json
-import math
 from pathlib import Path
 
 import numpy as np

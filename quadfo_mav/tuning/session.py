@@ -12,13 +12,11 @@ evaluator seam (:mod:`.evaluate`). Files written to the output directory (docs/t
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
-import yaml
 
 from ..config import ConfigError, load_overrides, load_vehicle
 from ..controllers import load_gains
@@ -260,7 +258,7 @@ def write_report(a: TuneArgs, problem: Problem, facts: Mapping[str, Any]) -> Non
                      f"{facts['start_gains'][p.key]:.4g} | {facts['tuned_gains'][p.key]:.4g} |")
     ho = facts.get("held_out")
     if ho:
-        lines += ["", f"## Held-out samples", "",
+        lines += ["", "## Held-out samples", "",
                   f"{ho['size']} flights drawn with seed {ho['seed']} (the tuner never saw them), "
                   f"{ho['duration_s']:g} s at dt {ho['dt_s']:g} s / control {ho['control_dt_s']:g} s.", "",
                   "| metric | starting gains | tuned gains |", "|---|---|---|"]

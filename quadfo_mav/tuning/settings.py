@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from ..config import CONFIG_DIR, Choice, ConfigError, Num, Text, deep_merge, load_yaml, validate
 

@@ -362,7 +362,7 @@ class OperatorSumArrays:
         self.NB, self.n, self.np = nb, n, nb * B
         self.ng = ng = t._hist.shape[0]
         self.cm = cm = C // ng  # columns per group
-        self.tm = tm = t._pq_slot[0].shape[1] // (2 * ng)  # terms per column
+        self.tm = t._pq_slot[0].shape[1] // (2 * ng)  # terms per column
         # per slot parity: the history matrix (both rows) and the update matrix over every slot row. A group's
         # own slot rows alone would skip exact zeros of the dot products, which OpenBLAS then rounds
         # differently for 2 rows (oustaloup: 1e-10 after 2 s), although not for 4 (sumexp)
@@ -425,7 +425,7 @@ class OperatorSumArrays:
 
     def history(self) -> np.ndarray:
         """(channels, N): the part of each channel's value fixed by earlier samples (ExpSum.history)."""
-        S, H, B, cm = self.S, self.H, self.B, self.cm
+        S, H, B = self.S, self.H, self.B
 
         def hist(b, p, sel):  # all columns: a one-row product would be a BLAS gemv, which sums in another order
             if sel is None:
@@ -1289,21 +1289,21 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     nrec = 0
 
     # --------------------------------------------------------------------------- the step, as stages
-    def sense(t: float) -> tuple:
-        """(pos, vel, euler, rate (3, N) each, residual (N,)): true state (plus the regime's estimate error)
-        plus each flight's noise."""
-        pos, vel, eul, rate = X[6:12:2], X[7:12:2], X[0:6:2], X[1:6:2]
-        if regime is not None:
-            e = regime.err
-            pos, vel, eul, rate = pos + e[0:3], vel + e[3:6], eul + e[6:9], rate + e[9:12]
-        if noise.noisy:
-            w = noise.next()
-            pos, vel, eul, rate = pos + w[0:3], vel + w[3:6], eul + w[6:9], rate + w[9:12]
-        return pos, vel, eul, rate, X[12] - X[13] + X[14] - X[15]
-
-    if sensing is not None:
-        def sense(t: float) -> tuple:  # noqa: F811 (the caller's sensor and estimator replace the default)
+    if sensing is not None:  # the caller's sensor and estimator
+        def sense(t: float) -> tuple:
             return sensing(t, X)
+    else:
+        def sense(t: float) -> tuple:
+            """(pos, vel, euler, rate (3, N) each, residual (N,)): true state (plus the regime's estimate error)
+            plus each flight's noise."""
+            pos, vel, eul, rate = X[6:12:2], X[7:12:2], X[0:6:2], X[1:6:2]
+            if regime is not None:
+                e = regime.err
+                pos, vel, eul, rate = pos + e[0:3], vel + e[3:6], eul + e[6:9], rate + e[9:12]
+            if noise.noisy:
+                w = noise.next()
+                pos, vel, eul, rate = pos + w[0:3], vel + w[3:6], eul + w[6:9], rate + w[9:12]
+            return pos, vel, eul, rate, X[12] - X[13] + X[14] - X[15]
 
     def control_tick(t: float) -> None:
         nonlocal omega, last_thrust
