@@ -257,6 +257,24 @@ def _loop_times(gains: Mapping[str, Any] | None, channel: str) -> tuple[float, f
     return float(loop["Tc"]), float(loop["Td"])
 
 
+def _own_steps(ctl: Mapping[str, Any], config: Mapping[str, Any] | None, name: str):
+    """(m, channel, k, Tc, Td) for each step of a sliding-mode controller's channel that the channel itself made
+    (other channels' steps barely move its σ), leaving out attitude steps held level by the ground at the
+    window's end (not attitude tracking)."""
+    m, g = ctl.get(name), _gains(config, name)
+    if m is None or g is None:
+        return
+    landed = m.get("on_ground_at_step_end") or []
+    for ch in CHANNELS:
+        times = _loop_times(g, ch)
+        if times is None:
+            continue
+        for k, amp in enumerate(m[ch].get("step_amplitude", [])):
+            if amp is None or abs(amp) <= 1e-9 or (ch in _ANG and k < len(landed) and landed[k]):
+                continue
+            yield (m, ch, k) + times
+
+
 def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None = None) -> list[Claim]:
     """The paper's claims (Section 5) checked against this run's metrics; see the module docstring."""
     ctl = metrics.get("controllers", {})
@@ -350,47 +368,34 @@ def evaluate_claims(metrics: Mapping[str, Any], config: Mapping[str, Any] | None
                          "(angles)." + note))
     # 8. Predefined time (Theorem 1 and SPEC §5 caveat): σ by Td, e by Td + Tc.
     for n in (PROPOSED, COMPARATOR):
-        m, g = ctl.get(n), _gains(config, n)
-        if m is None or g is None:
-            continue
         s_ok = s_tot = e_ok = e_tot = l_ok = l_tot = a_ok = 0
         s_late, e_late, l_late = [], [], []
         residual = []  # sigma_steady / sigma_peak of the channel-steps counted
-        for ch in CHANNELS:
-            times = _loop_times(g, ch)
-            if times is None:
-                continue
-            tc, td = times
-            landed = m.get("on_ground_at_step_end") or []
-            for k, amp in enumerate(m[ch].get("step_amplitude", [])):
-                if amp is None or abs(amp) <= 1e-9:
-                    continue  # only the channel's own steps (other channels' steps barely move its σ)
-                if ch in _ANG and k < len(landed) and landed[k]:
-                    continue  # held level by the ground at the window's end: not attitude tracking
-                ss, peak = m[ch]["sigma_settling_s"][k], m[ch]["sigma_peak"][k]
-                if peak:
-                    s_tot += 1
-                    steady = (m[ch].get("sigma_steady") or [None] * (k + 1))[k]
-                    if steady is not None:
-                        residual.append(steady / peak)
-                    if ss is not None and ss <= td:
-                        s_ok += 1
-                    else:
-                        s_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(ss)} > Td = {td:g} s")
-                es = m[ch]["settling_s"][k]
-                ea = m[ch]["settling_abs_s"][k]
-                a_ok += ea is not None and ea <= td + tc
-                e_tot += 1
-                if es is not None and es <= td + tc:
-                    e_ok += 1
+        for m, ch, k, tc, td in _own_steps(ctl, config, n):
+            ss, peak = m[ch]["sigma_settling_s"][k], m[ch]["sigma_peak"][k]
+            if peak:
+                s_tot += 1
+                steady = (m[ch].get("sigma_steady") or [None] * (k + 1))[k]
+                if steady is not None:
+                    residual.append(steady / peak)
+                if ss is not None and ss <= td:
+                    s_ok += 1
                 else:
-                    e_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(es)} > Td + Tc = {td + tc:g} s")
-                if es is not None and ss is not None and peak:
-                    l_tot += 1
-                    if es - ss <= tc:
-                        l_ok += 1
-                    else:
-                        l_late.append(f"{ch}@{metrics_step(m, k):g}s: {es - ss:.2f} s > Tc = {tc:g} s")
+                    s_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(ss)} > Td = {td:g} s")
+            es = m[ch]["settling_s"][k]
+            ea = m[ch]["settling_abs_s"][k]
+            a_ok += ea is not None and ea <= td + tc
+            e_tot += 1
+            if es is not None and es <= td + tc:
+                e_ok += 1
+            else:
+                e_late.append(f"{ch}@{metrics_step(m, k):g}s: {_ms(es)} > Td + Tc = {td + tc:g} s")
+            if es is not None and ss is not None and peak:
+                l_tot += 1
+                if es - ss <= tc:
+                    l_ok += 1
+                else:
+                    l_late.append(f"{ch}@{metrics_step(m, k):g}s: {es - ss:.2f} s > Tc = {tc:g} s")
         if s_tot:
             out.append(Claim(
                 f"{label(n)}: σ reaches the sliding manifold within the predefined time Td after every step",
@@ -427,23 +432,12 @@ def caveat_table(metrics: Mapping[str, Any], config: Mapping[str, Any] | None) -
     ctl = metrics.get("controllers", {})
     lines = []
     for n in (PROPOSED, COMPARATOR):
-        m, g = ctl.get(n), _gains(config, n)
-        if m is None or g is None:
-            continue
-        for ch in CHANNELS:
-            times = _loop_times(g, ch)
-            if times is None:
-                continue
-            tc, td = times
-            landed = m.get("on_ground_at_step_end") or []
-            for k, amp in enumerate(m[ch].get("step_amplitude", [])):
-                if amp is None or abs(amp) <= 1e-9 or (ch in _ANG and k < len(landed) and landed[k]):
-                    continue
-                ss, es = m[ch]["sigma_settling_s"][k], m[ch]["settling_s"][k]
-                lag = es - ss if es is not None and ss is not None else None
-                lines.append(f"| {label(n)} | {_SYM[ch]} | {metrics_step(m, k):g} | {_cell(ss, 3) if ss is not None else 'ns'} "
-                             f"| {td:g} | {_cell(es, 3) if es is not None else 'ns'} | "
-                             f"{_cell(lag, 3) if lag is not None else '—'} | {tc:g} |")
+        for m, ch, k, tc, td in _own_steps(ctl, config, n):
+            ss, es = m[ch]["sigma_settling_s"][k], m[ch]["settling_s"][k]
+            lag = es - ss if es is not None and ss is not None else None
+            lines.append(f"| {label(n)} | {_SYM[ch]} | {metrics_step(m, k):g} | {_cell(ss, 3) if ss is not None else 'ns'} "
+                         f"| {td:g} | {_cell(es, 3) if es is not None else 'ns'} | "
+                         f"{_cell(lag, 3) if lag is not None else '—'} | {tc:g} |")
     if not lines:
         return ""
     head = ["| controller | channel | step (s) | σ settled (s) | Td (s) | e settled, 2 % (s) | e after σ (s) | Tc (s) |",
