@@ -91,7 +91,7 @@ class FakeVehicle:
     def step(self):
         dt = self.period_ms / 1000.0
         if self.mode == LAND:
-            self.euler, thrust_acc = (0.0, 0.0, self.euler[2]), None
+            self.euler = (0.0, 0.0, self.euler[2])
             self.vel = [0.0, 0.0, 0.5 if self.pos[2] < 0 else 0.0]
         elif self.armed:
             r, p, y = self.euler
