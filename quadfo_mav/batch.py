@@ -7,9 +7,16 @@ Parameters (``--vary PARAM=LO:HI``, uniform on [LO, HI]; ``PARAM=V`` fixes it):
 
 - ``mass``: factor on the *plant's* mass;
 - ``inertia``: factor on the plant's three moments of inertia (one factor for all three);
+- ``motor_time_constant``: factor on the plant's motor time constant;
 - ``disturbance``: factor on every disturbance of the scenario;
 - ``initial_error``: distance (m) of the vehicle's start from the scenario's start, in a uniformly random
-  horizontal direction (it still starts on the ground).
+  horizontal direction (it still starts on the ground);
+- ``sensors`` (``--vary sensors=perfect,gps``: a list, not a range): each run's sensing profile, drawn
+  uniformly from the list (default: every run flies ``--sensors``).
+
+Every run also has a noise seed of its own (``noise_seed`` in batch.csv), drawn from a stream of its own: the
+sensor noise and the ``gps``/``mocap`` estimators of two runs are independent (one seed for all runs would fly
+every run on the same noise), and it does not depend on which parameters vary.
 
 The controllers are designed for the *nominal* vehicle and scenario (gains, switching gains, mixer): the
 campaign measures robustness to what their designer did not know.
@@ -53,14 +60,20 @@ from .experiment import Experiment
 from .metrics import compute_metrics, definitions
 from .pools import stop_now
 from .progress import progress
+from .sensing.profiles import PROFILES
 from .timeseries import CHANNELS
 
 VARY = {
     "mass": (0.05, 20.0, "factor on the plant's mass"),
     "inertia": (0.05, 20.0, "factor on the plant's moments of inertia"),
+    "motor_time_constant": (0.05, 20.0, "factor on the plant's motor time constant"),
     "disturbance": (0.0, 100.0, "factor on every disturbance"),
     "initial_error": (0.0, 100.0, "horizontal start offset in m, random direction"),
 }
+CHOICES = {"sensors": (PROFILES, "sensing profile, drawn uniformly from the list")}
+"""``--vary NAME=A,B,...``: parameters drawn from a list of names (a range means nothing for them)."""
+NOISE_STREAM = 0x5EED
+"""The per-run noise seeds are drawn from ``default_rng((seed, NOISE_STREAM))``, apart from the parameters' stream."""
 HEADLINE = (
     [f"rmse_{c}" for c in CHANNELS] + [f"max_abs_err_{c}" for c in CHANNELS]
     + ["settling_pos_worst_s", "tv_torque", "effort_torque", "saturation_any_s"]
@@ -68,14 +81,25 @@ HEADLINE = (
 """Columns of batch.csv after the samples; 'worst' settling is +inf when a position step never settled."""
 
 
-def parse_vary(items: Sequence[str]) -> dict[str, tuple[float, float]]:
-    out: dict[str, tuple[float, float]] = {}
+def parse_vary(items: Sequence[str]) -> dict[str, tuple]:
+    """``--vary`` items as ``{name: (lo, hi)}``, or ``{name: (choice, ...)}`` for :data:`CHOICES`."""
+    out: dict[str, tuple] = {}
     for item in items:
         name, sep, rng = item.partition("=")
         name = name.strip()
+        if sep and name in CHOICES:
+            allowed, _ = CHOICES[name]
+            picks = tuple(dict.fromkeys(p.strip() for p in rng.split(",")))
+            if not picks or any(p not in allowed for p in picks):
+                raise ConfigError(f"--vary {item!r} is not allowed: {name} takes a comma-separated list of "
+                                  + ", ".join(allowed))
+            if name in out:
+                raise ConfigError(f"--vary {name} given twice")
+            out[name] = picks
+            continue
         if not sep or name not in VARY:
             raise ConfigError(f"--vary {item!r} is not allowed: expected PARAM=LO:HI with PARAM one of "
-                              + ", ".join(VARY))
+                              + ", ".join(VARY) + ", or " + ", ".join(f"{c}=A,B,..." for c in CHOICES))
         lo_s, _, hi_s = rng.partition(":")
         try:
             lo = float(lo_s)
@@ -93,17 +117,24 @@ def parse_vary(items: Sequence[str]) -> dict[str, tuple[float, float]]:
     return out
 
 
-def sample(vary: Mapping[str, tuple[float, float]], runs: int, seed: int) -> list[dict[str, float]]:
-    """One dict per run: every parameter of VARY (nominal where not varied), drawn up front."""
+def sample(vary: Mapping[str, tuple], runs: int, seed: int) -> list[dict[str, Any]]:
+    """One dict per run: every parameter of VARY (nominal where not varied), a varied choice of CHOICES, and the
+    run's ``noise_seed``; drawn up front."""
     rng = np.random.default_rng(seed)
+    noise_seeds = np.random.default_rng((seed, NOISE_STREAM)).integers(0, 2**31, size=runs)
     out = []
-    for _ in range(runs):
-        s = {"mass": 1.0, "inertia": 1.0, "disturbance": 1.0, "initial_error": 0.0, "initial_error_dir_rad": 0.0}
+    for k in range(runs):
+        s: dict[str, Any] = {"mass": 1.0, "inertia": 1.0, "motor_time_constant": 1.0, "disturbance": 1.0,
+                             "initial_error": 0.0, "initial_error_dir_rad": 0.0}
         for name in sorted(vary):
+            if name in CHOICES:
+                s[name] = vary[name][int(rng.integers(len(vary[name])))]
+                continue
             lo, hi = vary[name]
             s[name] = float(rng.uniform(lo, hi)) if hi > lo else lo
             if name == "initial_error":
                 s["initial_error_dir_rad"] = float(rng.uniform(0.0, 2 * math.pi))
+        s["noise_seed"] = int(noise_seeds[k])
         out.append(s)
     return out
 
@@ -175,16 +206,22 @@ def shard_size(engine: str, n_flights: int, workers: int) -> int:
     return max(1, min(DEFAULT_SHARD_FLIGHTS.get(engine, 8), math.ceil(n_flights / (4 * max(1, workers)))))
 
 
-def perturbed(exp: Experiment, s: Mapping[str, float]):
+def perturbed(exp: Experiment, s: Mapping[str, Any]):
     """(plant vehicle, scenario) of one sample: the true vehicle and flight, not what the controller knows."""
     v = exp.vehicle
-    plant_v = v.replace(mass_kg=v.mass_kg * s["mass"], inertia_kg_m2=tuple(i * s["inertia"] for i in v.inertia_kg_m2))
+    plant_v = v.replace(mass_kg=v.mass_kg * s["mass"], inertia_kg_m2=tuple(i * s["inertia"] for i in v.inertia_kg_m2),
+                        motor_time_constant_s=v.motor_time_constant_s * s["motor_time_constant"])
     sc = exp.scenario
     sx, sy, sz = sc.start_pos_nwu_m
     r, a = s["initial_error"], s["initial_error_dir_rad"]
     sc = sc.replace(disturbance_scale=sc.disturbance_scale * s["disturbance"],
                     start_pos_nwu_m=(sx + r * math.cos(a), sy + r * math.sin(a), sz))
     return plant_v, sc
+
+
+def sensors_of(exp: Experiment, s: Mapping[str, Any]):
+    """The sensing regime a sample flies: its own ``sensors`` choice, else the experiment's."""
+    return exp.sensors if "sensors" not in s else exp.sensors.with_profile(s["sensors"])
 
 
 _PROTOS: tuple[Any, dict[str, Any]] | None = None
@@ -206,7 +243,8 @@ def run_shard(exp: Experiment, shard: Sequence[Flight]) -> list[Row]:
     rows = []
     for f in shard:
         plant_v, sc = perturbed(exp, f["sample"])
-        res = exp.run(f["controller"], plant_vehicle=plant_v, scenario=sc, controller=_controller(exp, f["controller"]))
+        res = exp.run(f["controller"], plant_vehicle=plant_v, scenario=sc, controller=_controller(exp, f["controller"]),
+                      seed=f["sample"]["noise_seed"], sensors=sensors_of(exp, f["sample"]))
         m = compute_metrics(res.series)
         m["diverged_reason"] = res.reason
         rows.append({"run": f["run"], "controller": f["controller"], "sample": f["sample"], "metrics": m})
@@ -372,8 +410,8 @@ def resume_command(exp: Experiment, runs: int, vary: Mapping[str, tuple[float, f
     """The command line that runs this campaign again (and so resumes it), from its resolved arguments."""
     spec = exp.spec()
     cmd = ["quadfo-mav", "sim", "--runs", str(runs)]
-    for name, (lo, hi) in sorted(vary.items()):
-        cmd += ["--vary", f"{name}={_number(lo)}:{_number(hi)}"]
+    for name, v in sorted(vary.items()):
+        cmd += ["--vary", f"{name}={','.join(v)}" if name in CHOICES else f"{name}={_number(v[0])}:{_number(v[1])}"]
     cmd += ["--scenario", spec["scenario"]]
     for c in spec["controllers"]:
         cmd += ["--controller", c]
@@ -477,7 +515,9 @@ def write_tables(exp: Experiment, runs: int, vary: Mapping[str, tuple[float, flo
         for r in rows:
             w.writerow({k: ("" if v is None else v) for k, v in r.items()})
     doc = {"run": {**exp.run_facts(), "runs": runs, "vary": {k: list(v) for k, v in sorted(vary.items())}},
-           "definitions": {"vary": {k: v[2] for k, v in VARY.items()}, "headline": "see quadfo_mav/batch.py",
+           "definitions": {"vary": {**{k: v[2] for k, v in VARY.items()}, **{k: v[1] for k, v in CHOICES.items()},
+                                    "noise_seed": "the run's seed of its sensor noise and estimator"},
+                           "headline": "see quadfo_mav/batch.py",
                            "metrics": definitions()},
            "runs": [{"run": k, "sample": samples[k],
                      "controllers": {c: results[(k, c)]["metrics"] for c in exp.controllers}} for k in range(runs)]}

@@ -117,15 +117,18 @@ class Experiment:
         return AutopilotAttitude(ctrl, AttitudeLoop(self.vehicle, self.dt_s, load_gains("pid")), every)
 
     def run(self, name: str, plant_vehicle: VehicleParams | None = None, scenario: Scenario | None = None,
-            controller: Any = None, progress: Callable[[int, int], None] | None = None) -> SimResult:
+            controller: Any = None, progress: Callable[[int, int], None] | None = None, seed: int | None = None,
+            sensors: Any = None) -> SimResult:
         """Simulate controller ``name``. ``plant_vehicle``/``scenario`` change the *true* plant and flight
-        (batch variations); the controller is still designed for the nominal ones."""
+        (batch variations); the controller is still designed for the nominal ones. ``seed``/``sensors``: a
+        campaign run's own noise seed and sensing regime (default the experiment's)."""
         ctrl = self.build(name) if controller is None else controller
         plant = Plant(self.vehicle if plant_vehicle is None else plant_vehicle)
         return simulate(ctrl, plant, self.scenario if scenario is None else scenario, dt_s=self.dt_s,
-                        control_dt_s=self.dt_s if self.output == "attitude" else self.control_dt_s, seed=self.seed,
+                        control_dt_s=self.dt_s if self.output == "attitude" else self.control_dt_s,
+                        seed=self.seed if seed is None else seed,
                         alloc_params=self.vehicle, progress=progress, meta={"controller": name},
-                        land_detector=self.land_detector, sensors=self.sensors)
+                        land_detector=self.land_detector, sensors=self.sensors if sensors is None else sensors)
 
     def run_facts(self) -> dict[str, Any]:
         """The ``run`` block of metrics.json: what was run, nothing about when or how fast."""

@@ -196,3 +196,37 @@ def test_executor_options_are_checked(tmp_path, capsys, args, words):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and all(w in err for w in words), err
     assert not (tmp_path / "x").exists()
+
+
+def test_each_run_has_its_own_noise_seed_whatever_varies():
+    """One seed for every run would fly every run on the same noise (and the same gps estimator errors)."""
+    plain = batch.sample({}, 50, 3)
+    varied = batch.sample(batch.parse_vary(["mass=0.8:1.2", "sensors=perfect,gps"]), 50, 3)
+    seeds = [s["noise_seed"] for s in plain]
+    assert len(set(seeds)) == 50 and seeds == [s["noise_seed"] for s in varied]
+    assert seeds != [s["noise_seed"] for s in batch.sample({}, 50, 4)]
+    assert {s["sensors"] for s in varied} == {"perfect", "gps"} and all("sensors" not in s for s in plain)
+
+
+def test_a_sampled_motor_time_constant_and_sensing_profile_reach_the_flight():
+    exp = prepare(controllers=["pid"], duration_s="1", seed=3)
+    s = batch.sample(batch.parse_vary(["motor_time_constant=1.5", "sensors=gps"]), 1, 3)[0]
+    plant, _ = batch.perturbed(exp, s)
+    assert plant.motor_time_constant_s == pytest.approx(1.5 * exp.vehicle.motor_time_constant_s)
+    assert batch.sensors_of(exp, s).profile == "gps" and batch.sensors_of(exp, {}).profile == exp.sensor_profile
+
+
+@pytest.mark.parametrize("item, says", [("sensors=perfect,lidar", "sensors takes a comma-separated list of perfect"),
+                                        ("sensors=", "sensors takes a comma-separated list"),
+                                        ("motor_time_constant=0:2", "motor_time_constant")])
+def test_a_bad_vary_is_one_clear_error(item, says):
+    with pytest.raises(ConfigError, match=says):
+        batch.parse_vary([item])
+
+
+def test_the_resume_command_gives_a_list_back_as_a_list(tmp_path):
+    exp = prepare(controllers=["pid"], duration_s="1", seed=3)
+    vary = batch.parse_vary(["sensors=gps,mocap", "mass=0.8:1.2"])
+    cmd = batch.resume_command(exp, 4, vary, tmp_path, "vector")
+    items = [cmd[i + 1] for i, a in enumerate(cmd) if a == "--vary"]
+    assert items == ["mass=0.8:1.2", "sensors=gps,mocap"] and batch.parse_vary(items) == vary

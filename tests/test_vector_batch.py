@@ -23,10 +23,12 @@ def test_vector_and_scalar_engines_write_the_same_batch(tmp_path):
 
 @pytest.mark.parametrize("extra", [["--sensors", "gps", "--controller", "pttsmm"],
                                    ["--sensors", "mocap", "--controller", "pid"],
-                                   ["--output", "attitude", "--control-dt", "0.002", "--controller", "ptfsmc"]])
+                                   ["--output", "attitude", "--control-dt", "0.002", "--controller", "ptfsmc"],
+                                   ["--vary", "sensors=perfect,mocap,gps", "--vary", "motor_time_constant=0.7:1.4",
+                                    "--controller", "pttsmm"]])
 def test_sensing_and_attitude_output_campaigns_are_vector_by_default(tmp_path, extra):
-    """--sensors gps / mocap and --output attitude campaigns: the batched engine by default, the scalar one's
-    results."""
+    """--sensors gps / mocap, a sensing profile per run, and --output attitude campaigns: the batched engine by
+    default, the scalar one's results."""
     args = ["--duration", "1.0", "--runs", "3", "--vary", "mass=0.8:1.2", "--vary", "initial_error=0:0.2",
             "--vary", "disturbance=0:1.5", "--jobs", "1", *extra]
     outs = {}
@@ -36,6 +38,9 @@ def test_sensing_and_attitude_output_campaigns_are_vector_by_default(tmp_path, e
         outs[engine] = out
     timing = json.loads((outs[None] / "timing.json").read_text())
     assert timing["engine"] == "vector"
+    runs = json.loads((outs[None] / "batch.json").read_text())["runs"]
+    if "sensors=perfect,mocap,gps" in extra:
+        assert len({r["sample"]["sensors"] for r in runs}) > 1, "the sample should mix profiles: change the seed"
     assert (outs[None] / "batch.csv").read_bytes() == (outs["scalar"] / "batch.csv").read_bytes()
     assert (outs[None] / "summary.json").read_bytes() == (outs["scalar"] / "summary.json").read_bytes()
 

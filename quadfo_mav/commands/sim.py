@@ -56,7 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     batch = parser.add_argument_group("batch mode (Monte-Carlo)")
     batch.add_argument("--runs", metavar="N", help="number of sampled runs per controller")
     batch.add_argument("--vary", action="append", metavar="PARAM=LO:HI",
-                       help="mass, inertia, disturbance (factors) or initial_error (m); repeatable")
+                       help="mass, inertia, motor_time_constant, disturbance (factors) or initial_error (m); "
+                            "sensors=perfect,mocap,gps draws each run's sensing profile from the list; repeatable")
     batch.add_argument("--jobs", metavar="J", help="local worker processes (default: all cores)")
     batch.add_argument("--scheduler", metavar="tcp://HOST:8786",
                        help="run the shards on this Dask distributed cluster instead (docs/campaigns.md)")

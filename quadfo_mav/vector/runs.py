@@ -1,8 +1,8 @@
 """Batch-mode runs on the batched simulator: the metrics of sampled flights, as quadfo_mav.batch computes them.
 
-:func:`run_samples` is the vector engine's counterpart of ``quadfo_mav.batch._task`` for many runs at once:
-the same true vehicle, start and disturbance per sample (``batch.sample``'s dicts), the controller designed for
-the nominal vehicle and scenario, and for each run the metrics dict of
+:func:`run_samples` is the vector engine's counterpart of ``quadfo_mav.batch.run_shard`` for many runs at
+once: the same true vehicle, start, disturbance, noise seed and sensing per sample (``batch.sample``'s dicts),
+the controller designed for the nominal vehicle and scenario, and for each run the metrics dict of
 :func:`quadfo_mav.metrics.compute_metrics` on the flight's series plus ``diverged_reason``. Flights are
 simulated ``chunk`` at a time with only the columns the metrics read (:func:`.engine.metric_columns`):
 21 floats per sample and flight (27 with a sensing regime), 13 MB per 80 s flight. Attitude output and the
@@ -10,7 +10,6 @@ mocap / gps sensing regimes are flown as simulate() flies them (``Experiment.run
 """
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -24,42 +23,42 @@ DEFAULT_CHUNK = 64
 """Flights per engine call: 64 × 13 MB of record for the 80 s paper scenario."""
 
 
-def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], chunk: int = DEFAULT_CHUNK,
+def run_samples(exp, controller: str, samples: Sequence[Mapping[str, Any]], chunk: int = DEFAULT_CHUNK,
                 design=None) -> list[dict[str, Any]]:
     """Metrics of each sampled run of ``controller`` (``exp``: a :class:`quadfo_mav.experiment.Experiment`).
 
-    ``design``: the controller to fly (default ``exp.build(controller)``, the nominal design)."""
+    Each sample flies its own true vehicle, start, disturbance, noise seed and sensing regime
+    (:func:`quadfo_mav.batch.perturbed`, :func:`~quadfo_mav.batch.sensors_of`); one engine call per sensing
+    profile and ``chunk`` flights. ``design``: the controller to fly (default ``exp.build(controller)``, the
+    nominal design)."""
+    from ..batch import perturbed, sensors_of
+
     ctrl = exp.build(controller) if design is None else design
-    sensors = None if exp.sensor_profile == "perfect" else exp.sensors
     cdt = exp.dt_s if exp.output == "attitude" else exp.control_dt_s  # attitude: the autopilot loop every step
-    v = exp.vehicle
-    sc = exp.scenario
-    sx, sy, sz = sc.start_pos_nwu_m
-    out: list[dict[str, Any]] = []
-    for c0 in range(0, len(samples), chunk):
-        part = samples[c0:c0 + chunk]
-        if len(part) == 1:
+    out: list[dict[str, Any] | None] = [None] * len(samples)
+    regimes = [sensors_of(exp, s) for s in samples]
+    for profile in dict.fromkeys(r.profile for r in regimes):
+        idx = [i for i, r in enumerate(regimes) if r.profile == profile]
+        sensors = None if profile == "perfect" else regimes[idx[0]]
+        for c0 in range(0, len(idx), chunk):
+            part = idx[c0:c0 + chunk]
             # A batch of one is flown as two: with N = 1 the (3, N) power terms of PTTSMM have the shape of their
             # (3, 1) exponents, and numpy then takes its contiguous SIMD pow, which rounds unlike libm's pow that
             # simulate() and every wider batch use (measured: pttsmm run 2 of tests/test_campaign.py's sample).
-            part = [part[0], part[0]]
-        n = len(part)
-        plants = [v.replace(mass_kg=v.mass_kg * s["mass"], inertia_kg_m2=tuple(i * s["inertia"] for i in v.inertia_kg_m2))
-                  for s in part]
-        starts = np.array([(sx + s["initial_error"] * math.cos(s["initial_error_dir_rad"]),
-                            sy + s["initial_error"] * math.sin(s["initial_error_dir_rad"]), sz) for s in part])
-        res = simulate_flights([ctrl] * n, plants, sc, models=[v] * n, starts_nwu_m=starts,
-                               disturbance_scale=np.array([s["disturbance"] for s in part]),
-                               noise_seed=[exp.seed] * n, dt_s=exp.dt_s, control_dt_s=cdt,
-                               land_detector=exp.land_detector, record_every=1,
-                               record_columns=metric_columns(sensors is not None), sensors=sensors,
-                               meta={"controller": controller, "seed": exp.seed})
-        for i, s in enumerate(part[:len(samples[c0:c0 + chunk])]):
-            sci = sc.replace(disturbance_scale=sc.disturbance_scale * s["disturbance"],
-                             start_pos_nwu_m=tuple(starts[i].tolist()))
-            m = compute_metrics(res.series(i, sci))
-            m["diverged_reason"] = res.reason[i]
-            out.append(m)
+            flown = part * 2 if len(part) == 1 else part
+            truth = [perturbed(exp, samples[i]) for i in flown]
+            res = simulate_flights([ctrl] * len(flown), [t[0] for t in truth], exp.scenario,
+                                   models=[exp.vehicle] * len(flown),
+                                   starts_nwu_m=np.array([t[1].start_pos_nwu_m for t in truth]),
+                                   disturbance_scale=np.array([samples[i]["disturbance"] for i in flown]),
+                                   noise_seed=[samples[i]["noise_seed"] for i in flown], dt_s=exp.dt_s,
+                                   control_dt_s=cdt, land_detector=exp.land_detector, record_every=1,
+                                   record_columns=metric_columns(sensors is not None), sensors=sensors,
+                                   meta={"controller": controller})
+            for j, i in enumerate(part):
+                m = compute_metrics(res.series(j, truth[j][1]))
+                m["diverged_reason"] = res.reason[j]
+                out[i] = m
     return out
 
 
