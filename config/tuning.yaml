@@ -28,6 +28,11 @@ sample:                     # the Monte-Carlo sample each gain set is scored ove
                             #   Why: PTFSMC gains tuned at 250 Hz only flew at 250 Hz and diverged in quadfo-mav sim
                             #   at 500 Hz and 1 kHz (x, y flew off within 10 s; measured 18 Dec 2026). 1 kHz (sim's
                             #   default) needs flight.dt_s 0.001, twice the cost per flight
+  sensors: [perfect]        # sensing profiles (config/sensors.yaml: perfect, mocap, gps), cycled once per cycle of
+                            #   control_dt_s: [perfect, gps] scores every gain set at both rates in both regimes.
+                            #   A sensed flight (mocap, gps) is scored on the truth (what the vehicle did), not on the
+                            #   estimate it flew; its noise and estimator errors come from the flight's seed, the same
+                            #   for every gain set. Default perfect: the presets' sample (their provenance)
   mass: [0.85, 1.15]        # factor on the plant's mass (uniform); the controller is designed for the nominal vehicle
   inertia: [0.8, 1.2]       # factor on the plant's moments of inertia (one factor for all three)
   motor_time_constant: [0.75, 1.5]   # factor on the motor time constant

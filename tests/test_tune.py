@@ -128,6 +128,22 @@ def test_robust_scores_and_penalties():
     assert objective.flight_costs(far, obj) > obj["divergence_penalty"]
 
 
+def test_a_sensed_flight_is_scored_on_the_truth_and_the_profiles_are_checked(tmp_path):
+    chan = {"iae": 1.0, "max_abs_err": 0.1, "total_variation": 0.0}
+    doc = {"samples": 10, "duration_s": 1.0, "saturation_s": {"any": 0.0},
+           **{c: dict(chan) for c in ("x", "y", "z", "phi", "theta", "psi")},
+           **{t: {"total_variation": 0.0} for t in ("tau_phi", "tau_theta", "tau_psi")}}
+    truth = {**doc, "x": dict(chan, iae=5.0, max_abs_err=0.7)}
+    est = objective.flight_metrics(doc, (1.0, 1.0, 1.0), 1.0, False)
+    sensed = objective.flight_metrics({**doc, "on_truth": truth}, (1.0, 1.0, 1.0), 1.0, False)
+    c = objective.COL
+    assert est[c["iae_pos"]] == 3.0 and sensed[c["iae_pos"]] == 7.0 and sensed[c["max_pos_err_m"]] == 0.7
+    bad = tmp_path / "t.yaml"
+    bad.write_text("sample:\n  sensors: [perfect, lidar]\n")
+    with pytest.raises(ConfigError, match=r"key 'sample.sensors' = \['perfect', 'lidar'\] is not allowed.*gps"):
+        load_tuning(bad)
+
+
 def test_attitude_output_flies_behind_the_autopilot_attitude_loop(tiny):
     s = load_tuning(tiny)
     p = make_problem(TuneArgs("pttsmm", "attitude"), s)

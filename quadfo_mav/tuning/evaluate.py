@@ -58,9 +58,21 @@ class Problem:
     control_dt_s: float
     attitude_dt_s: float
     noise_profile: Mapping[str, float]
+    sensors: Any = None
+    """:class:`~quadfo_mav.sensing.SensorConfig` (config/sensors.yaml and --config) whose profiles the samples'
+    ``sensors`` name; None: every flight perfect."""
     land_detector: LandDetectorConfig | None = None
     fractional_method: str | None = None
     autopilot_gains: Mapping[str, Any] = field(default_factory=lambda: load_gains("pid"))
+
+    def sensors_of(self, s: Mapping[str, Any]):
+        """The sensing regime of sample ``s`` for simulate() (None: the truth, with its white noise)."""
+        profile = s.get("sensors", "perfect")
+        if profile == "perfect":
+            return None
+        if self.sensors is None:
+            raise ValueError(f"sample flies {profile!r} but the problem has no sensor configuration")
+        return self.sensors.with_profile(profile)
 
     def gains_for(self, gain_set: Mapping[str, float]) -> dict[str, Any]:
         return apply(self.gains, self.space, gain_set)
@@ -94,7 +106,7 @@ class Problem:
         res = simulate(controller, Plant(sampling.plant_vehicle(self.vehicle, s)),
                        sampling.flight_scenario(self.scenario, s, self.noise_profile), dt_s=self.dt_s,
                        control_dt_s=sim_cdt, seed=int(s["seed"]), alloc_params=self.vehicle,
-                       escape_m=100.0, land_detector=self.land_detector)
+                       escape_m=100.0, land_detector=self.land_detector, sensors=self.sensors_of(s))
         return flight_metrics(compute_metrics(res.series), self.vehicle.torque_max_flu_nm,
                               self.scenario.duration_s, res.diverged_at_s is not None)
 

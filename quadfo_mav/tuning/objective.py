@@ -28,7 +28,9 @@ COL = {k: i for i, k in enumerate(METRICS)}
 
 def flight_metrics(m: Mapping[str, Any], torque_full_scale: tuple[float, float, float], duration_s: float,
                    diverged: bool) -> np.ndarray:
-    """The METRICS row of one flight from its :func:`~quadfo_mav.metrics.compute_metrics` document."""
+    """The METRICS row of one flight from its :func:`~quadfo_mav.metrics.compute_metrics` document; a sensed
+    flight's (mocap, gps) from its metrics on the truth, what the vehicle did rather than the estimate it flew."""
+    m = m.get("on_truth") or m
     if not m.get("samples"):
         return np.array([0.0, 0.0, 0.0, 0.0, math.inf, 0.0, duration_s, 1.0])
 

@@ -4,8 +4,10 @@ Keys of a sample (factors are on the nominal value; the controller is always des
 and scenario, as in ``quadfo-mav sim --runs``): ``mass``, ``inertia`` (all three moments), ``motor_time_constant``,
 ``disturbance`` (every disturbance of the scenario), ``initial_error_m`` and ``initial_error_dir_rad`` (a
 horizontal start offset), ``sensor_noise`` (factor on the settings' white-noise profile) and ``seed`` (of that
-noise); with ``sample.control_dt_s`` set, also ``control_dt_s`` (sample k flies the k-th period of that list,
-cyclically: a gain set is scored at every controller rate it will fly at). Plain floats and ints, so any engine (the scalar ``simulate`` here, a batched one) can read them.
+noise and of the sensing regime's estimator); with ``sample.control_dt_s`` set, also ``control_dt_s`` (sample k
+flies the k-th period of that list, cyclically: a gain set is scored at every controller rate it will fly at); and
+``sensors``, the sensing profile, cycling through ``sample.sensors`` once per cycle of the periods (with two
+periods and two profiles, four flights fly every pair). Plain floats and ints, so any engine (the scalar ``simulate`` here, a batched one) can read them.
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ def draw(sample_cfg: Mapping[str, Any], size: int, seed: int) -> list[dict[str, 
     """``size`` samples from the ranges of ``sample_cfg`` (the ``sample`` section of config/tuning.yaml)."""
     rng = np.random.default_rng(seed)
     rates = list(sample_cfg.get("control_dt_s") or ())
+    profiles = list(sample_cfg.get("sensors") or ("perfect",))
     out = []
     for i in range(size):
         s: dict[str, Any] = {}
@@ -34,6 +37,7 @@ def draw(sample_cfg: Mapping[str, Any], size: int, seed: int) -> list[dict[str, 
         s["seed"] = int(rng.integers(0, 2**31 - 1))
         if rates:
             s["control_dt_s"] = float(rates[i % len(rates)])
+        s["sensors"] = profiles[(i // max(1, len(rates))) % len(profiles)]
         out.append(s)
     return out
 

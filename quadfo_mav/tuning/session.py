@@ -22,6 +22,7 @@ from ..config import ConfigError, load_overrides, load_vehicle
 from ..controllers import load_gains
 from ..land_detector import load_land_detector
 from ..scenario import load_scenario
+from ..sensing import load_sensors
 from . import sample as sampling
 from . import tuner
 from .evaluate import Evaluator, Problem, ScalarEvaluator
@@ -57,7 +58,8 @@ def make_problem(a: TuneArgs, settings: Mapping[str, Any], held_out: bool = Fals
         sc = sc.replace(duration_s=dur)
     dt, cdt = (h["dt_s"], h["control_dt_s"]) if held_out else (f["dt_s"], f["control_dt_s"])
     return Problem(a.controller, a.output, vehicle, gains, space, sc, dt, cdt, f["autopilot_attitude_dt_s"],
-                   dict(settings["sample"]["noise_profile"]), land_detector=load_land_detector(overrides.get("land_detector")))
+                   dict(settings["sample"]["noise_profile"]), land_detector=load_land_detector(overrides.get("land_detector")),
+                   sensors=load_sensors(overrides.get("sensors")))
 
 
 def identity(a: TuneArgs, problem: Problem, settings: Mapping[str, Any], samples: Sequence[Mapping[str, Any]]) -> str:

@@ -43,6 +43,20 @@ class RateList:
         return None if any(v is None for v in out) else out
 
 
+class ProfileList:
+    """Schema item: a non-empty list of sensing profiles (config/sensors.yaml)."""
+
+    def describe(self) -> str:
+        from ..sensing import PROFILES
+        return f"a non-empty list of sensing profiles, each one of {', '.join(PROFILES)}"
+
+    def check(self, value: Any):
+        from ..sensing import PROFILES
+        if not isinstance(value, (list, tuple)) or not value or len(value) > 16:
+            return None
+        return tuple(value) if all(v in PROFILES for v in value) else None
+
+
 def _multiple(a: float, b: float) -> bool:
     r = a / b
     return round(r) >= 1 and abs(r - round(r)) <= 1e-9 * r
@@ -57,6 +71,7 @@ TUNING_SCHEMA = {
     "sample": {
         "size": Num(1, 100000, integer=True),
         "control_dt_s": RateList(),
+        "sensors": ProfileList(),
         "mass": _FACTOR, "inertia": _FACTOR, "motor_time_constant": _FACTOR,
         "disturbance": Range(Num(0.0, 100.0)),
         "initial_error_m": Range(Num(0.0, 100.0, unit="m")),

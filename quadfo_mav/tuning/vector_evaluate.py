@@ -11,8 +11,8 @@ What the engine takes per flight and what it does not:
 
 - mass, inertia and motor time constant: per flight (the plant vehicle; the lag is per-flight in the engine);
 - disturbance scale, start offset, sensor-noise level and noise seed: per flight;
-- the controller period (``sample.control_dt_s`` cycles 250 / 500 Hz): one per engine call, so the flights
-  are split by period first;
+- the controller period (``sample.control_dt_s`` cycles 250 / 500 Hz) and the sensing profile
+  (``sample.sensors``): one of each per engine call, so the flights are split by the pair first;
 - the controller design: the engine itself runs one batch per design (kind, step and, for PTFSMC, the
   fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed");
 - attitude output: the controller wrapped as ``Problem.build`` wraps it, flown with the autopilot's attitude
@@ -23,7 +23,7 @@ PTTSMM's (3, 1) power terms, which rounds unlike libm's.
 
 Work is spread over ``jobs`` processes: per controller period, the flights are cut into ``jobs`` tasks at
 gain-set boundaries, each task flown ``chunk`` flights per engine call (memory: the record of
-:data:`~quadfo_mav.vector.engine.METRIC_COLUMNS`, 21 floats per sample and flight).
+:func:`~quadfo_mav.vector.engine.metric_columns`, 21 floats per sample and flight, 27 sensed).
 """
 from __future__ import annotations
 
@@ -67,8 +67,9 @@ def unsupported(problem: Problem) -> str | None:
 
 def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[Mapping[str, float], Mapping[str, Any]]],
                 chunk: int = DEFAULT_CHUNK) -> np.ndarray:
-    """METRICS rows ``[len(flights), len(METRICS)]`` of ``(gain_set, sample)`` flights, all at ``control_dt_s``."""
-    from ..vector.engine import METRIC_COLUMNS, _group_key, simulate_flights
+    """METRICS rows ``[len(flights), len(METRICS)]`` of ``(gain_set, sample)`` flights, all at ``control_dt_s``
+    and in one sensing profile."""
+    from ..vector.engine import _group_key, metric_columns, simulate_flights
 
     out = np.empty((len(flights), len(METRICS)))
     dur = problem.scenario.duration_s
@@ -87,6 +88,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             ok.append(i)
     v = problem.vehicle
     prof = problem.noise_profile
+    sensors = problem.sensors_of(flights[0][1]) if flights else None
     sim_cdt = problem.attitude_dt_s if problem.output == "attitude" else control_dt_s  # as Problem.fly
     for c0 in range(0, len(ok), chunk):
         part = ok[c0:c0 + chunk]
@@ -108,7 +110,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             sensor_noise=np.array([[sc.sensor_noise[k] for k in ("pos_m", "vel_m_s", "euler_rad", "euler_rate_rad_s")]
                                    for sc in scen]),
             dt_s=problem.dt_s, control_dt_s=sim_cdt, land_detector=problem.land_detector, escape_m=100.0,
-            record_every=1, record_columns=METRIC_COLUMNS)
+            record_every=1, record_columns=metric_columns(sensors is not None), sensors=sensors)
         for j, i in enumerate(part):
             m = compute_metrics(res.series(j, scen[j]))
             out[i] = flight_metrics(m, v.torque_max_flu_nm, dur, not math.isnan(res.diverged_at_s[j]))
@@ -159,13 +161,14 @@ class VectorEvaluator(PooledEvaluator):
     def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
         G, S = len(gain_sets), len(samples)
         out = np.empty((G, S, len(METRICS)))
-        by_rate: dict[float, list[tuple[int, int]]] = {}
+        by_kind: dict[tuple[float, str], list[tuple[int, int]]] = {}
         for g in range(G):
             for s, smp in enumerate(samples):
-                by_rate.setdefault(self.problem.control_dt_of(smp), []).append((g, s))
-        tasks = []  # (control_dt_s, [(g, s)]): a period per worker, or each period cut among the workers
-        parts = tasks_per_period(self.jobs, len(by_rate))
-        for cdt, idx in by_rate.items():
+                kind = (self.problem.control_dt_of(smp), smp.get("sensors", "perfect"))
+                by_kind.setdefault(kind, []).append((g, s))
+        tasks = []  # (control_dt_s, [(g, s)]): a (period, profile) per worker, or each cut among the workers
+        parts = tasks_per_period(self.jobs, len(by_kind))
+        for (cdt, _), idx in by_kind.items():
             for part in _split(idx, parts, lambda i, idx=idx: idx[i][0] != idx[i - 1][0]):
                 tasks.append((cdt, part))
         gs = [dict(g) for g in gain_sets]
@@ -197,11 +200,13 @@ def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int) -> flo
     """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml)."""
     n = len(problem.space)
     pop = settings["optimiser"]["popsize"] or 4 + int(3 * math.log(n))  # cma's default
-    rates = settings["sample"]["control_dt_s"] or (problem.control_dt_s,)
-    per_rate = settings["sample"]["size"] / len(rates)
+    size = settings["sample"]["size"]
+    kinds = min(size, len(settings["sample"]["control_dt_s"] or (problem.control_dt_s,))
+                * len(settings["sample"].get("sensors") or ("perfect",)))  # (period, sensing profile) pairs
+    per_kind = size / kinds
     if problem.controller == "ptfsmc" and any(p.path[-1] == "alpha" for p in problem.space):
-        return per_rate  # each gain set's fractional orders are an engine batch of their own
-    return pop * per_rate / tasks_per_period(jobs, len(rates))
+        return per_kind  # each gain set's fractional orders are an engine batch of their own
+    return pop * per_kind / tasks_per_period(jobs, kinds)
 
 
 def resolve_engine(problem: Problem, engine: str, width: float | None = None) -> tuple[str, str]:
