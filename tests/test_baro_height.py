@@ -1,4 +1,5 @@
 """The barometer height source (quadfo_mav/offboard/baro_height.py) and its use by the pilot."""
+import dataclasses
 import math
 
 import pytest
@@ -12,6 +13,14 @@ from quadfo_mav.offboard.state_machine import Phase
 from quadfo_mav.mavlink import px4
 
 from test_offboard_pilot import Run, Stub, hb, rx, setpoints
+
+
+SHIPPED = BaroHeightConfig.from_settings(load_offboard().raw["estimate"])
+"""config/offboard.yaml's settings, the tests' base (each changes what it is about)."""
+
+
+def config(**changes):
+    return dataclasses.replace(SHIPPED, **changes)
 
 
 def fly(bh, true_h, v_bias=0.0, z_bias=0.0, t_end_s=10.0, baro_bias=489.7):
@@ -32,7 +41,7 @@ def fly(bh, true_h, v_bias=0.0, z_bias=0.0, t_end_s=10.0, baro_bias=489.7):
 
 
 def test_follows_the_barometer_where_the_autopilot_height_drifts():
-    bh = BaroHeight(BaroHeightConfig(time_constant_s=0.2))
+    bh = BaroHeight(config(time_constant_s=0.2))
     errs = fly(bh, lambda t: 0.6 * (1 - math.exp(-t)) + 0.1 * math.sin(2 * t), v_bias=0.05, z_bias=0.3)
     assert bh.active and bh.fallback is None
     assert max(abs(e) for e in errs) < 0.02  # the autopilot's own z is 0.5 m off by the end
@@ -40,7 +49,7 @@ def test_follows_the_barometer_where_the_autopilot_height_drifts():
 
 
 def test_the_reference_is_the_barometer_average_on_the_ground():
-    bh = BaroHeight(BaroHeightConfig(ground_average_s=0.5))
+    bh = BaroHeight(config(ground_average_s=0.5))
     for k in range(50):  # 2 s on the ground, +-5 cm alternating noise around 100 m
         bh.on_baro(k * 40_000, 100.0 + (0.05 if k % 2 else -0.05))
     assert abs(bh.baro_avg_m - 100.0) < 0.01
@@ -48,7 +57,7 @@ def test_the_reference_is_the_barometer_average_on_the_ground():
 
 
 def test_a_barometer_that_stops_falls_back_to_the_autopilot_height():
-    bh = BaroHeight(BaroHeightConfig(max_age_s=0.5))
+    bh = BaroHeight(config(max_age_s=0.5))
     bh.on_baro(0, 50.0)
     bh.anchor(0, 0.0)
     bh.on_baro(100_000, 50.2)
@@ -60,7 +69,7 @@ def test_a_barometer_that_stops_falls_back_to_the_autopilot_height():
 
 
 def test_a_wild_barometer_falls_back_to_the_autopilot_height():
-    bh = BaroHeight(BaroHeightConfig(time_constant_s=0.01, max_disagreement_m=2.0))
+    bh = BaroHeight(config(time_constant_s=0.01, max_disagreement_m=2.0))
     bh.on_baro(0, 50.0)
     bh.anchor(0, 1.0)
     bh.on_baro(40_000, 53.5)
@@ -68,14 +77,14 @@ def test_a_wild_barometer_falls_back_to_the_autopilot_height():
 
 
 def test_no_barometer_before_the_start_flies_the_autopilot_height():
-    bh = BaroHeight(BaroHeightConfig())
+    bh = BaroHeight(config())
     assert "no barometer sample" in bh.anchor(0, 0.2)
     bh.on_baro(4000, 10.0)
     assert bh.height(4000, 0.2, 0.0) == 0.2 and not bh.active
 
 
 def test_bad_samples_are_dropped_and_counted():
-    bh = BaroHeight(BaroHeightConfig())
+    bh = BaroHeight(config())
     bh.on_baro(1000, 10.0)
     for us, alt in ((1000, 11.0), (500, 11.0), (2000, math.nan), (3000, math.inf), (4000, 2e5)):
         bh.on_baro(us, alt)

@@ -32,13 +32,16 @@ _MAX_ALT_M = 1.0e5
 
 @dataclass(frozen=True)
 class BaroHeightConfig:
-    time_constant_s: float = 1.0
+    """The filter's settings; their values and reasons are config/offboard.yaml's ``estimate`` section
+    (:meth:`from_settings`), kept in that one place."""
+
+    time_constant_s: float
     """Complementary-filter crossover: below 1/tau the barometer, above it the autopilot's vertical velocity."""
-    ground_average_s: float = 1.0
+    ground_average_s: float
     """Time constant of the barometer's average on the ground (its reference at :meth:`BaroHeight.anchor`)."""
-    max_age_s: float = 0.5
+    max_age_s: float
     """No barometer sample for this long (vehicle time) after the anchor: fall back to the autopilot's z."""
-    max_disagreement_m: float = 2.0
+    max_disagreement_m: float
     """Filtered height and the autopilot's further apart than this: fall back to the autopilot's z."""
 
     @classmethod
