@@ -57,7 +57,7 @@ import numpy as np
 from .campaign_store import CampaignStore
 from .config import ConfigError
 from .experiment import Experiment
-from .metrics import compute_metrics, definitions
+from .metrics import compute_metrics_with_truth, definitions
 from .pools import stop_now
 from .progress import progress
 from .sensing.profiles import PROFILES
@@ -76,9 +76,12 @@ NOISE_STREAM = 0x5EED
 """The per-run noise seeds are drawn from ``default_rng((seed, NOISE_STREAM))``, apart from the parameters' stream."""
 HEADLINE = (
     [f"rmse_{c}" for c in CHANNELS] + [f"max_abs_err_{c}" for c in CHANNELS]
+    + [f"rmse_{c}_truth" for c in CHANNELS[:3]]
     + ["settling_pos_worst_s", "tv_torque", "effort_torque", "saturation_any_s"]
 )
-"""Columns of batch.csv after the samples; 'worst' settling is +inf when a position step never settled."""
+"""Columns of batch.csv after the samples; 'worst' settling is +inf when a position step never settled. A run
+with a sensing regime (mocap, gps) flies its estimate: ``rmse_*`` are on the estimate, ``rmse_*_truth`` on what
+the vehicle did (NaN for a perfect run, whose estimate is the truth)."""
 
 
 def parse_vary(items: Sequence[str]) -> dict[str, tuple]:
@@ -147,6 +150,10 @@ def headline(m: Mapping[str, Any]) -> dict[str, float]:
         cm = m.get(c, {})
         row[f"rmse_{c}"] = nan if cm.get("rmse") is None else cm["rmse"]
         row[f"max_abs_err_{c}"] = nan if cm.get("max_abs_err") is None else cm["max_abs_err"]
+    truth = m.get("on_truth") or {}
+    for c in CHANNELS[:3]:
+        rmse = (truth.get(c) or {}).get("rmse")
+        row[f"rmse_{c}_truth"] = nan if rmse is None else rmse
     worst = 0.0
     for c in CHANNELS[:3]:
         cm = m.get(c, {})
@@ -245,7 +252,7 @@ def run_shard(exp: Experiment, shard: Sequence[Flight]) -> list[Row]:
         plant_v, sc = perturbed(exp, f["sample"])
         res = exp.run(f["controller"], plant_vehicle=plant_v, scenario=sc, controller=_controller(exp, f["controller"]),
                       seed=f["sample"]["noise_seed"], sensors=sensors_of(exp, f["sample"]))
-        m = compute_metrics(res.series)
+        m = compute_metrics_with_truth(res.series)
         m["diverged_reason"] = res.reason
         rows.append({"run": f["run"], "controller": f["controller"], "sample": f["sample"], "metrics": m})
     return rows
@@ -384,7 +391,8 @@ def summary_text(summary: Mapping[str, Any]) -> str:
     lines = [f"{'controller':<10} {'metric':<22} {'mean':>10} {'p50':>10} {'p95':>10} {'worst':>10}  run"]
     lines.append("-" * len(lines[0]))
     for c, s in summary.items():
-        for k in keys:
+        truth = [f"rmse_{a}_truth" for a in "xyz" if s["metrics"][f"rmse_{a}_truth"]["mean"] is not None]
+        for k in keys[:3] + truth + keys[3:]:  # on the truth too where some runs flew an estimate
             st = s["metrics"][k]
 
             def f(x):

@@ -9,6 +9,9 @@ import yaml
 from quadfo_mav.cli import main
 from quadfo_mav.config import ConfigError, load_overrides, load_vehicle
 from quadfo_mav.controllers import CONTROLLERS, GAIN_SCHEMAS, build_controller, load_gains
+from quadfo_mav.metrics import compute_metrics
+from quadfo_mav.plant import Plant
+from quadfo_mav.simulate import simulate
 from quadfo_mav.tuning import objective, tuner
 from quadfo_mav.tuning.evaluate import ScalarEvaluator
 from quadfo_mav.tuning.session import TuneArgs, make_problem, tune_one
@@ -128,16 +131,18 @@ def test_robust_scores_and_penalties():
     assert objective.flight_costs(far, obj) > obj["divergence_penalty"]
 
 
-def test_a_sensed_flight_is_scored_on_the_truth_and_the_profiles_are_checked(tmp_path):
-    chan = {"iae": 1.0, "max_abs_err": 0.1, "total_variation": 0.0}
-    doc = {"samples": 10, "duration_s": 1.0, "saturation_s": {"any": 0.0},
-           **{c: dict(chan) for c in ("x", "y", "z", "phi", "theta", "psi")},
-           **{t: {"total_variation": 0.0} for t in ("tau_phi", "tau_theta", "tau_psi")}}
-    truth = {**doc, "x": dict(chan, iae=5.0, max_abs_err=0.7)}
-    est = objective.flight_metrics(doc, (1.0, 1.0, 1.0), 1.0, False)
-    sensed = objective.flight_metrics({**doc, "on_truth": truth}, (1.0, 1.0, 1.0), 1.0, False)
-    c = objective.COL
-    assert est[c["iae_pos"]] == 3.0 and sensed[c["iae_pos"]] == 7.0 and sensed[c["max_pos_err_m"]] == 0.7
+def test_a_sensed_flight_is_scored_on_the_truth_and_the_profiles_are_checked(tmp_path, tiny):
+    p = make_problem(TuneArgs("pid"), load_tuning(tiny))
+    s = dict(mass=1, inertia=1, motor_time_constant=1, disturbance=1, initial_error_m=0, initial_error_dir_rad=0,
+             sensor_noise=0, seed=4, sensors="gps")
+    res = simulate(p.build(start_values(p.gains, p.space, "pid")), Plant(p.vehicle), p.scenario, dt_s=p.dt_s,
+                   control_dt_s=p.control_dt_s, seed=4, alloc_params=p.vehicle, escape_m=100.0,
+                   land_detector=p.land_detector, sensors=p.sensors_of(s))
+    on = [objective.flight_metrics(compute_metrics(x), p.vehicle.torque_max_flu_nm, p.scenario.duration_s, False)
+          for x in (res.series.on_truth(), res.series)]
+    assert not np.array_equal(on[0], on[1])  # the estimate is not the truth
+    row = p.evaluate_one(start_values(p.gains, p.space, "pid"), [s])[0]
+    assert np.array_equal(row, on[0])
     bad = tmp_path / "t.yaml"
     bad.write_text("sample:\n  sensors: [perfect, lidar]\n")
     with pytest.raises(ConfigError, match=r"key 'sample.sensors' = \['perfect', 'lidar'\] is not allowed.*gps"):

@@ -30,7 +30,7 @@ from ..pools import stop_now
 from ..scenario import Scenario
 from ..simulate import simulate
 from . import sample as sampling
-from .objective import METRICS, flight_metrics
+from .objective import METRICS, flight_metrics, scored
 from .space import Param, apply
 
 
@@ -107,7 +107,7 @@ class Problem:
                        sampling.flight_scenario(self.scenario, s, self.noise_profile), dt_s=self.dt_s,
                        control_dt_s=sim_cdt, seed=int(s["seed"]), alloc_params=self.vehicle,
                        escape_m=100.0, land_detector=self.land_detector, sensors=self.sensors_of(s))
-        return flight_metrics(compute_metrics(res.series), self.vehicle.torque_max_flu_nm,
+        return flight_metrics(compute_metrics(scored(res.series)), self.vehicle.torque_max_flu_nm,
                               self.scenario.duration_s, res.diverged_at_s is not None)
 
     def evaluate_one(self, gain_set: Mapping[str, float], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:

@@ -28,9 +28,8 @@ COL = {k: i for i, k in enumerate(METRICS)}
 
 def flight_metrics(m: Mapping[str, Any], torque_full_scale: tuple[float, float, float], duration_s: float,
                    diverged: bool) -> np.ndarray:
-    """The METRICS row of one flight from its :func:`~quadfo_mav.metrics.compute_metrics` document; a sensed
-    flight's (mocap, gps) from its metrics on the truth, what the vehicle did rather than the estimate it flew."""
-    m = m.get("on_truth") or m
+    """The METRICS row of one flight from its :func:`~quadfo_mav.metrics.compute_metrics` document (of
+    :func:`scored`'s series)."""
     if not m.get("samples"):
         return np.array([0.0, 0.0, 0.0, 0.0, math.inf, 0.0, duration_s, 1.0])
 
@@ -43,6 +42,12 @@ def flight_metrics(m: Mapping[str, Any], torque_full_scale: tuple[float, float, 
     err = max(num(m[c]["max_abs_err"]) for c in ("x", "y", "z"))
     flown = float(m["duration_s"]) if "duration_s" in m else duration_s
     return np.array([iae_pos, iae_att, tv, sat, err, flown, duration_s, 1.0 if diverged else 0.0])
+
+
+def scored(series):
+    """The series a flight is scored on: a sensed flight's (mocap, gps) true state, what the vehicle did, not the
+    estimate it flew (on which a controller that follows its estimator's wander would look perfect)."""
+    return series.on_truth() if series.has_truth and len(series) else series
 
 
 def flight_costs(metrics: np.ndarray, objective: Mapping[str, Any]) -> np.ndarray:

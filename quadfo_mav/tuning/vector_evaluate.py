@@ -36,7 +36,7 @@ import numpy as np
 from ..metrics import compute_metrics
 from . import sample as sampling
 from .evaluate import PooledEvaluator, Problem, failed_row
-from .objective import METRICS, flight_metrics
+from .objective import METRICS, flight_metrics, scored
 from .space import start_values
 
 __all__ = ["VectorEvaluator", "unsupported", "batch_width", "resolve_engine", "make_evaluator", "ENGINES", "MIN_BATCH"]
@@ -112,7 +112,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             dt_s=problem.dt_s, control_dt_s=sim_cdt, land_detector=problem.land_detector, escape_m=100.0,
             record_every=1, record_columns=metric_columns(sensors is not None), sensors=sensors)
         for j, i in enumerate(part):
-            m = compute_metrics(res.series(j, scen[j]))
+            m = compute_metrics(scored(res.series(j, scen[j])))
             out[i] = flight_metrics(m, v.torque_max_flu_nm, dur, not math.isnan(res.diverged_at_s[j]))
     return out
 

@@ -14,7 +14,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ..metrics import compute_metrics
+from ..metrics import compute_metrics_with_truth
 from .engine import BATCHED_FRACTIONAL_METHODS, metric_columns, simulate_flights
 
 __all__ = ["run_samples", "run_shard", "unsupported", "DEFAULT_CHUNK"]
@@ -56,7 +56,7 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, Any]], chun
                                    record_columns=metric_columns(sensors is not None), sensors=sensors,
                                    meta={"controller": controller})
             for j, i in enumerate(part):
-                m = compute_metrics(res.series(j, truth[j][1]))
+                m = compute_metrics_with_truth(res.series(j, truth[j][1]))
                 m["diverged_reason"] = res.reason[j]
                 out[i] = m
     return out
