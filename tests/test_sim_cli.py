@@ -165,7 +165,8 @@ def test_batch_mode(tmp_path, capsys):
     rc, out = sim(tmp_path, *args, name="b1")
     assert rc == 0
     rows = (out / "batch.csv").read_text().splitlines()
-    assert len(rows) == 4 and rows[0].startswith("run,controller,mass,inertia,disturbance,initial_error")
+    assert len(rows) == 4 and rows[0].startswith(
+        "run,controller,mass,inertia,motor_time_constant,disturbance,initial_error,initial_error_dir_rad,noise_seed,")
     summary = json.loads((out / "summary.json").read_text())["summary"]["pid"]
     assert summary["runs"] == 3 and summary["metrics"]["rmse_x"]["worst"] is not None
     doc = json.loads((out / "batch.json").read_text())
