@@ -14,6 +14,8 @@ position:                 # x, y, z
   eps: 0.05               # m, half-width of the C1 regularisation of Phi' (ours): Phi'(0) = 9.0 /s, a manifold
                           #   the attitude loop can follow (0.01 m: 19.8 /s, chattering doubles)
   sign_boundary: 0.0      # m/s; 0: k sign(s) as SPEC §6 writes it (a boundary layer only for attitude output)
+  k_unmodelled_m_s2: [0.0, 0.0, 0.0]  # m/s², x/y/z, added to k: auto: disturbances the profile does not model;
+                          #   none in a simulation, where the profile is the whole disturbance (attitude_output: a real one)
 attitude:                 # roll, pitch, yaw
   Tc: 0.8851              # s (Table 2 attitude T_c)
   Td: 0.5715              # s (Table 2 attitude T_s)

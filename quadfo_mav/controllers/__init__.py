@@ -119,8 +119,13 @@ _PTTSMM_LOOP = {
     "eps": Num(0.0, 1.0, lo_open=True),
     "sign_boundary": Num(0.0, 1e3, unit="(unit of s: m/s or rad/s)"),
 }
+_PTTSMM_POSITION = {
+    **_PTTSMM_LOOP,
+    # what k: auto adds to the profile's bound for disturbances it does not model (pttsmm.yaml says which)
+    "k_unmodelled_m_s2": Vec(3, Num(0.0, 100.0, unit="m/s²")),
+}
 PTTSMM_SCHEMA = {
-    "position": _PTTSMM_LOOP,
+    "position": _PTTSMM_POSITION,
     "attitude": _PTTSMM_LOOP,
     "k_margin": Num(1.0, 100.0),
     "attitude_filter": _FILTER,
@@ -159,7 +164,7 @@ PID_SCHEMA = {
 GAIN_SCHEMAS = {"ptfsmc": PTFSMC_SCHEMA, "pttsmm": PTTSMM_SCHEMA, "pid": PID_SCHEMA}
 ATTITUDE_OUTPUT_SCHEMAS = {  # the attitude_output section of a gains file (keys of position optional)
     "ptfsmc": {"use": Flag(), "position": _PTFSMC_LOOP},
-    "pttsmm": {"use": Flag(), "position": _PTTSMM_LOOP},
+    "pttsmm": {"use": Flag(), "position": _PTTSMM_POSITION},
 }
 OUTPUTS = ("torque", "attitude")
 _FILE_SCHEMAS = {"ptfsmc": PTFSMC_FILE_SCHEMA, "pttsmm": PTTSMM_SCHEMA, "pid": PID_SCHEMA}

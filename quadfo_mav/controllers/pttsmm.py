@@ -22,7 +22,12 @@ their derivatives, the attitude channels give τφ, τθ (N, multiplied by the a
 (an autopilot's attitude loop, ``--output attitude``); inside the layer the reaching is no longer finite-time
 and a disturbance leaves an error of about ``sign_boundary · |d| / k`` in s.
 ``k: auto`` is ``k_margin · max|d|`` of the disturbance profile over the scenario (:mod:`.switching_gain`), 0
-without a profile; the values used are :attr:`PTTSMM.switching_gain`.
+without a profile, plus, for x, y, z, the position loop's ``k_unmodelled_m_s2``: a declared bound (m/s²) of the
+constant disturbances the profile does not model. SPEC's condition is ``k ≥ sup|d|`` of the whole disturbance;
+behind a real autopilot that includes its estimator's tilt bias and its hover-thrust error, which this law
+(no integral action) can reject only with k, and the profile's bound alone leaves a steady error of
+``(d − k)`` through ``Φs`` (pttsmm.yaml's ``attitude_output`` gives the measured values). A numeric ``k`` is the
+whole gain (nothing is added). The values used are :attr:`PTTSMM.switching_gain` (:func:`switching_gains`).
 """
 from __future__ import annotations
 
@@ -37,7 +42,7 @@ from .ptfsmc import ERROR_LIMIT
 from .switching_gain import Disturbance, switching_gain_sup
 from .thrust_vector import ThrustVectorLimits, thrust_vector, torque_limits
 
-__all__ = ["PTTSMM", "PTTSMMChannel"]
+__all__ = ["PTTSMM", "PTTSMMChannel", "switching_gains"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -80,6 +85,19 @@ class _Law:
         return s, df * de + r
 
 
+def switching_gains(gains: Mapping[str, Any], profile_bound: tuple[float, ...]) -> tuple[float, ...]:
+    """k for x, y, z (m/s²), φ, θ, ψ (rad/s²) from PTTSMM ``gains`` and ``profile_bound``, the six channels'
+    ``k_margin · max|d|`` of the disturbance profile (zeros without one): a loop's numeric ``k`` as given; ``auto``
+    the profile's bound, plus ``position.k_unmodelled_m_s2`` for x, y, z (module docstring)."""
+    pos, att = gains["position"], gains["attitude"]
+    if pos["k"] == "auto":
+        kp = tuple(float(b + u) for b, u in zip(profile_bound[:3], pos["k_unmodelled_m_s2"]))
+    else:
+        kp = tuple(float(v) for v in pos["k"])
+    ka = tuple(float(v) for v in (profile_bound[3:] if att["k"] == "auto" else att["k"]))
+    return kp + ka
+
+
 class PTTSMMChannel:
     """One PTTSMM channel alone: ``update(e, ė, ÿd − f) -> (u, s)`` for ``ÿ = f + b u + d`` (reference for tests).
 
@@ -107,15 +125,11 @@ class PTTSMM:
         self.vehicle, self.dt_s, self.gains = vehicle, float(dt_s), gains
         pos, att = gains["position"], gains["attitude"]
         self._lp, self._la = _Law(pos), _Law(att)
-        kp, ka = pos["k"], att["k"]
-        auto = None
-        if kp == "auto" or ka == "auto":
-            if disturbance is not None and duration_s is not None and duration_s > 0:
-                auto = switching_gain_sup(disturbance, duration_s, self.dt_s, gains["k_margin"])
-            else:
-                auto = (0.0,) * 6
-        self.switching_gain: tuple[float, ...] = (
-            (tuple(auto[:3]) if kp == "auto" else tuple(kp)) + (tuple(auto[3:]) if ka == "auto" else tuple(ka)))
+        bound = (0.0,) * 6
+        if ((pos["k"] == "auto" or att["k"] == "auto") and disturbance is not None
+                and duration_s is not None and duration_s > 0):
+            bound = switching_gain_sup(disturbance, duration_s, self.dt_s, gains["k_margin"])
+        self.switching_gain: tuple[float, ...] = switching_gains(gains, bound)
         """k for x, y, z (m/s²), φ, θ, ψ (rad/s²)."""
         c = Coefficients.of(vehicle)
         self._lam = c.lam
