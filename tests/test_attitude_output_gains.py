@@ -35,6 +35,25 @@ def test_attitude_output_values_and_switch():
         load_gains("ptfsmc", output="rates")
 
 
+def test_pttsmm_on_a_real_autopilot_adds_the_unmodelled_bound_and_widens_the_boundary_layer():
+    """attitude_output.autopilot goes over the position loop only with autopilot=True (--connect, not the bundled
+    SITL, whose only disturbance is the scenario's profile); its own use: false turns it off."""
+    bundled, real = load_gains("pttsmm", output="attitude"), load_gains("pttsmm", output="attitude", autopilot=True)
+    assert bundled["position"]["k_unmodelled_m_s2"] == (0.0, 0.0, 0.0)
+    changed = {k for k in real["position"] if real["position"][k] != bundled["position"][k]}
+    assert changed == {"k_unmodelled_m_s2", "sign_boundary"}
+    assert real["position"]["sign_boundary"] > bundled["position"]["sign_boundary"]
+    assert {k: v for k, v in real.items() if k != "position"} == {k: v for k, v in bundled.items() if k != "position"}
+    assert load_gains("pttsmm", autopilot=True) == load_gains("pttsmm")  # torque output: no attitude_output at all
+    off = load_gains("pttsmm", {"attitude_output": {"autopilot": {"use": False}}}, output="attitude", autopilot=True)
+    assert off == bundled
+    mine = load_gains("pttsmm", {"attitude_output": {"autopilot": {"position": {"k_unmodelled_m_s2": [1, 1, 2]}}}},
+                      output="attitude", autopilot=True)
+    assert mine["position"]["k_unmodelled_m_s2"] == (1.0, 1.0, 2.0)
+    assert mine["position"]["sign_boundary"] == real["position"]["sign_boundary"]
+    build_controller("pttsmm", load_vehicle(), 0.004, gains=real)  # valid gains
+
+
 def test_pttsmm_boundary_layer_saturates_the_relay():
     loop = dict(load_gains("pttsmm")["position"], eps=0.05)
     k = 0.4
@@ -49,3 +68,40 @@ def test_pttsmm_boundary_layer_saturates_the_relay():
     assert u_relay - u_layer == pytest.approx(-k * (1 - 0.02 / 0.1))
     assert abs(layer.update(0.0, 1e-9, 0.0)[0]) < 1e-3 and layer.update(0.0, 0.0, 0.0)[0] == 0.0
     assert math.isfinite(layer.update(0.0, -0.05, 0.0)[0])
+
+
+@pytest.mark.parametrize("key", ["position.k_unmodelled_m_s2", "attitude_output.position.k_unmodelled_m_s2",
+                                 "attitude_output.autopilot.position.k_unmodelled_m_s2"])
+@pytest.mark.parametrize("value, allowed", [([-0.1, 0.0, 0.0], "each a number in [0, 100] m/s²"),
+                                            ([0.5, 0.5], "a list of 3 numbers"), ([0.5, "x", 0.5], "a list of 3"),
+                                            (0.5, "a list of 3 numbers")])
+def test_pttsmm_k_unmodelled_is_validated_naming_file_key_value_and_range(key, value, allowed):
+    override = value
+    for part in reversed(key.split(".")):
+        override = {part: override}
+    with pytest.raises(ConfigError) as e:
+        load_gains("pttsmm", override, output="attitude", autopilot=True)
+    msg = str(e.value)
+    assert "pttsmm.yaml" in msg and f"key '{key}' = {value!r}" in msg and allowed in msg, msg
+
+
+def test_pttsmm_k_unmodelled_is_a_position_loop_key_only():
+    with pytest.raises(ConfigError, match="unknown key 'attitude.k_unmodelled_m_s2'"):
+        load_gains("pttsmm", {"attitude": {"k_unmodelled_m_s2": [0.0, 0.0, 0.0]}})
+    with pytest.raises(ConfigError, match="unknown key 'attitude_output.position.k_unmodelled_m_s2'"):
+        load_gains("ptfsmc", {"attitude_output": {"position": {"k_unmodelled_m_s2": [0.0, 0.0, 0.0]}}})
+    with pytest.raises(ConfigError, match="unknown key 'attitude_output.autopilot'"):
+        load_gains("ptfsmc", {"attitude_output": {"autopilot": {"use": True}}})
+
+
+def test_the_flight_plan_adds_the_unmodelled_bound_only_on_a_real_autopilot():
+    from quadfo_mav.offboard.flight import plan_from_options
+
+    def k(**kw):
+        return plan_from_options(controller="pttsmm", output="attitude", **kw).build_controller().switching_gain
+
+    profile = k(connect=None)  # the bundled SITL: the scenario's profile alone, as before
+    assert profile == k(connect="udpin:127.0.0.1:14540", lockstep=True)
+    real = k(connect="udpin:127.0.0.1:14540")
+    extra = load_gains("pttsmm", output="attitude", autopilot=True)["position"]["k_unmodelled_m_s2"]
+    assert real[:3] == pytest.approx([a + b for a, b in zip(profile[:3], extra)]) and real[3:] == profile[3:]

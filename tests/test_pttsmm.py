@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from quadfo_mav.config import load_vehicle
-from quadfo_mav.controllers import build_controller
+from quadfo_mav.controllers import build_controller, load_gains
 from quadfo_mav.controllers.predefined import phi
-from quadfo_mav.controllers.pttsmm import PTTSMMChannel
+from quadfo_mav.controllers.pttsmm import PTTSMMChannel, switching_gains
 from quadfo_mav.model import Coefficients
 
 from controller_helpers import fly_step, paper_disturbance, step_metrics
@@ -83,6 +83,32 @@ def test_switching_gain_auto_bounds_the_disturbance():
     c = build_controller("pttsmm", P, DT, disturbance=paper_disturbance, duration_s=80.0)
     assert c.switching_gain == pytest.approx((0.36, 0.24, 0.36, 0.6, 1.2 * 1.9, 1.8), rel=1e-3)
     assert build_controller("pttsmm", P, DT).switching_gain == (0.0,) * 6
+
+
+def test_switching_gain_auto_adds_the_unmodelled_bound_to_the_profiles():
+    """k: auto = k_margin·max|d| of the profile + position.k_unmodelled_m_s2 (x, y, z); a numeric k is the whole
+    gain; the attitude loop has no unmodelled bound."""
+    bound = (0.36, 0.24, 0.36, 0.6, 2.28, 1.8)
+    g = {"position": {"k": "auto", "k_unmodelled_m_s2": (0.5, 0.5, 0.9)}, "attitude": {"k": "auto"}}
+    assert switching_gains(g, bound) == pytest.approx((0.86, 0.74, 1.26, 0.6, 2.28, 1.8))
+    assert switching_gains(g, (0.0,) * 6) == (0.5, 0.5, 0.9, 0.0, 0.0, 0.0)  # no profile: the declared bound alone
+    fixed = {"position": {"k": (1.0, 2.0, 3.0), "k_unmodelled_m_s2": (0.5, 0.5, 0.9)}, "attitude": {"k": (4.0, 5.0, 6.0)}}
+    assert switching_gains(fixed, bound) == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+
+
+def test_a_real_autopilot_declares_the_unmodelled_disturbance_and_simulations_none():
+    """The bundled file: k from the profile alone in every simulation and on the bundled SITL; on a real
+    autopilot (attitude output, autopilot=True) plus the measured bound of pttsmm.yaml's attitude_output.autopilot."""
+    torque = build_controller("pttsmm", P, DT, gains=load_gains("pttsmm"), disturbance=paper_disturbance,
+                              duration_s=80.0)
+    att_gains = load_gains("pttsmm", output="attitude", autopilot=True)
+    att = build_controller("pttsmm", P, DT, gains=att_gains, disturbance=paper_disturbance, duration_s=80.0)
+    extra = att_gains["position"]["k_unmodelled_m_s2"]
+    for output in ("torque", "attitude"):
+        assert load_gains("pttsmm", output=output)["position"]["k_unmodelled_m_s2"] == (0.0, 0.0, 0.0)
+    assert min(extra) > 0.0 and extra[0] == extra[1]  # horizontal: the bias's direction is arbitrary
+    assert att.switching_gain[:3] == pytest.approx([k + u for k, u in zip(torque.switching_gain[:3], extra)])
+    assert att.switching_gain[3:] == torque.switching_gain[3:]
 
 
 def test_full_plant_step():

@@ -50,6 +50,8 @@ attitude_output:          # --output attitude (SET_ATTITUDE_TARGET): an autopilo
                           # Measured (Tc/Td/eps/sign_boundary): 4/8/0.05/0 tilt limit never hit, steady 8.6 cm
                           # still cycling; 4/8/0.2/0.05 7 cm; 4/8/0.2/0.1 5.7 cm; 4/16/0.3/0.1 4.0 cm with
                           # phi RMSE 9 mrad (calm, the remaining error is mostly the disturbance offset).
+                          # On a real autopilot, autopilot below: what it adds (k_unmodelled_m_s2) and a boundary layer
+                          # widened with it.
   use: true
   position:
     Tc: 4.0               # s, CHANGED from 2: halves k_c of Phi(e)
@@ -58,6 +60,23 @@ attitude_output:          # --output attitude (SET_ATTITUDE_TARGET): an autopilo
                           #   loop's bandwidth, as PX4's MPC_XY_VEL_P_ACC 1.8)
     sign_boundary: 0.1    # m/s, CHANGED from 0: k sat(s/0.1) instead of the relay k sign(s), which limit-cycles
                           #   behind the attitude loop's lag whatever the other gains
+  autopilot:              # over position when the vehicle is a real autopilot (--connect; not the bundled SITL, whose
+                          # only disturbance is the scenario's profile: there these values made the steady error worse,
+                          # x 4.0 -> 5.3 cm, and the tilt-setpoint error 9/21 -> 15/18 mrad phi/theta)
+    use: true
+    position:
+      k_unmodelled_m_s2: [0.5, 0.5, 0.9]  # m/s², x/y/z, CHANGED from 0: SPEC's k >= sup|d| counts every disturbance,
+                          #   and on a real autopilot the scenario's profile (not even injected there) is not all of it.
+                          #   Measured trim demands (mean tilt setpoint x g, 15-50 s, 18 Dec 2026): PX4 SIH 6-43 mrad of
+                          #   roll, to 0.42 m/s² (either sign, different at every PX4 start: EKF2's tilt and yaw bias),
+                          #   pitch to 40 mrad; ArduPilot's MOT_THST_HOVER 0.39 against its true hover thrust 0.362: 7.7 %
+                          #   or 0.75 m/s² at liftoff, until the client's hover estimate has adapted. With the profile's
+                          #   bound alone (y 0.24, x/z 0.36) the rest came from Phi_s(s), at a steady y error of 0.5-1.1 m
+                          #   on PX4 SIH (issue 11's excursion failsafe) and a 33 % first-step z overshoot on ArduPilot
+                          #   (issue 14). 1.2 x the largest measured (k_margin); x as y: the bias's direction is arbitrary
+      sign_boundary: 0.4  # m/s, CHANGED from 0.1: the boundary layer's slope k/b, not k alone, is what limit-cycles
+                          #   behind the attitude loop; with the k above, bundled SITL 50 s phi/theta RMSE: 0.1: 78/90 mrad,
+                          #   0.25: 39/66, 0.3: 22/32, 0.4: 15/18, 0.5: 12/15 (steady errors growing with it)
 
 tuning:                   # quadfo-mav tune (docs/tuning.md): the gains it searches, bounds and scale, per --output;
                           # the counterparts of PTFSMC's (no gamma, alpha: this law has none) plus the

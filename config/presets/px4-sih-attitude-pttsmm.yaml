@@ -12,6 +12,7 @@ pttsmm:
       k: auto
       eps: 0.24932
       sign_boundary: 0.13978
+    autopilot: {use: false}   # as tuned and flown: before pttsmm.yaml's attitude_output.autopilot (18 Dec 2026)
 vehicle:
   mass_kg: 1.0
   gravity_m_s2: 9.80665

@@ -24,7 +24,11 @@ the attitude setpoint instead of the controller's torque law): ``ptfsmc.yaml`` a
 ``load_gains(name, output="attitude")`` puts over the position loop of the gains it returns. The offboard
 client loads the gains that way when it flies attitude setpoints. To fly other values with attitude output
 override the section itself (``ptfsmc: {attitude_output: {position: {gamma: 3.0}}}``) or turn it off
-(``ptfsmc: {attitude_output: {use: false}}``).
+(``ptfsmc: {attitude_output: {use: false}}``). ``pttsmm.yaml``'s section also holds ``autopilot`` (``use`` and
+position-loop values) that ``load_gains(..., autopilot=True)`` puts over those when the vehicle is a real
+autopilot (``--connect``, not the bundled SITL): the bound of the disturbances a real autopilot adds that the
+scenario's profile does not model (``k_unmodelled_m_s2``, its estimator's tilt bias and hover-thrust error) and
+the boundary layer widened with it. The bundled SITL has none of them, and flies as it did.
 
 Modules: :mod:`.predefined` (Φ, Φ', settling time), :mod:`.thrust_vector` (SPEC §3 and torque limits),
 :mod:`.attitude_reference` (command filter), :mod:`.switching_gain` (``auto`` gains), :mod:`.ptfsmc`,
@@ -164,7 +168,8 @@ PID_SCHEMA = {
 GAIN_SCHEMAS = {"ptfsmc": PTFSMC_SCHEMA, "pttsmm": PTTSMM_SCHEMA, "pid": PID_SCHEMA}
 ATTITUDE_OUTPUT_SCHEMAS = {  # the attitude_output section of a gains file (keys of position optional)
     "ptfsmc": {"use": Flag(), "position": _PTFSMC_LOOP},
-    "pttsmm": {"use": Flag(), "position": _PTTSMM_POSITION},
+    "pttsmm": {"use": Flag(), "position": _PTTSMM_POSITION,
+               "autopilot": {"use": Flag(), "position": _PTTSMM_POSITION}},  # over position on a real autopilot
 }
 OUTPUTS = ("torque", "attitude")
 _FILE_SCHEMAS = {"ptfsmc": PTFSMC_FILE_SCHEMA, "pttsmm": PTTSMM_SCHEMA, "pid": PID_SCHEMA}
@@ -175,7 +180,8 @@ def _check_name(name: str) -> None:
         raise ConfigError(f"unknown controller '{name}'; available: {', '.join(CONTROLLERS)}")
 
 
-def load_gains(name: str, overrides: Mapping[str, Any] | None = None, output: str = "torque") -> dict[str, Any]:
+def load_gains(name: str, overrides: Mapping[str, Any] | None = None, output: str = "torque",
+               autopilot: bool = False) -> dict[str, Any]:
     """The validated gains of controller ``name`` from ``config/controllers/<name>.yaml``.
 
     ``overrides`` (a ``--config`` file's section for this controller) replace the file's keys recursively
@@ -183,7 +189,8 @@ def load_gains(name: str, overrides: Mapping[str, Any] | None = None, output: st
     :data:`PTFSMC_SCHEMA`); the others return their file's keys as they are. ``output`` is what the gains
     drive: ``torque`` (the controller's own attitude law; also every simulation) or ``attitude`` (an
     autopilot's attitude loop): then the file's ``attitude_output`` section, if ``use``, replaces the
-    position-loop values it names (see the module docstring).
+    position-loop values it names, and with ``autopilot`` (the vehicle is a real autopilot, not the bundled
+    SITL) then its ``autopilot`` subsection's, if ``use`` (see the module docstring).
     """
     _check_name(name)
     if output not in OUTPUTS:
@@ -207,6 +214,9 @@ def load_gains(name: str, overrides: Mapping[str, Any] | None = None, output: st
     if output == "attitude" and att_out and att_out.get("use", False):
         gains = dict(gains)
         gains["position"] = {**gains["position"], **att_out.get("position", {})}
+        real = att_out.get("autopilot", {})
+        if autopilot and real.get("use", False):
+            gains["position"].update(real.get("position", {}))
     return gains
 
 

@@ -116,8 +116,9 @@ def plan_from_options(*, connect: str | None, scenario: str = "paper", controlle
     ctl = settings["control"]
     if output is None:
         output = ctl["output_embedded"] if bundled else ctl["output_connect"]
-    # attitude output: the gains files' attitude_output values (an autopilot's attitude loop flies the setpoint)
-    gains = load_gains(controller, overrides.get(controller), output=output)
+    # attitude output: the gains files' attitude_output values (an autopilot's attitude loop flies the setpoint),
+    # on a real autopilot with what it adds (pttsmm.yaml: the disturbances the scenario's profile does not model)
+    gains = load_gains(controller, overrides.get(controller), output=output, autopilot=not bundled)
     hover = settings["thrust_model"]["hover_thrust"]
     user = overrides.get("offboard", {}) or {}
     user_hover = "hover_thrust" in (user.get("thrust_model", {}) or {})
