@@ -45,16 +45,11 @@ RELAY_SPEEDUP = min(SPEEDUP, 2.0)
 without a sample: the client's telemetry-gap failsafe, rightly (measured on a loaded machine). Slower there."""
 GUIDED, LOITER, LAND = 4, 5, 9
 OVERSHOOT_LIMIT = {"x": 0.10, "y": 0.10, "z": 0.10}
-"""Issue 14: the first step's overshoot within 10 % of the step."""
-OVERSHOOT_EXCEPTIONS = {"pttsmm": {"z": 0.60}}
-"""Not met: PTTSMM's z. As flown by default 33.5, 43.9 and 44.0 % (18 Dec 2026, load 3-14). Not the estimate:
-EKF3's height stays within 2 cm of the SITL's true height (SIM_STATE) through the takeoff. The vehicle creeps up at
-0.04-0.24 m/s, faster the more thrust PTTSMM asks above hover, to ~0.1 m, then accelerates at ~5 m/s² to 1.1-1.3 m/s
-while the thrust sent stays at or below 1.1 x hover and falls; PTTSMM (no integral action, its relay's boundary layer,
-the soft attitude-output position loop) brakes that 0.2-0.35 m too late. PTFSMC and the PID brake the same jump within
-1 %. Tried, one flight each: a climb reference before liftoff at 0.2 / 0.5 m/s (29.9 / 53.3 %), the ramp from 0.05 m
-(55.6 %), the true hover thrust 0.362 instead of MOT_THST_HOVER 0.39 (17.9 %). Kept as a bound that still fails on a regression (the windup
-before the hold: 166 %)."""
+"""Issue 14: the first step's overshoot within 10 % of the step, for every controller. PTTSMM's z had 60 % until its
+switching gain covered ArduPilot's hover-thrust error (MOT_THST_HOVER 0.39 against the true 0.362: 0.75 m/s² at
+liftoff, more than the profile's k_z of 0.36 could brake; pttsmm.yaml ``attitude_output.autopilot``): 33.6 / 33.0 /
+33.5 % before, 4.4 / 4.6 / 4.4 % after (3 cold starts each, 18 Dec 2026 18:38-18:52 UTC, load 2-7; x / y 5.8-6.0 /
+3.5-3.6 % before, 4.6-4.9 / 3.1-3.2 % after; this test's own flight at 19:03: 5.0 / 3.2 / 4.9 %). PTFSMC 4.2 / 2.9 / 1.1 %, the PID 4.2 / 3.4 / 0.0 % (load 17-19)."""
 ARMED = 128
 SETPOINT = "SET_ATTITUDE_TARGET"
 
@@ -168,8 +163,7 @@ def test_cold_start_flies_the_paper_scenario_lands_and_disarms(sitl, tmp_path, c
     assert "liftoff at scenario time" in log
     m = f.metrics(controller)
     over = {k: m[k]["overshoot"][0] for k in "xyz"}
-    limit = dict(OVERSHOOT_LIMIT, **OVERSHOOT_EXCEPTIONS.get(controller, {}))
-    assert all(v is not None and v <= limit[k] for k, v in over.items()), (over, limit)
+    assert all(v is not None and v <= OVERSHOOT_LIMIT[k] for k, v in over.items()), (over, OVERSHOOT_LIMIT)
     summary = json.loads((f.out / "summary.json").read_text())
     print(f"\n{controller}: overshoot x/y/z {[round(100 * v, 1) for v in over.values()]} %, RMSE x/y/z "
           f"{[round(100 * m[k]['rmse'], 1) for k in 'xyz']} cm, phi/theta "

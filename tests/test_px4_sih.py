@@ -51,10 +51,14 @@ REALTIME = 10 if can_realtime() else 0
 """PX4, the client and the relay under SCHED_FIFO where allowed (as on a flight computer, docs/performance.md):
 at load 9-11 from other sessions, without it the client's latency p99 reached 18 ms of wall time and a PTFSMC
 flight diverged within 7 s."""
-RMSE_10_50_M = {"ptfsmc": 0.8, "pttsmm": 1.2, "pid": 0.8}
-"""PTTSMM drifts in y on EKF2's horizontal velocity error: its 10-50 s y RMSE on the estimate was 0.32-0.94 m in the
-30-flight campaign of 18 Dec (4 of 10 above 0.8 m) and 0.35-1.02 m in the 13 flights of 16:41-17:16 (4 above 0.8,
-on EKF2's and on the barometer's height alike): 0.8 m failed a third of its flights, twice in a row at 16:58."""
+RMSE_10_50_M = {"ptfsmc": 0.8, "pttsmm": 0.8, "pid": 0.8}
+"""The same for every controller. PTTSMM's was 1.2 m while its switching gain covered only the scenario's profile
+(y 0.24 m/s²) and not the roll trim PX4 SIH needs (6-43 mrad, EKF2's tilt bias): it held that trim at a steady y
+offset of 0.5-1.1 m, and its 10-50 s y RMSE on the estimate was 0.32-1.02 m in the flights of 18 Dec before 17:16 (a
+third above 0.8 m) and 0.47-0.96 m in 3 flights at 18:38-18:40 (one excursion failsafe). With pttsmm.yaml's
+``attitude_output.autopilot`` (k_unmodelled_m_s2, docs/offboard.md "PX4 SIH"), 8 flights at 18:49-18:55 UTC, load
+4-7 (ArduPilot flights running beside them): all clean, y 0.21-0.47 m on the estimate (median 0.36; on the truth
+0.34-0.70, median 0.55), x 0.12-0.15, z 0.11-0.18 m. 0.8 m keeps the others' margin over the worst of them."""
 HEIGHT_SOURCE = "baro"
 """The client flies the barometer's height (``estimate.height_source``, docs/offboard.md "Height source"): on EKF2's
 height the truth sat on the ground in flight in 24 of 30 flights (up to 12 s), on the barometer's in none of 30,
@@ -64,7 +68,8 @@ OVERSHOOT_LIMIT = {"x": 1.0, "y": 1.0, "z": 1.0}
 """First-step overshoot on EKF2's estimate (issue 14), a bound that catches windup at takeoff (ArduCopter SITL before
 the hold: 65 / 66 / 166 %), not the issue's 10 %, which PX4 SIH's estimate does not allow any controller reliably:
 measured at SPEED 2 (18 Dec 2026), PTFSMC 4.5 / 20.6 / 14.4 % (load 1-4) and 17.6 / 57.7 / 23.8 % (load 17-19), PTTSMM
-14.2 / 30.9 / 9.0 and 22.6 / 0.0 / 7.3 %, the PID with pid.yaml's gains 0.3 / 0.0 / 7.4 and 0.0 / 11.9 / 4.8 % (with
+14.2 / 30.9 / 9.0 and 22.6 / 0.0 / 7.3 % (with attitude_output.autopilot, 8 flights at load 4-7: median 11.4 / 12.5 /
+22.2 %, at most 18.7 / 38.8 / 37.5 %), the PID with pid.yaml's gains 0.3 / 0.0 / 7.4 and 0.0 / 11.9 / 4.8 % (with
 PX4's default gains 23.7 / 42.8 / 4.5 %); PX4's own position controller on
 the same step (SET_POSITION_TARGET_LOCAL_NED, with PX4's takeoff) 56.1 / 57.9 / 5.3 and 63.4 / 61.5 / 7.3 %. The
 excess is not a transient past the target: EKF2's estimate wanders 0.1-0.4 m over seconds after the vehicle has
