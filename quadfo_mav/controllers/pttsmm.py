@@ -25,9 +25,9 @@ and a disturbance leaves an error of about ``sign_boundary · |d| / k`` in s.
 without a profile, plus, for x, y, z, the position loop's ``k_unmodelled_m_s2``: a declared bound (m/s²) of the
 constant disturbances the profile does not model. SPEC's condition is ``k ≥ sup|d|`` of the whole disturbance;
 behind a real autopilot that includes its estimator's tilt bias and its hover-thrust error, which this law
-(no integral action) can reject only with k, and the profile's bound alone leaves a steady error of
-``(d − k)`` through ``Φs`` (pttsmm.yaml's ``attitude_output`` gives the measured values). A numeric ``k`` is the
-whole gain (nothing is added). The values used are :attr:`PTTSMM.switching_gain` (:func:`switching_gains`).
+(no integral action) can reject only with k: with the profile's bound alone ``Φs(s)`` takes the excess
+``d − k``, at a steady error (pttsmm.yaml's ``attitude_output.autopilot`` gives the measured values; a real
+autopilot only). A numeric ``k`` is the whole gain (nothing is added). The values used are :attr:`PTTSMM.switching_gain` (:func:`switching_gains`).
 """
 from __future__ import annotations
 
