@@ -58,7 +58,9 @@ offset of 0.5-1.1 m, and its 10-50 s y RMSE on the estimate was 0.32-1.02 m in t
 third above 0.8 m) and 0.47-0.96 m in 3 flights at 18:38-18:40 (one excursion failsafe). With pttsmm.yaml's
 ``attitude_output.autopilot`` (k_unmodelled_m_s2, docs/offboard.md "PX4 SIH"), 8 flights at 18:49-18:55 UTC, load
 4-7 (ArduPilot flights running beside them): all clean, y 0.21-0.47 m on the estimate (median 0.36; on the truth
-0.34-0.70, median 0.55), x 0.12-0.15, z 0.11-0.18 m. 0.8 m keeps the others' margin over the worst of them."""
+0.34-0.70, median 0.55), x 0.12-0.15, z 0.11-0.18 m; 6 more at 19:07-19:11 (load 6-7): clean, y 0.23-0.45 m. The
+worst are the PX4 starts with a ~40 mrad roll trim, where EKF2's velocity is off by -0.2 m/s (docs/offboard.md).
+0.8 m keeps the others' margin over the worst of the 14."""
 HEIGHT_SOURCE = "baro"
 """The client flies the barometer's height (``estimate.height_source``, docs/offboard.md "Height source"): on EKF2's
 height the truth sat on the ground in flight in 24 of 30 flights (up to 12 s), on the barometer's in none of 30,
@@ -68,8 +70,8 @@ OVERSHOOT_LIMIT = {"x": 1.0, "y": 1.0, "z": 1.0}
 """First-step overshoot on EKF2's estimate (issue 14), a bound that catches windup at takeoff (ArduCopter SITL before
 the hold: 65 / 66 / 166 %), not the issue's 10 %, which PX4 SIH's estimate does not allow any controller reliably:
 measured at SPEED 2 (18 Dec 2026), PTFSMC 4.5 / 20.6 / 14.4 % (load 1-4) and 17.6 / 57.7 / 23.8 % (load 17-19), PTTSMM
-14.2 / 30.9 / 9.0 and 22.6 / 0.0 / 7.3 % (with attitude_output.autopilot, 8 flights at load 4-7: median 11.4 / 12.5 /
-22.2 %, at most 18.7 / 38.8 / 37.5 %), the PID with pid.yaml's gains 0.3 / 0.0 / 7.4 and 0.0 / 11.9 / 4.8 % (with
+14.2 / 30.9 / 9.0 and 22.6 / 0.0 / 7.3 % (with attitude_output.autopilot, 14 flights at load 4-7: median 15.9 / 24.5 /
+23.2 %, at most 19.3 / 38.8 / 37.5 %), the PID with pid.yaml's gains 0.3 / 0.0 / 7.4 and 0.0 / 11.9 / 4.8 % (with
 PX4's default gains 23.7 / 42.8 / 4.5 %); PX4's own position controller on
 the same step (SET_POSITION_TARGET_LOCAL_NED, with PX4's takeoff) 56.1 / 57.9 / 5.3 and 63.4 / 61.5 / 7.3 %. The
 excess is not a transient past the target: EKF2's estimate wanders 0.1-0.4 m over seconds after the vehicle has

@@ -73,7 +73,8 @@ attitude_output:          # --output attitude (SET_ATTITUDE_TARGET): an autopilo
                           #   or 0.75 m/s² at liftoff, until the client's hover estimate has adapted. With the profile's
                           #   bound alone (y 0.24, x/z 0.36) the rest came from Phi_s(s), at a steady y error of 0.5-1.1 m
                           #   on PX4 SIH (issue 11's excursion failsafe) and a 33 % first-step z overshoot on ArduPilot
-                          #   (issue 14). 1.2 x the largest measured (k_margin); x as y: the bias's direction is arbitrary
+                          #   (issue 14). 1.2 x the largest measured (k_margin); x as y: the bias's direction is arbitrary.
+                          #   z on ArduPilot, first-step overshoot: +0 33 %, +0.2 27 %, +0.5 14-15 %, +0.9 4.3-4.9 %
       sign_boundary: 0.4  # m/s, CHANGED from 0.1: the boundary layer's slope k/b, not k alone, is what limit-cycles
                           #   behind the attitude loop; with the k above, bundled SITL 50 s phi/theta RMSE: 0.1: 78/90 mrad,
                           #   0.25: 39/66, 0.3: 22/32, 0.4: 15/18, 0.5: 12/15 (steady errors growing with it)
