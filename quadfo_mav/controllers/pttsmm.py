@@ -27,7 +27,8 @@ constant disturbances the profile does not model. SPEC's condition is ``k ≥ su
 behind a real autopilot that includes its estimator's tilt bias and its hover-thrust error, which this law
 (no integral action) can reject only with k: with the profile's bound alone ``Φs(s)`` takes the excess
 ``d − k``, at a steady error (pttsmm.yaml's ``attitude_output.autopilot`` gives the measured values; a real
-autopilot only). A numeric ``k`` is the whole gain (nothing is added). The values used are :attr:`PTTSMM.switching_gain` (:func:`switching_gains`).
+autopilot only). A numeric ``k`` is the whole gain (nothing is added). The values used are
+:attr:`PTTSMM.switching_gain` (:func:`switching_gains`).
 """
 from __future__ import annotations
 

@@ -7,7 +7,8 @@ horizontal start offset), ``sensor_noise`` (factor on the settings' white-noise 
 noise and of the sensing regime's estimator); with ``sample.control_dt_s`` set, also ``control_dt_s`` (sample k
 flies the k-th period of that list, cyclically: a gain set is scored at every controller rate it will fly at); and
 ``sensors``, the sensing profile, cycling through ``sample.sensors`` once per cycle of the periods (with two
-periods and two profiles, four flights fly every pair). Plain floats and ints, so any engine (the scalar ``simulate`` here, a batched one) can read them.
+periods and two profiles, four flights fly every pair). Plain floats, ints and profile names, so any engine (the
+scalar ``simulate`` here, a batched one) can read them.
 """
 from __future__ import annotations
 

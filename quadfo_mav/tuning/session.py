@@ -58,7 +58,8 @@ def make_problem(a: TuneArgs, settings: Mapping[str, Any], held_out: bool = Fals
         sc = sc.replace(duration_s=dur)
     dt, cdt = (h["dt_s"], h["control_dt_s"]) if held_out else (f["dt_s"], f["control_dt_s"])
     return Problem(a.controller, a.output, vehicle, gains, space, sc, dt, cdt, f["autopilot_attitude_dt_s"],
-                   dict(settings["sample"]["noise_profile"]), land_detector=load_land_detector(overrides.get("land_detector")),
+                   dict(settings["sample"]["noise_profile"]),
+                   land_detector=load_land_detector(overrides.get("land_detector")),
                    sensors=load_sensors(overrides.get("sensors")))
 
 
