@@ -93,6 +93,7 @@ class Builders:
             "ESTIMATOR_STATUS": self.estimator_status,
             "HOME_POSITION": self.home_position,
             "GPS_RAW_INT": self.gps_raw_int,
+            "ALTITUDE": self.altitude,
             "SYSTEM_TIME": self.system_time,
             "AUTOPILOT_VERSION": self.autopilot_version,
         }
@@ -155,10 +156,11 @@ class Builders:
                                                      _i16(v[0] * 100), _i16(v[1] * 100), _i16(v[2] * 100), hdg)
 
     def highres_imu(self):
-        p = self.ctx.vehicle.published()
+        v = self.ctx.vehicle
+        p = v.published()
         a, w = p.accel_frd, p.rates_frd
         mag = _body(p.q_ned, MAG_NED_GAUSS)
-        alt = self._home()[2] - p.pos_ned[2]
+        alt = self._home()[2] + v.baro_height_m()  # PX4: pressure_alt = vehicle_air_data.baro_alt_meter
         press = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
         return m.MAVLink_highres_imu_message(p.t_us, a[0], a[1], a[2], w[0], w[1], w[2], mag[0], mag[1], mag[2],
                                              press, 0.0, alt, 25.0, 0x1FFF, 0)
@@ -256,6 +258,18 @@ class Builders:
         return m.MAVLink_gps_raw_int_message(p.t_us, m.GPS_FIX_TYPE_3D_FIX, _i32(lat * 1e7), _i32(lon * 1e7),
                                              _i32(alt * 1000), 70, 100, int(vel * 100), cog, 16)
 
+    def altitude(self):
+        """As PX4's ALTITUDE stream (``mavlink/streams/ALTITUDE.hpp``): ``altitude_monotonic`` the barometer's
+        altitude (``vehicle_air_data.baro_alt_meter``: its last sample, AMSL from the home altitude); AMSL, local and
+        relative from the estimate's z (home at z = 0); no terrain estimate or range finder, so terrain and bottom
+        clearance NaN; stamped at sending."""
+        v = self.ctx.vehicle
+        p = v.published()
+        alt0 = self._home()[2]
+        up = -p.pos_ned[2]
+        nan = float("nan")
+        return m.MAVLink_altitude_message(p.t_us, alt0 + v.baro_height_m(), alt0 + up, up, up, nan, nan)
+
     def hil_state_quaternion(self):
         """The true state (not the estimate), as PX4 SIH sends it to 127.0.0.1:19410 for ground truth; but
         ``time_usec`` is the vehicle time (PX4 sends 0), so the client needs no clock alignment."""
@@ -285,7 +299,7 @@ class Builders:
 
 
 # ====================================================================== scheduler
-STREAM_ORDER = list(STREAM_RATE_PARAMS) + ["GPS_RAW_INT", "SYSTEM_TIME"]
+STREAM_ORDER = list(STREAM_RATE_PARAMS) + ["GPS_RAW_INT", "SYSTEM_TIME", "ALTITUDE"]
 STREAMABLE = frozenset(STREAM_ORDER)
 MIN_INTERVAL_US = 1000
 

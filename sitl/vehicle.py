@@ -229,6 +229,13 @@ class SimVehicle:
     def thrust_n(self) -> float:
         return mix(self.params, self.x[12:16])[0]
 
+    def baro_height_m(self) -> float:
+        """The barometer's height (m, up, from the plant's datum): the ``gps`` profile's last barometer sample
+        (drift and noise included, :mod:`quadfo_mav.sensing`); without a barometer model (``perfect``, ``mocap``)
+        the published height, so that a client flying the barometer flies what it would fly on the estimate."""
+        b = self.sensing.baro_m if self.sensing is not None else None
+        return -self.published().pos_ned[2] if b is None else b
+
     def published(self) -> Published:
         """The (possibly noisy) estimate at the current time; the same object until the next step."""
         p = self._pub

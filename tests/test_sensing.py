@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 
 import numpy as np
 import pytest
@@ -188,3 +189,34 @@ def test_sitl_command_line_takes_the_profile_and_checks_the_config(tmp_path, cap
     cfg.write_text("sensors: {gps: {baro: {noise_m: -0.1}}}\n")
     assert main(["--config", str(cfg)]) == 2
     assert "key 'gps.baro.noise_m' = -0.1 is not allowed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("profile", ["gps", "perfect"])
+def test_sitl_altitude_carries_the_barometer_as_px4_does(profile):
+    """ALTITUDE as PX4's stream: ``altitude_monotonic`` is the barometer's altitude (on ``gps``, the profile's own
+    barometer sample, held between its 20 Hz samples, drift and noise included; without a barometer model the
+    published height), AMSL / local / relative the estimate's; off until a client asks for it."""
+    from sitl.server import Sitl, SitlOptions
+    from sitl.telemetry import STREAMABLE
+
+    s = Sitl(SitlOptions(links=(), sensors=load_sensors(profile=profile), seed=3))
+    assert "ALTITUDE" in STREAMABLE and s.default_rates().get("ALTITUDE") is None
+    v, home = s.vehicle, s.params["QF_HOME_ALT"]
+    seen = []
+    for _ in range(200):  # 0.2 s at rest: 4 barometer samples on gps
+        v.step(v.omega_cmd)
+        msg = s.builders.by_name["ALTITUDE"]()
+        est_up = -v.published().pos_ned[2]
+        assert msg.time_usec == v.t_us
+        assert msg.altitude_local == pytest.approx(est_up, abs=1e-6)
+        assert msg.altitude_amsl == pytest.approx(home + est_up, abs=1e-4)
+        assert math.isnan(msg.altitude_terrain) and math.isnan(msg.bottom_clearance)
+        seen.append(msg.altitude_monotonic)
+    seen = np.array(seen)
+    if profile == "perfect":
+        assert seen == pytest.approx(home, abs=1e-4)
+        return
+    assert seen[-1] == pytest.approx(home + v.sensing.baro_m, abs=1e-4)
+    changes = np.count_nonzero(np.diff(seen))
+    assert 3 <= changes <= 4  # held between samples: 20 Hz
+    assert 0.0 < np.std(seen) < 0.5

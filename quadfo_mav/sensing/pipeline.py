@@ -63,6 +63,10 @@ class GpsState:
     default): None until its first sample."""
     hgt_bias_var_m2: np.ndarray | None = None
     """(N,) its variance."""
+    baro_m: np.ndarray | None = None
+    """(N,) the barometer's last sample (m, up, the true height's datum; drift and noise included), held between
+    samples as PX4's ``vehicle_air_data``: what the vehicle publishes as ALTITUDE ``altitude_monotonic``. None
+    before the first."""
 
 
 def gps_init(rng: np.random.Generator, n: int, profile: GpsProfile) -> GpsState:
@@ -158,11 +162,12 @@ def gps_step(state: GpsState, rng: np.random.Generator, profile: GpsProfile, pos
             kf = kf_update(kf_update(kf, POS, zp, c["r_pos_h"]), VEL, zv, c["r_vel"])
             kf, bias, bias_var = _fuse_height(kf, zp[:, 2], c["r_gps_z"], gnss_ref, bias, bias_var)
     drift = gauss_markov(state.baro_drift_m, p.baro.drift_sigma_m, p.baro.drift_time_constant_s, dt, w[:, 19])
+    baro_m = state.baro_m
     if state.k % c["baro_every"] == 0:
-        kf, bias, bias_var = _fuse_height(kf, baro(pos_nwu_m[:, 2], drift, p.baro.noise_m, w[:, 18]), c["r_baro"],
-                                          not gnss_ref, bias, bias_var)
+        baro_m = baro(pos_nwu_m[:, 2], drift, p.baro.noise_m, w[:, 18])
+        kf, bias, bias_var = _fuse_height(kf, baro_m, c["r_baro"], not gnss_ref, bias, bias_var)
     new = GpsState(state.k + 1, state.accel_bias_m_s2, state.gyro_bias_rad_s, state.att_bias_rad_s, drift, att_err, kf,
-                   bias, bias_var)
+                   bias, bias_var, baro_m)
     return new, Estimate(kf.x[:, :, POS].copy(), kf.x[:, :, VEL].copy(), euler_est, rates)
 
 

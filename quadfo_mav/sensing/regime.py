@@ -41,6 +41,9 @@ class SensedState:
         self._v_last: tuple | None = None
         self.err = ((0.0,) * 3,) * 4
         """(pos, vel, euler, rates) errors, NWU/FLU."""
+        self.baro_m: float | None = None
+        """The ``gps`` profile's last barometer sample (m, up, the plant's height datum; drift and noise included),
+        held until the next one (20 Hz); None for a profile without a barometer model."""
 
     def update(self, t_us: int, x: tuple) -> None:
         """One regime step on the plant state ``x`` at ``t_us``."""
@@ -52,6 +55,8 @@ class SensedState:
             dt = self.period_us * 1e-6
             acc = np.zeros((1, 3)) if self._v_last is None else (vel - self._v_last) / dt
             self._gps, est = gps_step(self._gps, self.rng, self.config.gps, pos, vel, acc, eul, rates, self.gravity)
+            if self._gps.baro_m is not None:
+                self.baro_m = float(self._gps.baro_m[0])
         else:
             est = mocap_step(self.rng, self.config.mocap, pos, vel, eul, rates)
         self._v_last = vel
