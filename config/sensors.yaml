@@ -48,10 +48,20 @@ gps:                    # GPS-grade: IMU + GPS + barometer fused by a loosely co
   baro:
     rate_hz: 20                     # Hz; PX4 SIH v1.16's SensorBaroSim (ScheduleOnInterval 50 ms)
     noise_m: 0.085                  # m; white: SensorBaroSim adds 1 Pa RMS, 1 / (rho g) = 0.085 m at SIH's 489 m
-    drift_sigma_m: 0.35             # m; 1 sigma of a slow drift, a Gauss-Markov process (ours: SIH's baro has none, a
-                                    #   real one drifts with weather and temperature; it is what the filter's baro bias is
-                                    #   for, and what made the estimate meet the ground while the baro was trusted over GNSS)
-    drift_time_constant_s: 30.0     # s; correlation time of the drift (ours)
+    drift_sigma_m: 0.15             # m; 1 sigma of a slow drift, a Gauss-Markov process: over the paper's 50 s scenario its
+                                    #   change is 8 cm (1 sigma), 10 cm over an 80 s flight. Evidence: the simulators model
+                                    #   none (PX4 SIH's SensorBaroSim: 1 Pa white, _baro_drift_pa_per_sec 0; PX4 gazebo-classic's
+                                    #   barometer plugin: 1 Pa white; ArduPilot SITL: SIM_BARO_DRIFT 0 m/s, SIM_BARO_RND 0.2 m);
+                                    #   real MEMS barometers drift with temperature and weather: an MS5611 warming up from
+                                    #   cold ~1.5 m in 10 min (0.25 cm/s; multiwii.com forum), a warmed-up one +/-5 cm over an
+                                    #   hour (diydrones.com), weather ~1 hPa in 3 h (8 m, 0.08 cm/s); BMP388's ±0.66 m
+                                    #   relative accuracy is over its whole pressure range, not over minutes. This drift,
+                                    #   0.1-0.2 cm/s, sits between the weather's and a warming sensor's. Was 0.35 m / 30 s
+                                    #   (ours, untraced): 0.45 m in 50 s (0.9 cm/s), beyond either, which made the
+                                    #   barometer 34 cm RMS off the truth in flight where PX4 SIH's is 6-8 cm (docs/sensing.md).
+                                    #   Not modelled: the thrust-dependent offset of a barometer in the prop wash (ArduPilot's
+                                    #   BARO1_THST_SCALE), ground effect (EKF2_GND_EFF_DZ)
+    drift_time_constant_s: 300.0    # s; correlation time of the drift: minutes, the scale of warm-up and weather (ours)
   filter:                     # the Kalman filter's own tuning (what it assumes, not what the sensors do)
     accel_process_noise_m_s2_rt_hz: 0.035  # m/s²/√Hz; EKF2_ACC_NOISE 0.35 m/s² at EKF2's 100 Hz: 0.35·√0.01
     accel_bias_process_noise_m_s3_rt_hz: 0.0003  # m/s³/√Hz; EKF2_ACC_B_NOISE 0.003 at 100 Hz: 0.003·√0.01
