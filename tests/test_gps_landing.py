@@ -50,6 +50,20 @@ def test_hop_on_the_gps_profile_lands_and_disarms(tmp_path, controller):
     assert replay(r.out / "flight.tlog").identical
 
 
+def test_hop_on_the_barometer_height_flies_the_sitl_barometer_and_lands(tmp_path):
+    """``estimate.height_source: baro``, as the PX4 SIH tests fly: the bundled SITL's ALTITUDE carries the gps
+    profile's own barometer, so the client flies it from the start to the hand-over (it does not fall back to the
+    autopilot's z), lands, and a replay of the log gives the same setpoints bit for bit."""
+    cfg = tmp_path / "hop.yaml"
+    cfg.write_text(HOP + "offboard:\n  estimate:\n    height_source: baro\n")
+    r = fly_gps(tmp_path / "run", "pttsmm", "torque", seed=1, config_file=str(cfg))
+    check_landing(r)
+    log = (r.out / "flight.log").read_text()
+    assert "height source: barometer from here" in log
+    assert "flying the autopilot's z" not in log
+    assert replay(r.out / "flight.tlog").identical
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("output", ["torque", "attitude"])
 @pytest.mark.parametrize("controller", ["ptfsmc", "pttsmm", "pid"])

@@ -38,3 +38,19 @@ def test_seed_lists():
     for bad in ("3-1", "a", "1-", ""):
         with pytest.raises(ValueError):
             parse_seeds(bad)
+
+
+def test_seeds_campaign_stops_when_a_flight_is_interrupted(monkeypatch, tmp_path):
+    """Ctrl-C or SIGTERM during ``fly --seeds`` ends the campaign (exit 130), instead of landing that flight and
+    flying the next seed."""
+    import argparse
+
+    from quadfo_mav.commands import fly
+
+    flown = []
+    monkeypatch.setattr(fly, "_run_one", lambda a, echo=True: flown.append(a.seed) or 130)
+    parser = argparse.ArgumentParser()
+    fly.add_arguments(parser)
+    args = parser.parse_args(["--seeds", "0-3", "--out", str(tmp_path)])
+    assert fly.run(args) == 130
+    assert flown == ["0"]

@@ -103,7 +103,7 @@ def _run_seeds(args: argparse.Namespace) -> int:
                 one = argparse.Namespace(**{**vars(args), "seeds": None, "seed": str(s), "controller": c,
                                             "output": o, "out": str(base / f"{c}-{o}-{s}")})
                 code = _run_one(one, echo=False)
-                if code == 2:
+                if code in (2, 130):  # a bad option, or Ctrl-C / SIGTERM: the campaign stops, not only this flight
                     return code
                 rows.append((c, o, s, landing_of(one.out)))
                 print(f"{c} {o} seed {s}: exit {code}", file=sys.stderr, flush=True)
