@@ -119,7 +119,9 @@ estimate:                   # the height the controller flies (quadfo_mav/offboa
   height_source: autopilot  # autopilot: LOCAL_POSITION_NED z as the vehicle estimates it. baro: the barometer's
                             # height since the scenario started (ALTITUDE altitude_monotonic), complementary-
                             # filtered with the autopilot's vertical velocity. On PX4 SIH EKF2's height was 21-42 cm
-                            # RMS off the truth at 0.6 m, the barometer 6-8 cm (measured, 30 flights); the
+                            # RMS off the truth at 0.6 m, the barometer 6-8 cm (measured, 30 flights); on the
+                            # bundled SITL's gps profile (its barometer in ALTITUDE too) the height flown is 8 cm
+                            # RMS off the truth on baro, 14 cm on autopilot (60 flights each); the
                             # autopilot's LAND and landed state are used either way
   baro_rate_hz: 25.0        # rate asked for ALTITUDE with height_source baro (PX4's onboard default is 10 Hz)
   baro_time_constant_s: 0.2 # filter crossover: EKF2's vertical velocity carries the drift of its height, so a
