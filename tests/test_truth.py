@@ -118,3 +118,30 @@ def test_sitl_flight_records_truth_beside_the_estimate(tmp_path):
     assert r2.code == 0 and not (tmp_path / "bare" / "truth.npz").exists()
     a, b = np.load(tmp_path / "run" / "ticks.npz"), np.load(tmp_path / "bare" / "ticks.npz")
     assert np.array_equal(a["setpoint"], b["setpoint"], equal_nan=True) and np.array_equal(a["stamp_us"], b["stamp_us"])
+
+
+def test_the_truth_recorder_drains_a_backlog_before_the_flight_is_written():
+    """A flight that ends with truth datagrams still queued (a loaded machine) keeps them: the event loop reads one
+    datagram per turn, and the last tenths of a second, the touchdown, were lost (judged "not landed")."""
+    import socket
+
+    from quadfo_mav.mavlink.codec import Codec, mavlink2
+    from quadfo_mav.offboard.truth_link import TruthRecorder
+
+    async def run():
+        rec = await TruthRecorder().open("udpin:127.0.0.1:0")
+        codec = Codec(1, 1)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for k in range(1, 51):
+                msg = mavlink2.MAVLink_hil_state_quaternion_message(
+                    k * 10_000, [1.0, 0.0, 0.0, 0.0], 0, 0, 0, 473977420, 85455940, 488000, 0, 0, 0, 0, 0, 0, 0, 0)
+                s.sendto(codec.encode(msg), ("127.0.0.1", rec.local_port))
+        ok = await rec.drain(500_000, timeout_s=2.0)
+        n = rec.counters["truth_samples"]
+        late = await rec.drain(10_000_000, timeout_s=0.05)
+        rec.close()
+        return ok, n, late
+
+    ok, n, late = asyncio.run(run())
+    assert ok and n == 50
+    assert not late  # nothing stamped that late: gives up after its timeout

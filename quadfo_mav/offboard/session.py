@@ -114,7 +114,8 @@ async def run_flight(plan: FlightPlan, out: Path, *, url: str | None = None, sig
                 sitl_info = {"url": sitl_url, "summary": sitl.summary(), "mode": sitl.autopilot.mode_name,
                              "armed": sitl.autopilot.armed, "counters": dict(sitl.counters),
                              "sensors": sens.profile if sens is not None else "perfect", "seed": sitl.opts.seed}
-                await asyncio.sleep(0)  # the last truth datagrams
+                if recorder is not None and sitl.truth_links and sitl.opts.truth_rate_hz > 0:
+                    await recorder.drain(sitl.vehicle.t_us - 1e6 / sitl.opts.truth_rate_hz)  # to the last step
         else:
             client = Client(pilot, url, **client_kw)
             if on_client is not None:

@@ -8,6 +8,7 @@ the same setpoints and ``quadfo-mav replay`` is unaffected. The conversion is :m
 """
 from __future__ import annotations
 
+import asyncio
 import math
 from array import array
 from typing import Any
@@ -47,6 +48,22 @@ class TruthRecorder:
     @property
     def local_port(self) -> int | None:
         return self.link.local_address[1] if self.link is not None else None
+
+    @property
+    def last_stamp_us(self) -> float | None:
+        """``time_usec`` of the last truth sample recorded (None before the first)."""
+        return self._rows[-len(TRUTH_COLUMNS)] if self._rows else None
+
+    async def drain(self, until_us: float, timeout_s: float = 1.0) -> bool:
+        """Keep reading until a sample stamped ``until_us`` or later has arrived, or ``timeout_s`` of wall time has
+        passed (then False): the event loop reads one datagram per turn, so a flight that ends with a backlog of
+        truth datagrams (a loaded machine) would otherwise lose its last tenths of a second, the touchdown with
+        them (3 of 180 gps flights were judged not landed that way, docs/offboard.md)."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while (self.last_stamp_us is None or self.last_stamp_us < until_us) and loop.time() < deadline:
+            await asyncio.sleep(0.001)
+        return self.last_stamp_us is not None and self.last_stamp_us >= until_us
 
     def close(self) -> None:
         if self.link is not None:
