@@ -58,7 +58,7 @@ class TruthRecorder:
         """Keep reading until a sample stamped ``until_us`` or later has arrived, or ``timeout_s`` of wall time has
         passed (then False): the event loop reads one datagram per turn, so a flight that ends with a backlog of
         truth datagrams (a loaded machine) would otherwise lose its last tenths of a second, the touchdown with
-        them (3 of 180 gps flights were judged not landed that way, docs/offboard.md)."""
+        them (3 of 240 gps flights on 18 Dec 2026 were judged not landed that way, docs/offboard.md)."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         while (self.last_stamp_us is None or self.last_stamp_us < until_us) and loop.time() < deadline:
