@@ -58,7 +58,8 @@ gps:                    # GPS-grade: IMU + GPS + barometer fused by a loosely co
                                     #   relative accuracy is over its whole pressure range, not over minutes. This drift,
                                     #   0.1-0.2 cm/s, sits between the weather's and a warming sensor's. Was 0.35 m / 30 s
                                     #   (ours, untraced): 0.45 m in 50 s (0.9 cm/s), beyond either, which made the
-                                    #   barometer height 35 cm RMS off the truth in flight where PX4 SIH's is 6-8 cm (docs/sensing.md).
+                                    #   barometer height 25 cm RMS off the truth in flight (median of 60; now 8 cm), where
+                                    #   PX4 SIH's is 6 cm (docs/sensing.md, "The barometer's drift").
                                     #   Not modelled: the thrust-dependent offset of a barometer in the prop wash (ArduPilot's
                                     #   BARO1_THST_SCALE), ground effect (EKF2_GND_EFF_DZ)
     drift_time_constant_s: 300.0    # s; correlation time of the drift: minutes, the scale of warm-up and weather (ours)
