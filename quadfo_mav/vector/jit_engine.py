@@ -51,7 +51,7 @@ _REASONS = ("", "ValueError: rotor speed command is not finite", "state not fini
 def fly_block(i0, i1, n, every, record_every, kind, sub, h, dt_s, escape_m,
               X, P, A, G, Fs, Z, dscale, dist, ref_k, ref_s, starts, prev, delta, prev_yaw, dyaw, start_yaw,
               noise, noisy, tick0,
-              tmpl, W, nzr, nnz, pick, npick, gcol, PQ, decay, kb, kkb, qcol, put, gstart, grun, S, st,
+              tmpl, W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, put, gstart, grun, S, st,
               has_land, ld_cfg, ld_tmax, ld_ground, D, landed_at,
               omega, last_thrust, ctrl, landed_row, alive, div_i, reason, rec, rec_cols, record):
     """Advance every live flight from sample i0 to i1 (exclusive); one step of one flight, in order:
@@ -67,8 +67,9 @@ def fly_block(i0, i1, n, every, record_every, kind, sub, h, dt_s, escape_m,
     d = np.empty(6)
     full = np.empty(41)
     Xn = np.empty(16)
-    work = np.empty((5, 12))
-    scratch = np.empty((8, S.shape[2]))
+    work = np.empty((6, 12))
+    H = np.empty((4, S.shape[1]))
+    tmp = np.empty(48)
     for j in range(N):
         if not alive[j]:
             continue
@@ -122,8 +123,8 @@ def fly_block(i0, i1, n, every, record_every, kind, sub, h, dt_s, escape_m,
                 if run:
                     if kind == 0:
                         J.ptfsmc_update(G[j], sub, Fs[j], W[t_], nzr[t_], nnz[t_], pick[t_], npick[t_], gcol[t_],
-                                        PQ[t_], decay[t_], kb[t_], kkb[t_], qcol[t_], put[t_], gstart[t_], grun[t_],
-                                        S[j], st[j], scratch, meas, ref, row)
+                                        PQT[t_], decay[t_], kb[t_], put[t_], gstart[t_], grun[t_], S[j], st[j], H,
+                                        tmp, meas, ref, row)
                     elif kind == 1:
                         J.pttsmm_update(G[j], sub, Fs[j], meas, ref, row)
                     else:
@@ -232,9 +233,9 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
     for t in ops:
         ng = t._hist.shape[0]
         kk = t._pq_slot[0].shape[1]
-        if not hasattr(t, "_w_slot") or t._any_caputo or ng % 2 or kk not in (8, 16):
+        if not hasattr(t, "_w_slot") or t._any_caputo or ng % 2 or kk != 4 * ng:
             raise ValueError("no compiled form of these PTFSMC operators (sumexp banks without Caputo starts, an "
-                             "even number of operator groups, 8 or 16 input rows)")
+                             "even number of operator groups, two terms per column)")
     C = ops[0]._s.shape[1]
     if any(t._s.shape[1] != C or t.inputs != 18 or t.channels != 12 for t in ops):
         raise ValueError("PTFSMC operator banks of different layouts cannot share a compiled batch")
@@ -249,18 +250,16 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
     pick = np.zeros((T, 12, 2, 2), dtype=np.int64)
     npick = np.zeros((T, 12), dtype=np.int64)
     PQ = np.zeros((T, 2, K, KK))
-    decay = np.zeros((T, K, C))
+    decay = np.zeros((T, C, K))
     kb = np.zeros(T, dtype=np.int64)
-    kkb = np.zeros(T, dtype=np.int64)
     put = np.zeros((T, 2, 18, 2), dtype=np.int64)
     gcol = np.zeros((T, NG, 2), dtype=np.int64)  # group g's columns
-    qcol = np.zeros((T, KK, 2), dtype=np.int64)  # the columns a slot row feeds (its group's)
     gstart = np.zeros((T, 18))
     grun = np.zeros((T, 18))
     for ti, t in enumerate(ops):
         r, k = t._s.shape[0], t._u.shape[0]
         ng, kk = t._hist.shape[0], t._pq_slot[0].shape[1]
-        kb[ti], kkb[ti] = k, kk
+        kb[ti] = k
         cols_h = t._hist.shape[1]
         for p in (0, 1):
             W[ti, p, :ng, :r] = t._w_slot[p]
@@ -271,7 +270,7 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
                 nnz[ti, p, g] = nz.size
             rows, cols = np.unravel_index(np.asarray(t._put_slot[p]), t._s.shape)
             put[ti, p, :, 0], put[ti, p, :, 1] = rows, cols
-        decay[ti, :k] = t._decay
+        decay[ti, :, :k] = t._decay.T
         for c in range(12):
             ent = [(int(j) // cols_h, int(j) % cols_h) for j in np.flatnonzero(t._mix[c])]
             if not 1 <= len(ent) <= 2:
@@ -282,13 +281,13 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
                     raise ValueError("operator layout: a channel reads another group's column")
                 pick[ti, c, e] = (g, at)
         gstart[ti], grun[ti] = t._start, t._running
-        cm, tm = C // ng, kk // (2 * ng)
+        cm = C // ng
         for g in range(ng):
             gcol[ti, g] = g * cm, (g + 1) * cm
-            qcol[ti, 2 * tm * g:2 * tm * (g + 1)] = g * cm, (g + 1) * cm
         if ng > 4:
             raise ValueError("no compiled form of more than 4 operator groups (scratch rows)")
-    return tmpl, (W, nzr, nnz, pick, npick, gcol, PQ, decay, kb, kkb, qcol, put, gstart, grun), (R, C)
+    PQT = np.ascontiguousarray(PQ.transpose(0, 1, 3, 2))
+    return tmpl, (W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, put, gstart, grun), (R, C)
 
 
 # ========================================================================================= gains rows
@@ -458,13 +457,13 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
     if kind == 0:
         check_bank_rounding()
         tmpl, bank, (R, C) = _bank_layout(controllers)
-        S = np.zeros((N, R, C))
+        S = np.zeros((N, C, R))  # ExpSum's S transposed, per flight
     else:
         tmpl = np.zeros(N, dtype=np.int64)
         bank = (np.zeros((1, 2, 1, 1)), np.zeros((1, 2, 1, 1), dtype=np.int64), np.zeros((1, 2, 1), dtype=np.int64),
                 np.zeros((1, 12, 2, 2), dtype=np.int64), np.zeros((1, 12), dtype=np.int64),
                 np.zeros((1, 1, 2), dtype=np.int64), np.zeros((1, 2, 1, 1)), np.zeros((1, 1, 1)),
-                np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros((1, 1, 2), dtype=np.int64),
+                np.zeros(1, dtype=np.int64),
                 np.zeros((1, 2, 18, 2), dtype=np.int64), np.zeros((1, 18)), np.zeros((1, 18)))
         S = np.zeros((N, 1, 1))
     st = np.zeros((N, 2), dtype=np.int64)

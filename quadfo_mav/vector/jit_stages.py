@@ -106,17 +106,15 @@ def stage(P, y, u, d, k):
 @njit(**_JIT)
 def plant_step(P, h, X, cmd, d, Y, work):
     """The plant state ``h = (dt, dt/2, dt/6)`` later into ``Y`` (16,), rotor commands ``cmd`` (4,) held
-    (engine.plant_step with its ground contact). ``work``: (5, 12) scratch."""
+    (engine.plant_step with its ground contact). ``work``: (6, 12) scratch."""
     dt, h2, s6 = h
-    c = np.empty(4)
-    e = np.empty(4)
+    c, e, w1 = work[5, 0:4], work[5, 4:8], work[5, 8:12]
     for r in range(4):
         v = cmd[r]
         v = v if v > P[P_LO] else P[P_LO]  # np.maximum, np.minimum
         c[r] = v if v < P[P_HI] else P[P_HI]
         e[r] = X[12 + r] - c[r]
     lag, lag2 = P[P_LAG], P[P_LAG2]
-    w1 = np.empty(4)
     for r in range(4):
         w1[r] = c[r] + e[r] * lag2
     u0 = rotor_inputs(P, X[12], X[13], X[14], X[15])
@@ -260,22 +258,32 @@ def filter_advance(G, o, sub, F, u0, u1):
 
 
 # ==================================================================================== fractional operators
+# The bank's state per flight is ExpSum's matrix S transposed, ``S[column, row]``: rows 0..k are the
+# exponentials, then the kk input slots. Column-major because the update runs down the rows of a column.
 @njit(**_JIT)
 def bank_history(W, nzr, nnz, pick, npick, gcol, S, slot, H, hs):
     """ExpSum.history into ``hs`` (channels,): per channel its column's group row of ``W[slot] @ S`` (one or two
     entries, summed). ``nzr[p, g, :nnz[p, g]]``: the rows where ``W[p, g]`` is non-zero, ascending (the others
     add exact zeros to the chain); group g's columns are ``gcol[g, 0]:gcol[g, 1]`` (its rows are zero in the
     others). Each element is one FMA chain in row order, the BLAS kernel's for an even number of groups
-    (checked by the caller); the loop runs the columns' chains side by side. ``H``: (groups, columns) scratch."""
+    (checked by the caller); four columns' chains run side by side. ``H``: (groups, columns) scratch."""
     for g in range(nnz.shape[1]):
-        c0, c1 = gcol[g, 0], gcol[g, 1]
-        for col in range(c0, c1):
-            H[g, col] = 0.0
-        for t in range(nnz[slot, g]):
-            r = nzr[slot, g, t]
-            w = W[slot, g, r]
-            for col in range(c0, c1):
-                H[g, col] = fma(w, S[r, col], H[g, col])
+        c1 = gcol[g, 1]
+        nz = nnz[slot, g]
+        for c in range(gcol[g, 0], c1, 4):
+            a0 = a1 = a2 = a3 = 0.0
+            i1, i2, i3 = min(c + 1, c1 - 1), min(c + 2, c1 - 1), min(c + 3, c1 - 1)
+            for t in range(nz):
+                r = nzr[slot, g, t]
+                w = W[slot, g, r]
+                a0 = fma(w, S[c, r], a0)
+                a1 = fma(w, S[i1, r], a1)
+                a2 = fma(w, S[i2, r], a2)
+                a3 = fma(w, S[i3, r], a3)
+            H[g, c] = a0
+            H[g, i1] = a1
+            H[g, i2] = a2
+            H[g, i3] = a3
     for c in range(hs.shape[0]):
         v = H[pick[c, 0, 0], pick[c, 0, 1]]
         if npick[c] == 2:
@@ -284,44 +292,43 @@ def bank_history(W, nzr, nnz, pick, npick, gcol, S, slot, H, hs):
 
 
 @njit(**_JIT)
-def bank_commit(x, PQ, decay, k, kk, qcol, put, S, st, acc):
-    """ExpSum.commit: feed ``x`` (inputs,) and advance. ``st`` = [slot, count]; ``k`` exponential rows, ``kk``
-    slot rows (below them in S), slot row q holding inputs of columns ``qcol[q, 0]:qcol[q, 1]`` only;
-    ``put[slot, i]`` = (row, column) of input i. The update ``U <- E * U + PQ[slot] @ slots`` sums each element
-    as the BLAS kernel does (module docstring), skipping exact zeros; ``acc``: (4, columns) scratch."""
+def bank_commit(x, PQT, decay, k, put, S, st):
+    """ExpSum.commit: feed ``x`` (inputs,) and advance. ``st`` = [slot, count]; ``k`` exponential rows, then the
+    slots: four per group (two terms × two samples; other groups' slots are zero in a column), group g's at
+    ``k + 4g``; ``put[slot, i]`` = (row, column) of input i; ``PQT[slot]`` is ExpSum's ``PQ[slot]`` transposed.
+
+    ``U <- E * U + PQ[slot] @ slots``, each element summed as the BLAS kernel does (module docstring): one FMA
+    chain over the column's four slots in order (the other groups' exact zeros dropped), or, for the last row
+    of an odd row count, the four products in four chains added as (c0 + c1) + (c2 + c3)."""
     slot = st[0]
     for i in range(x.shape[0]):
-        S[put[slot, i, 0], put[slot, i, 1]] = x[i]
+        S[put[slot, i, 1], put[slot, i, 0]] = x[i]
     st[0] = 1 - slot
     if st[1] == 0:
         st[1] = 1
         return
-    C = S.shape[1]
-    pq = PQ[slot]
-    odd = k % 2 == 1  # an odd row count: the last row sums in four chains (q mod 4)
-    for r in range(k):
-        lanes = 4 if (odd and r == k - 1) else 1
-        for ln in range(lanes):
-            for col in range(C):
-                acc[ln, col] = 0.0
-        for q in range(kk):
-            p = pq[r, q]
-            if p != 0.0:
-                ln = q % 4 if lanes == 4 else 0
-                for col in range(qcol[q, 0], qcol[q, 1]):
-                    acc[ln, col] = fma(p, S[k + q, col], acc[ln, col])
-        if lanes == 4:
-            for col in range(C):
-                S[r, col] = S[r, col] * decay[r, col] + ((acc[0, col] + acc[1, col]) + (acc[2, col] + acc[3, col]))
-        else:
-            for col in range(C):
-                S[r, col] = S[r, col] * decay[r, col] + acc[0, col]
+    pqt = PQT[slot]
+    C = S.shape[0]
+    ng = (pqt.shape[0]) // 4
+    cm = C // ng
+    rows = k - 1 if k % 2 == 1 else k
+    for col in range(C):
+        q0 = 4 * (col // cm)
+        u = S[col]
+        e = decay[col]
+        v0, v1, v2, v3 = u[k + q0], u[k + q0 + 1], u[k + q0 + 2], u[k + q0 + 3]
+        p0, p1, p2, p3 = pqt[q0], pqt[q0 + 1], pqt[q0 + 2], pqt[q0 + 3]
+        for r in range(rows):
+            u[r] = u[r] * e[r] + fma(p3[r], v3, fma(p2[r], v2, fma(p1[r], v1, p0[r] * v0)))
+        if rows < k:
+            r = rows
+            u[r] = u[r] * e[r] + ((p0[r] * v0 + p1[r] * v1) + (p2[r] * v2 + p3[r] * v3))
     st[1] += 1
     if (st[1] & 255) == 0:
-        for r in range(k):
-            for col in range(C):
-                if abs(S[r, col]) < _FLUSH_BELOW:
-                    S[r, col] = 0.0
+        for col in range(C):
+            for r in range(k):
+                if abs(S[col, r]) < _FLUSH_BELOW:
+                    S[col, r] = 0.0
 
 
 # ================================================================================================ PTFSMC
@@ -334,17 +341,16 @@ FS_SIZE = SM_SIZE + 48
 
 
 @njit(**_JIT)
-def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQ, decay, k, kk, qcol, put, start, running, S,
-                  st, scratch, meas, ref, out):
+def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQT, decay, k, put, start, running, S, st, H, tmp,
+                  meas, ref, out):
     """PTFSMC.update for one flight (engine.ptfsmc_update); writes the control row ``out`` (24,).
-    ``scratch``: (8, columns) work space of the bank."""
+    ``H`` (4, columns), ``tmp`` (48,): scratch."""
     L = 1e3  # quadfo_mav.controllers.ptfsmc.ERROR_LIMIT (checked at import of jit_engine)
     pos, vel, eul, rate, om = meas[0:3], meas[3:6], meas[6:9], meas[9:12], meas[12]
     psi_d = inside(ref[9], -L, L, 0.0)
     phi, theta, psi = eul[0], eul[1], eul[2]
     phi_d, dphi_d, theta_d, dtheta_d = filter_peek(F, inside(phi, -1.6, 1.6, 0.0), inside(theta, -1.6, 1.6, 0.0))
-    e = np.empty(6)
-    de = np.empty(6)
+    e, de, hs, x, v = tmp[0:6], tmp[6:12], tmp[12:24], tmp[24:42], tmp[42:48]
     for i in range(3):
         e[i] = pos[i] - ref[i]
         de[i] = vel[i] - ref[3 + i]
@@ -356,14 +362,9 @@ def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQ, decay, k, kk, q
     for i in range(6):
         de[i] = clip(de[i], L)
 
-    hs = np.empty(12)
-    bank_history(W, nzr, nnz, pick, npick, gcol, S, st[0], scratch[4:], hs)
+    bank_history(W, nzr, nnz, pick, npick, gcol, S, st[0], H, hs)
     gain = start if st[1] == 0 else running
-    x = np.empty(18)
-    f = x[0:6]
-    g = x[6:12]
-    w = x[12:18]
-    v = np.empty(6)
+    f, g, w = x[0:6], x[6:12], x[12:18]
     for c in range(6):
         a = abs(e[c])
         f[c] = math.copysign(G[FS_KC + c] * (a ** G[FS_P1 + c] + a ** G[FS_P2 + c]), e[c])
@@ -374,7 +375,7 @@ def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQ, decay, k, kk, q
         w[c] = math.copysign(G[FS_KS + c] * (a ** G[FS_S1 + c] + a ** G[FS_S2 + c]) + G[FS_H + c], sig) \
             if a > 0.0 else 0.0
         v[c] = hs[6 + c] + gain[12 + c] * w[c]
-    bank_commit(x, PQ, decay, k, kk, qcol, put, S, st, scratch[:4])
+    bank_commit(x, PQT, decay, k, put, S, st)
 
     lam = G[SM_LAM:SM_LAM + 11]
     gam = G[FS_GAM:FS_GAM + 6]
