@@ -51,7 +51,7 @@ _REASONS = ("", "ValueError: rotor speed command is not finite", "state not fini
 def fly_block(i0, i1, n, every, record_every, kind, sub, h, dt_s, escape_m,
               X, P, A, G, Fs, Z, dscale, dist, ref_k, ref_s, starts, prev, delta, prev_yaw, dyaw, start_yaw,
               noise, noisy, tick0,
-              tmpl, W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, put, gstart, grun, S, st,
+              tmpl, W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, ngb, put, gstart, grun, S, st,
               has_land, ld_cfg, ld_tmax, ld_ground, D, landed_at,
               omega, last_thrust, ctrl, landed_row, alive, div_i, reason, rec, rec_cols, record):
     """Advance every live flight from sample i0 to i1 (exclusive); one step of one flight, in order:
@@ -123,7 +123,7 @@ def fly_block(i0, i1, n, every, record_every, kind, sub, h, dt_s, escape_m,
                 if run:
                     if kind == 0:
                         J.ptfsmc_update(G[j], sub, Fs[j], W[t_], nzr[t_], nnz[t_], pick[t_], npick[t_], gcol[t_],
-                                        PQT[t_], decay[t_], kb[t_], put[t_], gstart[t_], grun[t_], S[j], st[j], H,
+                                        PQT[t_], decay[t_], kb[t_], ngb[t_], put[t_], gstart[t_], grun[t_], S[j], st[j], H,
                                         tmp, meas, ref, row)
                     elif kind == 1:
                         J.pttsmm_update(G[j], sub, Fs[j], meas, ref, row)
@@ -252,6 +252,7 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
     PQ = np.zeros((T, 2, K, KK))
     decay = np.zeros((T, C, K))
     kb = np.zeros(T, dtype=np.int64)
+    ngb = np.zeros(T, dtype=np.int64)
     put = np.zeros((T, 2, 18, 2), dtype=np.int64)
     gcol = np.zeros((T, NG, 2), dtype=np.int64)  # group g's columns
     gstart = np.zeros((T, 18))
@@ -259,7 +260,7 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
     for ti, t in enumerate(ops):
         r, k = t._s.shape[0], t._u.shape[0]
         ng, kk = t._hist.shape[0], t._pq_slot[0].shape[1]
-        kb[ti] = k
+        kb[ti], ngb[ti] = k, ng
         cols_h = t._hist.shape[1]
         for p in (0, 1):
             W[ti, p, :ng, :r] = t._w_slot[p]
@@ -287,7 +288,7 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
         if ng > 4:
             raise ValueError("no compiled form of more than 4 operator groups (scratch rows)")
     PQT = np.ascontiguousarray(PQ.transpose(0, 1, 3, 2))
-    return tmpl, (W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, put, gstart, grun), (R, C)
+    return tmpl, (W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, ngb, put, gstart, grun), (R, C)
 
 
 # ========================================================================================= gains rows
@@ -463,7 +464,7 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
         bank = (np.zeros((1, 2, 1, 1)), np.zeros((1, 2, 1, 1), dtype=np.int64), np.zeros((1, 2, 1), dtype=np.int64),
                 np.zeros((1, 12, 2, 2), dtype=np.int64), np.zeros((1, 12), dtype=np.int64),
                 np.zeros((1, 1, 2), dtype=np.int64), np.zeros((1, 2, 1, 1)), np.zeros((1, 1, 1)),
-                np.zeros(1, dtype=np.int64),
+                np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64),
                 np.zeros((1, 2, 18, 2), dtype=np.int64), np.zeros((1, 18)), np.zeros((1, 18)))
         S = np.zeros((N, 1, 1))
     st = np.zeros((N, 2), dtype=np.int64)

@@ -292,10 +292,10 @@ def bank_history(W, nzr, nnz, pick, npick, gcol, S, slot, H, hs):
 
 
 @njit(**_JIT)
-def bank_commit(x, PQT, decay, k, put, S, st):
+def bank_commit(x, PQT, decay, k, ng, put, S, st):
     """ExpSum.commit: feed ``x`` (inputs,) and advance. ``st`` = [slot, count]; ``k`` exponential rows, then the
     slots: four per group (two terms × two samples; other groups' slots are zero in a column), group g's at
-    ``k + 4g``; ``put[slot, i]`` = (row, column) of input i; ``PQT[slot]`` is ExpSum's ``PQ[slot]`` transposed.
+    ``k + 4g``, ``ng`` groups of equal width; ``put[slot, i]`` = (row, column) of input i; ``PQT[slot]`` is ExpSum's ``PQ[slot]`` transposed.
 
     ``U <- E * U + PQ[slot] @ slots``, each element summed as the BLAS kernel does (module docstring): one FMA
     chain over the column's four slots in order (the other groups' exact zeros dropped), or, for the last row
@@ -309,7 +309,6 @@ def bank_commit(x, PQT, decay, k, put, S, st):
         return
     pqt = PQT[slot]
     C = S.shape[0]
-    ng = (pqt.shape[0]) // 4
     cm = C // ng
     rows = k - 1 if k % 2 == 1 else k
     for col in range(C):
@@ -341,8 +340,8 @@ FS_SIZE = SM_SIZE + 48
 
 
 @njit(**_JIT)
-def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQT, decay, k, put, start, running, S, st, H, tmp,
-                  meas, ref, out):
+def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQT, decay, k, ng, put, start, running, S, st, H,
+                  tmp, meas, ref, out):
     """PTFSMC.update for one flight (engine.ptfsmc_update); writes the control row ``out`` (24,).
     ``H`` (4, columns), ``tmp`` (48,): scratch."""
     L = 1e3  # quadfo_mav.controllers.ptfsmc.ERROR_LIMIT (checked at import of jit_engine)
@@ -375,7 +374,7 @@ def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQT, decay, k, put,
         w[c] = math.copysign(G[FS_KS + c] * (a ** G[FS_S1 + c] + a ** G[FS_S2 + c]) + G[FS_H + c], sig) \
             if a > 0.0 else 0.0
         v[c] = hs[6 + c] + gain[12 + c] * w[c]
-    bank_commit(x, PQT, decay, k, put, S, st)
+    bank_commit(x, PQT, decay, k, ng, put, S, st)
 
     lam = G[SM_LAM:SM_LAM + 11]
     gam = G[FS_GAM:FS_GAM + 6]
