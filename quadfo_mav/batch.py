@@ -220,28 +220,32 @@ def engine(name: str) -> Callable[[Experiment, Sequence[Flight]], list[Row]]:
     return getattr(importlib.import_module(modname), fn)
 
 
-def fly_shard(engine_name: str, exp: Experiment, shard: Sequence[Flight]) -> list[Row]:
-    """What a worker runs for one shard (a module-level function: Dask and process pools send it by name)."""
-    return engine(engine_name)(exp, shard)
+def fly_shard(engine_name: str, exp: Experiment, shard: Sequence[Flight], accel: str | None = None) -> list[Row]:
+    """What a worker runs for one shard (a module-level function: Dask and process pools send it by name);
+    ``accel``: the vector engine's implementation (quadfo_mav.vector.accel), None for the scalar engine."""
+    if accel is None:
+        return engine(engine_name)(exp, shard)
+    return engine(engine_name)(exp, shard, accel=accel)
 
 
 # ---------------------------------------------------------------------------------------- executors
 # Each yields the rows of one shard at a time, as shards finish, and stops its workers when closed.
 
-def _in_process(engine_name: str, exp: Experiment, work: list[list[Flight]]) -> Iterator[list[Row]]:
+def _in_process(engine_name: str, exp: Experiment, work: list[list[Flight]], accel: str | None) -> Iterator[list[Row]]:
     for shard in work:
-        yield fly_shard(engine_name, exp, shard)
+        yield fly_shard(engine_name, exp, shard, accel)
 
 
 def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's: it saves and stops the workers
 
 
-def _process_pool(engine_name: str, exp: Experiment, work: list[list[Flight]], jobs: int) -> Iterator[list[Row]]:
+def _process_pool(engine_name: str, exp: Experiment, work: list[list[Flight]], jobs: int,
+                  accel: str | None) -> Iterator[list[Row]]:
     pool = ProcessPoolExecutor(max_workers=jobs, initializer=_ignore_sigint)
     finished = False
     try:
-        pending = {pool.submit(fly_shard, engine_name, exp, shard) for shard in work}
+        pending = {pool.submit(fly_shard, engine_name, exp, shard, accel) for shard in work}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in done:
@@ -254,12 +258,13 @@ def _process_pool(engine_name: str, exp: Experiment, work: list[list[Flight]], j
             stop_now(pool)
 
 
-def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: str) -> Iterator[list[Row]]:
+def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: str,
+          accel: str | None) -> Iterator[list[Row]]:
     client = _dask_client(address)
     futures = []
     try:
         [exp_f] = client.scatter([exp], broadcast=True)  # sent once to every worker, not with every shard
-        futures = [client.submit(fly_shard, engine_name, exp_f, shard, pure=False) for shard in work]
+        futures = [client.submit(fly_shard, engine_name, exp_f, shard, accel, pure=False) for shard in work]
         from distributed import as_completed
 
         for f in as_completed(futures):
@@ -276,15 +281,16 @@ def _dask(engine_name: str, exp: Experiment, work: list[list[Flight]], address: 
 
 
 def fly(engine_name: str, exp: Experiment, work: list[list[Flight]], workers: int,
-        scheduler: str | None = None) -> Iterator[list[Row]]:
+        scheduler: str | None = None, accel: str | None = None) -> Iterator[list[Row]]:
     """The rows of every shard of ``work``, shard by shard as they finish (in no fixed order): on the Dask
     cluster at ``scheduler``, else on a local pool of ``workers`` processes, else (one worker) here.
-    Closing the iterator (or Ctrl-C while it waits) stops the workers."""
+    Closing the iterator (or Ctrl-C while it waits) stops the workers. ``accel``: the vector engine's
+    implementation ('numpy' or 'numba'; None for the scalar engine)."""
     if scheduler:
-        return _dask(engine_name, exp, work, scheduler)
+        return _dask(engine_name, exp, work, scheduler, accel)
     if workers > 1 and len(work) > 1:
-        return _process_pool(engine_name, exp, work, min(workers, len(work)))
-    return _in_process(engine_name, exp, work)
+        return _process_pool(engine_name, exp, work, min(workers, len(work)), accel)
+    return _in_process(engine_name, exp, work, accel)
 
 
 DASK_CONNECT_TIMEOUT_S = 20.0
@@ -390,8 +396,9 @@ def resume_command(exp: Experiment, runs: int, vary: Mapping[str, tuple[float, f
 
 def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int | None, out: Path,
               stderr=None, stdout=None, scheduler: str | None = None, engine_name: str = "vector",
-              shard_flights: int | None = None) -> int:
-    """Run (or resume) the campaign in ``out``; 0 when every flight is done, 130 when interrupted."""
+              shard_flights: int | None = None, accel: str | None = None) -> int:
+    """Run (or resume) the campaign in ``out``; 0 when every flight is done, 130 when interrupted. ``accel``:
+    ``--accel`` of the vector engine (quadfo_mav.vector.accel; default auto)."""
     err = sys.stderr if stderr is None else stderr
     so = sys.stdout if stdout is None else stdout
     engine(engine_name)  # a bad name fails before anything is written
@@ -401,6 +408,13 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
         why = unsupported(exp)
         if why:
             raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
+    accel_used = None
+    if engine_name == "vector":
+        from .vector.accel import resolve_accel
+
+        accel_used, accel_note = resolve_accel(accel, [exp.build(c) for c in exp.controllers])
+    elif accel not in (None, "auto"):
+        raise ConfigError(f"--accel {accel} is an option of the vector engine (not of --engine {engine_name})")
     vary = parse_vary(vary_items)
     samples = sample(vary, runs, exp.seed)
     every = flights(exp.controllers, samples)
@@ -424,8 +438,14 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
         if store.rows:
             print(f"campaign: resuming {out}: {len(store.rows)} of {len(every)} flights were done", file=err)
         t0 = time.perf_counter()
+        if work and accel_used == "numba":  # before the workers start: they load what this compiles
+            from .vector.jit_engine import warm_up
+
+            accel_note += f", compiled or loaded from numba's cache in {warm_up():.1f} s"
+        if work and accel_used:
+            print(f"campaign: {accel_note}", file=err)
         flown = 0
-        execute = fly(engine_name, exp, work, workers, scheduler)
+        execute = fly(engine_name, exp, work, workers, scheduler, accel_used)
         try:
             if work:
                 with progress(total=len(every), unit="flight", desc="campaign", stream=err,
@@ -438,7 +458,7 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
         except KeyboardInterrupt:
             execute.close()
             again = command + (["--scheduler", scheduler] if scheduler else ["--jobs", str(jobs)] if jobs else []) + (
-                ["--shard-size", str(shard_flights)] if shard_flights else [])
+                ["--shard-size", str(shard_flights)] if shard_flights else []) + (["--accel", accel] if accel else [])
             print(f"quadfo-mav: interrupted: {len(store.rows)} of {len(every)} flights are saved in "
                   f"{store.results_path}; resume with: {shlex.join(again)}", file=err)
             return 130
@@ -450,7 +470,7 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
     summary = write_tables(exp, runs, vary, samples, rows, out)
     sim_s = flown * exp.duration_s
     timing = {"flights": len(every), "flown_now": flown, "done_before": len(every) - flown, "wall_s": wall,
-              "where": where, "engine": engine_name, "shard_flights": size if todo else None,
+              "where": where, "engine": engine_name, "accel": accel_used, "shard_flights": size if todo else None,
               "aggregate_real_time_factor": sim_s / wall if flown and wall > 0 else None}
     (out / "timing.json").write_text(json.dumps(timing, indent=1) + "\n", encoding="utf-8")
     print(summary_text(summary), file=so)

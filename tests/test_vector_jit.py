@@ -110,3 +110,25 @@ def test_what_it_cannot_fly_is_said():
     assert "oustaloup" in unsupported_reason([exp.build("ptfsmc")])
     with pytest.raises(ValueError, match="NumPy engine"):
         simulate_flights_jit([exp.build("ptfsmc")], [exp.vehicle], exp.scenario, duration_s=0.01)
+
+
+def test_a_campaign_gives_the_same_tables_on_both_implementations(tmp_path, capsys):
+    """quadfo-mav sim --runs with --accel numpy and --accel numba: byte-identical tables, and the run says which
+    implementation flew; a campaign started on one resumes on the other (the choice is not in its manifest)."""
+    from quadfo_mav.cli import main
+
+    args = ["sim", "--controller", "ptfsmc", "--controller", "pid", "--duration", "2", "--runs", "6",
+            "--vary", "mass=0.8:1.2", "--vary", "disturbance=0:1.5", "--seed", "5", "--jobs", "1"]
+    tables = ("batch.csv", "batch.json", "summary.json")
+    got = {}
+    for accel in ("numpy", "numba"):
+        assert main([*args, "--accel", accel, "--out", str(tmp_path / accel)]) == 0
+        assert f"batched simulator: {'NumPy' if accel == 'numpy' else 'numba'}" in capsys.readouterr().err
+        got[accel] = {t: (tmp_path / accel / t).read_bytes() for t in tables}
+    assert got["numpy"] == got["numba"]
+    # resume: 3 of 6 runs' lines kept from the numpy campaign, the rest flown by numba
+    res = tmp_path / "numpy" / "results.jsonl"
+    lines = res.read_text().splitlines(keepends=True)
+    res.write_text("".join(lines[: len(lines) // 2]))
+    assert main([*args, "--accel", "numba", "--out", str(tmp_path / "numpy")]) == 0
+    assert {t: (tmp_path / "numpy" / t).read_bytes() for t in tables} == got["numba"]

@@ -64,6 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     batch.add_argument("--engine", metavar="E",
                        help="vector (the flights of a shard flown together as arrays; the default where it applies: "
                             "torque output, perfect sensing) or scalar (one simulate() per flight)")
+    batch.add_argument("--accel", metavar="auto|numpy|numba",
+                       help="the vector engine's implementation: numpy, numba (compiled; pip install "
+                            "'quadfo-mav[fast]'), or auto (default: numba where installed); same results")
 
 
 def _int(name: str, value: str | None, lo: int, default: int | None = None) -> int | None:
@@ -96,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     seed = _int("--seed", args.seed, 0, 0)
     save_every = _int("--save-every", args.save_every, 1, 1)
     batch = args.runs is not None or bool(args.vary)
-    for opt, value in (("--jobs", args.jobs), ("--scheduler", args.scheduler), ("--shard-size", args.shard_size)):
+    for opt, value in (("--jobs", args.jobs), ("--scheduler", args.scheduler), ("--shard-size", args.shard_size),
+                       ("--accel", args.accel)):
         if value is not None and not batch:
             raise ConfigError(f"{opt} needs --runs N (it is an option of campaigns)")
     if args.jobs is not None and args.scheduler is not None:
@@ -124,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / time.strftime("sim-%Y%m%d-%H%M%S")
     if batch:
         return run_batch(exps[0], runs, args.vary or [], jobs, out, scheduler=args.scheduler, shard_flights=shard,
-                         engine_name=args.engine or default_engine(exps[0]))
+                         engine_name=args.engine or default_engine(exps[0]), accel=args.accel)
     if len(exps) == 1:
         return run_single(exps[0], out, plots=not args.no_plots, save_every=save_every)
     from ..comparison import write_comparison

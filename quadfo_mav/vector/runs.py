@@ -15,7 +15,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..metrics import compute_metrics
-from .engine import METRIC_COLUMNS, simulate_flights
+from .accel import flights_function
+from .engine import METRIC_COLUMNS
 
 __all__ = ["run_samples", "run_shard", "unsupported", "DEFAULT_CHUNK"]
 
@@ -24,10 +25,12 @@ DEFAULT_CHUNK = 64
 
 
 def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], chunk: int = DEFAULT_CHUNK,
-                design=None) -> list[dict[str, Any]]:
+                design=None, accel: str = "numpy") -> list[dict[str, Any]]:
     """Metrics of each sampled run of ``controller`` (``exp``: a :class:`quadfo_mav.experiment.Experiment`).
 
-    ``design``: the controller to fly (default ``exp.build(controller)``, the nominal design)."""
+    ``design``: the controller to fly (default ``exp.build(controller)``, the nominal design); ``accel``: the
+    simulator's implementation, 'numpy' or 'numba' (:mod:`.accel`)."""
+    simulate_flights = flights_function(accel)
     ctrl = exp.build(controller) if design is None else design
     v = exp.vehicle
     sc = exp.scenario
@@ -35,7 +38,7 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], ch
     out: list[dict[str, Any]] = []
     for c0 in range(0, len(samples), chunk):
         part = samples[c0:c0 + chunk]
-        if len(part) == 1:
+        if len(part) == 1 and accel == "numpy":
             # A batch of one is flown as two: with N = 1 the (3, N) power terms of PTTSMM have the shape of their
             # (3, 1) exponents, and numpy then takes its contiguous SIMD pow, which rounds unlike libm's pow that
             # simulate() and every wider batch use (measured: pttsmm run 2 of tests/test_campaign.py's sample).
@@ -68,9 +71,9 @@ def unsupported(exp) -> str | None:
     return None
 
 
-def run_shard(exp, shard: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+def run_shard(exp, shard: Sequence[Mapping[str, Any]], accel: str = "numpy") -> list[dict[str, Any]]:
     """The vector engine behind :func:`quadfo_mav.batch.run_shard`'s signature: the shard's flights (one
-    controller per shard, as quadfo_mav.batch cuts them) as one batch."""
+    controller per shard, as quadfo_mav.batch cuts them) as one batch, on the ``accel`` implementation."""
     from ..config import ConfigError
 
     why = unsupported(exp)
@@ -79,6 +82,6 @@ def run_shard(exp, shard: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     for c in dict.fromkeys(f["controller"] for f in shard):
         mine = [f for f in shard if f["controller"] == c]
-        for f, m in zip(mine, run_samples(exp, c, [f["sample"] for f in mine])):
+        for f, m in zip(mine, run_samples(exp, c, [f["sample"] for f in mine], accel=accel)):
             rows.append({"run": f["run"], "controller": c, "sample": f["sample"], "metrics": m})
     return rows
