@@ -85,7 +85,7 @@ def test_cli_runs_the_vector_evaluator_when_asked(tmp_path, capsys):
         "sample": {"size": 2, "control_dt_s": [0.01, 0.005]}, "optimiser": {"popsize": 4, "sigma0": 0.2}}))
     out = tmp_path / "t"
     assert main(["tune", "--controller", "pttsmm", "--budget", "5", "--tuning", str(tiny), "--engine", "vector",
-                 "--out", str(out)]) == 0
+                 "--accel", "numpy", "--out", str(out)]) == 0
     assert "tune: vector evaluator (batched simulator), 1 worker(s)" in capsys.readouterr().err
     prov = yaml.safe_load((out / "preset.yaml").read_text())["provenance"]
     assert prov["engine"] == "vector" and prov["evaluations"] == 5

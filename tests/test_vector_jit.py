@@ -132,3 +132,29 @@ def test_a_campaign_gives_the_same_tables_on_both_implementations(tmp_path, caps
     res.write_text("".join(lines[: len(lines) // 2]))
     assert main([*args, "--accel", "numba", "--out", str(tmp_path / "numpy")]) == 0
     assert {t: (tmp_path / "numpy" / t).read_bytes() for t in tables} == got["numba"]
+
+
+def test_tune_evaluator_on_the_compiled_path_equals_scalar():
+    """A CMA-ES-like generation of PTFSMC gain sets, each with its own α, over samples at two controller periods:
+    the compiled evaluator (one batch per period; a bank it cannot compile flies on the NumPy engine) returns
+    the scalar evaluator's metrics."""
+    from quadfo_mav.tuning import sample as sampling
+    from quadfo_mav.tuning.evaluate import ScalarEvaluator
+    from quadfo_mav.tuning.vector_evaluate import VectorEvaluator, batch_width, resolve_engine
+    from test_tune_vector import _gain_sets, _problem
+
+    problem, settings = _problem("ptfsmc")
+    samples = sampling.draw(settings["sample"], 4, seed=5)
+    gains = _gain_sets(problem, 3)
+    assert len({(g["position.alpha"], g["attitude.alpha"]) for g in gains}) == 3
+    from quadfo_mav.vector.jit_engine import bank_compiles
+    compiled = [bank_compiles(problem.build(g, 0.002)._ops) for g in gains]
+    assert any(compiled) and not all(compiled)  # both paths: compiled banks, and the NumPy engine's fallback
+    ref = ScalarEvaluator(problem, 1).evaluate(gains, samples)
+    with VectorEvaluator(problem, 2, accel="numba") as ev:
+        got = ev.evaluate(gains, samples)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
+    # the whole generation is one batch per period: auto keeps the vector engine for it
+    assert batch_width(problem, settings, 2, "numba") > batch_width(problem, settings, 2, "numpy")
+    assert resolve_engine(problem, "auto", batch_width(problem, settings, 1, "numba"), "numba") == (
+        "vector", "tune: vector evaluator (batched simulator, numba)")

@@ -1,7 +1,8 @@
 """`quadfo-mav tune`: tune a controller's gains for a vehicle (quadfo_mav/tuning, docs/tuning.md).
 
     quadfo-mav tune --controller ptfsmc|pttsmm|pid [--vehicle FILE] [--output attitude|torque] [--budget EVALS]
-                    [--seed S] [--jobs J] [--engine auto|vector|scalar] [--config FILE] [--tuning FILE] --out DIR
+                    [--seed S] [--jobs J] [--engine auto|vector|scalar] [--accel auto|numpy|numba]
+                    [--config FILE] [--tuning FILE] --out DIR
 
 With ``--controller`` given more than once, each is tuned into ``DIR/<name>`` with the same budget, objective,
 sample and seed, and ``DIR/comparison.md`` compares them on one held-out sample (the equal-effort comparison).
@@ -35,6 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulator of the evaluations: vector (batched) or scalar (simulate()); auto (default): "
                              "vector wherever it can fly the problem (torque output) in batches of >= 32 flights, "
                              "else scalar")
+    parser.add_argument("--accel", default="auto", metavar="auto|numpy|numba",
+                        help="the vector engine's implementation: numpy, numba (compiled: every gain set's fractional "
+                             "orders in one batch; pip install 'quadfo-mav[fast]'), auto (default: numba where "
+                             "installed); same results")
     parser.add_argument("--config", metavar="FILE", help="a --config file to start from (its gains, vehicle, scenario)")
     parser.add_argument("--tuning", metavar="FILE", help="partial config/tuning.yaml: flight, sample, objective, optimiser")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory (also the checkpoint)")
@@ -98,13 +103,20 @@ def run(args: argparse.Namespace) -> int:
                  jobs=_int("--jobs", args.jobs, 1), out=Path(args.out))
     from ..tuning.session import make_problem
     from ..tuning.settings import load_tuning
-    from ..tuning.vector_evaluate import batch_width, make_evaluator, resolve_engine
+    from ..tuning.vector_evaluate import batch_width, make_evaluator, resolve_engine, unsupported
 
     settings = load_tuning(a.tuning_file)
     problem = make_problem(a, settings)
-    engine, message = resolve_engine(problem, args.engine, batch_width(problem, settings, a.jobs))
-    print(f"{message}, {a.jobs} worker(s)", file=sys.stderr)
-    factory = lambda p: make_evaluator(p, engine, a.jobs)  # noqa: E731
+    from ..tuning.space import start_values
+    from ..vector.accel import resolve_accel
+
+    accel, note = "numpy", None
+    if args.engine != "scalar" and unsupported(problem) is None:
+        accel, note = resolve_accel(args.accel, [problem.build(start_values(problem.gains, problem.space,
+                                                                             problem.controller))])
+    engine, message = resolve_engine(problem, args.engine, batch_width(problem, settings, a.jobs, accel), accel)
+    print(f"{message}, {a.jobs} worker(s)" + (f"; {note}" if engine == "vector" and note else ""), file=sys.stderr)
+    factory = lambda p: make_evaluator(p, engine, a.jobs, accel)  # noqa: E731
     try:
         if len(names) == 1:
             facts = tune_one(a, progress_bar(), evaluator_factory=factory, engine=engine)

@@ -13,11 +13,13 @@ What the engine takes per flight and what it does not:
 - disturbance scale, start offset, sensor-noise level and noise seed: per flight;
 - the controller period (``sample.control_dt_s`` cycles 250 / 500 Hz): one per engine call, so the flights
   are split by period first;
-- the controller design: the engine itself runs one batch per design (kind, step and, for PTFSMC, the
-  fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed").
+- the controller design: the NumPy engine runs one batch per design (kind, step and, for PTFSMC, the
+  fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed"); the compiled engine
+  (``accel="numba"``, :mod:`quadfo_mav.vector.jit_engine`) takes every gain, α included, per flight, so a
+  generation's G gain sets × S samples at one controller period are one batch.
 
-A batch of one is flown as two, as :mod:`quadfo_mav.vector.runs` does: at N = 1 numpy takes a SIMD pow for
-PTTSMM's (3, 1) power terms, which rounds unlike libm's.
+On the NumPy path a batch of one is flown as two, as :mod:`quadfo_mav.vector.runs` does: at N = 1 numpy takes a
+SIMD pow for PTTSMM's (3, 1) power terms, which rounds unlike libm's.
 
 Work is spread over ``jobs`` processes: per controller period, the flights are cut into ``jobs`` tasks at
 gain-set boundaries, each task flown ``chunk`` flights per engine call (memory: the record of
@@ -68,9 +70,13 @@ def unsupported(problem: Problem) -> str | None:
 
 
 def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[Mapping[str, float], Mapping[str, Any]]],
-                chunk: int = DEFAULT_CHUNK) -> np.ndarray:
-    """METRICS rows ``[len(flights), len(METRICS)]`` of ``(gain_set, sample)`` flights, all at ``control_dt_s``."""
-    from ..vector.engine import METRIC_COLUMNS, _group_key, simulate_flights
+                chunk: int = DEFAULT_CHUNK, accel: str = "numpy") -> np.ndarray:
+    """METRICS rows ``[len(flights), len(METRICS)]`` of ``(gain_set, sample)`` flights, all at ``control_dt_s``,
+    on the batched simulator's ``accel`` implementation ('numpy' or 'numba')."""
+    from ..vector.accel import flights_function
+    from ..vector.engine import METRIC_COLUMNS, _group_key
+
+    simulate_flights = flights_function(accel)
 
     out = np.empty((len(flights), len(METRICS)))
     dur = problem.scenario.duration_s
@@ -95,7 +101,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
         keys = [_group_key(c) for c in ctrls]
         fly = list(part)
         for j, key in enumerate(keys):  # a design flown alone is flown twice (numpy's N = 1 pow; module docstring)
-            if keys.count(key) == 1:
+            if accel == "numpy" and keys.count(key) == 1:
                 fly.append(part[j])
         ctrls = [built[id(flights[i][0])] for i in fly]
         samples = [flights[i][1] for i in fly]
@@ -125,9 +131,9 @@ def _init(problem: Problem) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it stops the pool
 
 
-def _task(control_dt_s: float, flights, chunk: int) -> np.ndarray:
+def _task(control_dt_s: float, flights, chunk: int, accel: str) -> np.ndarray:
     assert _PROBLEM is not None
-    return fly_flights(_PROBLEM, control_dt_s, flights, chunk)
+    return fly_flights(_PROBLEM, control_dt_s, flights, chunk, accel)
 
 
 def _split(items: list, parts: int, boundary) -> list[list]:
@@ -147,14 +153,18 @@ def _split(items: list, parts: int, boundary) -> list[list]:
 
 
 class VectorEvaluator:
-    """The evaluator on the batched simulator, over ``jobs`` worker processes (1: in this process). A context
-    manager; the pool lives until :meth:`close`."""
+    """The evaluator on the batched simulator (``accel``: its 'numpy' or 'numba' implementation), over ``jobs``
+    worker processes (1: in this process). A context manager; the pool lives until :meth:`close`."""
 
-    def __init__(self, problem: Problem, jobs: int = 1, chunk: int = DEFAULT_CHUNK):
+    def __init__(self, problem: Problem, jobs: int = 1, chunk: int = DEFAULT_CHUNK, accel: str = "numpy"):
         why = unsupported(problem)
         if why:
             raise ValueError(f"the vector engine cannot fly {why}")
-        self.problem, self.jobs, self.chunk = problem, max(1, int(jobs)), int(chunk)
+        self.problem, self.jobs, self.chunk, self.accel = problem, max(1, int(jobs)), int(chunk), accel
+        if accel == "numba":  # compiled (or loaded from numba's cache) here, before the workers load it
+            from ..vector.jit_engine import warm_up
+
+            self.jit_s = warm_up()
         self._pool = (ProcessPoolExecutor(max_workers=self.jobs, initializer=_init, initargs=(problem,))
                       if self.jobs > 1 else None)
 
@@ -173,11 +183,11 @@ class VectorEvaluator:
         gs = [dict(g) for g in gain_sets]
         payload = [(cdt, [(gs[g], samples[s]) for g, s in part]) for cdt, part in tasks]
         if self._pool is None:
-            rows = [fly_flights(self.problem, cdt, fl, self.chunk) for cdt, fl in payload]
+            rows = [fly_flights(self.problem, cdt, fl, self.chunk, self.accel) for cdt, fl in payload]
         else:
             try:
                 rows = list(self._pool.map(_task, [p[0] for p in payload], [p[1] for p in payload],
-                                           [self.chunk] * len(payload)))
+                                           [self.chunk] * len(payload), [self.accel] * len(payload)))
             except BaseException:  # Ctrl-C or a killed worker: the batch is lost, the checkpoint is not
                 self.close(abort=True)
                 raise
@@ -216,22 +226,25 @@ PTFSMC, whose every α is a batch of 2 flights, 2.0 s against 0.46 s (2 s flight
 ~0.6-1 ms of NumPy calls whatever N, plus ~7 µs per flight; simulate() costs ~50 µs per flight-step here."""
 
 
-def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int) -> float:
-    """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml)."""
+def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int, accel: str = "numpy") -> float:
+    """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml) on the
+    ``accel`` implementation (numba flies every α in one batch)."""
     n = len(problem.space)
     pop = settings["optimiser"]["popsize"] or 4 + int(3 * math.log(n))  # cma's default
     rates = settings["sample"]["control_dt_s"] or (problem.control_dt_s,)
     per_rate = settings["sample"]["size"] / len(rates)
-    if problem.controller == "ptfsmc" and any(p.path[-1] == "alpha" for p in problem.space):
+    if accel == "numpy" and problem.controller == "ptfsmc" and any(p.path[-1] == "alpha" for p in problem.space):
         return per_rate  # each gain set's fractional orders are an engine batch of their own
     return pop * per_rate / tasks_per_period(jobs, len(rates))
 
 
-def resolve_engine(problem: Problem, engine: str, width: float | None = None) -> tuple[str, str]:
+def resolve_engine(problem: Problem, engine: str, width: float | None = None,
+                   accel: str = "numpy") -> tuple[str, str]:
     """``(engine name, one-line message)`` for ``--engine`` ``engine`` (:data:`ENGINES`): auto is the vector
-    engine wherever :func:`unsupported` has no objection and its batches (``width`` flights, see
-    :func:`batch_width`; None: not known) hold at least :data:`MIN_BATCH` flights, else the scalar one;
-    vector refuses a problem it cannot fly (ConfigError) rather than fly another."""
+    engine wherever :func:`unsupported` has no objection and, on the NumPy path (``accel``), its batches
+    (``width`` flights, see :func:`batch_width`; None: not known) hold at least :data:`MIN_BATCH` flights, else
+    the scalar one (the compiled path's cost per flight does not depend on the batch); vector refuses a problem
+    it cannot fly (ConfigError) rather than fly another."""
     from ..config import ConfigError
 
     if engine not in ENGINES:
@@ -239,18 +252,19 @@ def resolve_engine(problem: Problem, engine: str, width: float | None = None) ->
     why = None if engine == "scalar" else unsupported(problem)
     if engine == "vector" and why:
         raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
-    if engine == "auto" and not why and width is not None and width < MIN_BATCH:
+    if engine == "auto" and not why and accel == "numpy" and width is not None and width < MIN_BATCH:
         why = (f"batches of {width:.3g} flights (the vector engine is faster than simulate() from about "
                f"{MIN_BATCH} flights per batch: raise optimiser.popsize or sample.size, or force --engine vector)")
         return "scalar", f"tune: scalar evaluator (simulate()); the vector engine would fly {why}"
     if engine == "scalar" or why:
         return "scalar", "tune: scalar evaluator (simulate())" + ("" if engine == "scalar" else
                                                                   f"; the vector engine cannot fly {why}")
-    return "vector", "tune: vector evaluator (batched simulator)"
+    return "vector", "tune: vector evaluator (batched simulator" + (", numba)" if accel == "numba" else ")")
 
 
-def make_evaluator(problem: Problem, engine: str, jobs: int):
-    """The evaluator of engine ``engine`` ('vector' or 'scalar', as :func:`resolve_engine` names it)."""
+def make_evaluator(problem: Problem, engine: str, jobs: int, accel: str = "numpy"):
+    """The evaluator of engine ``engine`` ('vector' or 'scalar', as :func:`resolve_engine` names it); ``accel``:
+    the vector engine's implementation."""
     from .evaluate import ScalarEvaluator
 
-    return VectorEvaluator(problem, jobs) if engine == "vector" else ScalarEvaluator(problem, jobs)
+    return VectorEvaluator(problem, jobs, accel=accel) if engine == "vector" else ScalarEvaluator(problem, jobs)

@@ -9,7 +9,8 @@ does). Python runs once per block of 8192 samples, so the cost is the arithmetic
 
 Unlike the NumPy engine, the PTFSMC operator bank takes each flight's own fractional orders (α of the
 position and attitude loops): flights of any α share a batch (a CMA-ES generation of G gain sets × S samples
-is one call). Supported: PTFSMC with ``sumexp`` operators, PTTSMM, the cascade PID; perfect sensing with
+is one call). Flights whose bank layout the compiled bank cannot round as the reference does
+(:func:`bank_compiles`: some α pairs) are handed to the NumPy engine within the same call. Supported: PTFSMC with ``sumexp`` operators, PTTSMM, the cascade PID; perfect sensing with
 seeded white noise (no ``sensing`` function). :func:`unsupported_reason` says why a call cannot be compiled.
 
 The compiled functions are cached on disk by numba (``cache=True``: ``__pycache__`` beside the module, or
@@ -35,7 +36,7 @@ from ..simulate import _NCOL, check_steps
 from ..state import SAT_ROTOR
 from . import jit_stages as J
 from .engine import (AllocationArrays, FilterArrays, FlightsResult, PIDArrays, PlantArrays, PTTSMMArrays,
-                     ThrustVectorArrays, TorqueLimitArrays, _col, _merge, _References)
+                     ThrustVectorArrays, TorqueLimitArrays, _col, _merge, _References, simulate_flights)
 
 __all__ = ["simulate_flights_jit", "unsupported_reason", "warm_up", "check_bank_rounding"]
 
@@ -221,6 +222,18 @@ def check_bank_rounding(shapes=((2, 87, 12), (75, 8, 12), (4, 90, 12), (73, 16, 
     return _ROUNDING_OK[key]
 
 
+def bank_compiles(t) -> bool:
+    """Whether the compiled bank reproduces ExpSum ``t``'s rounding: sumexp without Caputo starts, two slots per
+    term and at most two terms per column (the four-slot chain of jit_stages.bank_commit), and an even number of
+    operator groups (the history product's rows; an odd last row sums in another order, not reproduced). Odd
+    counts happen where the kernels of I^α and D^(1−α) of one α differ in their last bits, which splits σ's
+    columns (measured: α = (0.3531, 0.5855) at 2 ms gives 5 groups)."""
+    if not hasattr(t, "_w_slot") or t._any_caputo:
+        return False
+    ng, kk = t._hist.shape[0], t._pq_slot[0].shape[1]
+    return ng % 2 == 0 and ng <= 4 and kk == 4 * ng
+
+
 def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
     """Every distinct operator bank of the flights (one per pair of α), padded to common shapes, and each
     flight's index into them."""
@@ -230,12 +243,9 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
         key = (c.gains["position"]["alpha"], c.gains["attitude"]["alpha"])
         tmpl[i] = templates.setdefault(key, (len(templates), c._ops))[0]
     ops = [o for _, o in templates.values()]
-    for t in ops:
-        ng = t._hist.shape[0]
-        kk = t._pq_slot[0].shape[1]
-        if not hasattr(t, "_w_slot") or t._any_caputo or ng % 2 or kk != 4 * ng:
-            raise ValueError("no compiled form of these PTFSMC operators (sumexp banks without Caputo starts, an "
-                             "even number of operator groups, two terms per column)")
+    if not all(bank_compiles(t) for t in ops):
+        raise ValueError("no compiled form of these PTFSMC operators (sumexp banks without Caputo starts, an "
+                         "even number of operator groups of at most two terms per column)")
     C = ops[0]._s.shape[1]
     if any(t._s.shape[1] != C or t.inputs != 18 or t.channels != 12 for t in ops):
         raise ValueError("PTFSMC operator banks of different layouts cannot share a compiled batch")
@@ -355,8 +365,11 @@ _ROWS: dict[type, Callable] = {PTFSMC: _ptfsmc_rows, PTTSMM: _pttsmm_rows, Casca
 
 
 def _group_key(c) -> tuple:
-    """Flights of one compiled batch: one kind, step and (PTFSMC) operator method and options; α may differ."""
+    """Flights of one compiled batch: one kind, step and (PTFSMC) operator method and options; α may differ.
+    PTFSMC flights whose bank does not compile (:func:`bank_compiles`) are keyed for the NumPy engine."""
     if isinstance(c, PTFSMC):
+        if not bank_compiles(c._ops):
+            return ("numpy",)
         return ("ptfsmc", c.fractional_method, repr(c.fractional_options), c.dt_s)
     if isinstance(c, PTTSMM):
         return ("pttsmm", c.dt_s, c._filter._sub)
@@ -426,9 +439,16 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
             idx = [i for i, k in enumerate(keys) if k == key]
             sub = {k: (None if v is None else [v[i] for i in idx] if isinstance(v, (list, tuple))
                        else np.asarray(v)[idx]) for k, v in per_flight.items()}
-            parts.append((idx, simulate_flights_jit([controllers[i] for i in idx], [plants[i] for i in idx],
-                                                    scenario, **sub, **common)))
+            fly = simulate_flights if key == ("numpy",) else simulate_flights_jit
+            parts.append((idx, fly([controllers[i] for i in idx], [plants[i] for i in idx], scenario, **sub,
+                                   **common)))
         return _merge(parts, n_flights, time.perf_counter() - wall0)
+    if keys[0] == ("numpy",):  # banks the compiled path cannot round as the reference does
+        return simulate_flights(controllers, plants, scenario, models=models, starts_nwu_m=starts_nwu_m,
+                                disturbance_scale=disturbance_scale, noise_seed=noise_seed, sensor_noise=sensor_noise,
+                                dt_s=dt_s, control_dt_s=control_dt_s, duration_s=duration_s,
+                                land_detector=land_detector, escape_m=escape_m, record_every=record_every,
+                                record_columns=record_columns, meta=meta)
     N = n_flights
     kind = _KIND[type(controllers[0])]
     duration = scenario.duration_s if duration_s is None else duration_s
