@@ -101,7 +101,24 @@ def batched(quick: bool) -> tuple[dict | None, str]:
         "peak_mb_by_n": {n: r["peak_mb"] for n, r in by_n.items()},
         "simulated_s_by_n": {n: r["simulated_s"] for n, r in by_n.items()},
         "source": {"campaign": c, "measure": m},
+        "numba": _batched_numba(mod, flights, duration, workers, sizes, durations),
     }, ""
+
+
+def _batched_numba(mod, flights: int, duration: float, workers: int, sizes, durations) -> dict:
+    """The same campaign and table on the compiled path (--accel numba), or why not."""
+    from quadfo_mav.vector.accel import numba_available
+
+    if not numba_available():
+        return {"not_measured": "numba is not installed (pip install 'quadfo-mav[fast]')"}
+    c = mod.campaign(flights=flights, duration_s=duration, workers=workers, accel="numba")
+    m = mod.measure(sizes=sizes, duration_s=durations, accel="numba")
+    sim_s = c["flights"] * c["simulated_s"]
+    return {"wall_s": _sig(c["wall_s"]), "rtf": _sig(sim_s / c["wall_s"]), "jit_s": _sig(m["jit_s"]),
+            "cpu_us_per_vehicle_step": _sig(c["cpu_us_per_vehicle_step"]),
+            "vehicle_steps_per_s_by_n": {n: _sig(r["vehicle_steps_per_s"]) for n, r in m["by_flights"].items()},
+            "peak_mb_by_n": {n: r["peak_mb"] for n, r in m["by_flights"].items()},
+            "source": {"campaign": c, "measure": m}}
 
 
 def run(ctx: dict, quick: bool) -> dict:

@@ -13,7 +13,10 @@ compares across machines (the batched step also runs the controller, which the f
 
 ``measure(sizes, duration_s)`` gives the table for N = 1, 64, 1024, 8192; ``campaign(flights, duration_s,
 workers)`` times a whole campaign split over worker processes (the issue's figure: 1 000 flights of the 80 s
-scenario on 2 cores).
+scenario on 2 cores). Both take ``accel='numpy'|'numba'`` (the NumPy engine or its compiled form):
+
+    python -m quadfo_mav.bench.vector [--accel numba]
+    python -m quadfo_mav.bench.vector campaign 1000 80.0 2 [--accel numba]
 """
 from __future__ import annotations
 
@@ -63,20 +66,24 @@ def rk4_floor_us(steps: int = 20000, repeats: int = 5, clock=time.perf_counter) 
     return float(np.median(out))
 
 
-def _fly(n: int, duration_s: float) -> tuple[float, float]:
-    """(wall, CPU) seconds of one batch of n flights over duration_s of the paper scenario."""
-    from ..vector import simulate_flights
+def _fly(n: int, duration_s: float, accel: str = "numpy") -> tuple[float, float]:
+    """(wall, CPU) seconds of one batch of n flights over duration_s of the paper scenario, on the batched
+    simulator's ``accel`` implementation ('numpy' or 'numba', compiled beforehand: see :func:`measure`)."""
+    from ..vector.accel import flights_function
 
+    simulate_flights = flights_function(accel)
     exp, ctrls, plants, kw = _setup(n)
     t0, c0 = time.perf_counter(), time.process_time()
     simulate_flights(ctrls, plants, exp.scenario, duration_s=duration_s, **kw)
     return time.perf_counter() - t0, time.process_time() - c0
 
 
-def _peak_mb(n: int, duration_s: float) -> float:
-    """Peak traced memory (MB: Python objects and numpy arrays) of a batch of n flights, without a record."""
-    from ..vector import simulate_flights
+def _peak_mb(n: int, duration_s: float, accel: str = "numpy") -> float:
+    """Peak traced memory (MB: Python objects and numpy arrays, which hold all of the compiled path's state too)
+    of a batch of n flights, without a record."""
+    from ..vector.accel import flights_function
 
+    simulate_flights = flights_function(accel)
     exp, ctrls, plants, kw = _setup(n)
     tracemalloc.start()
     try:
@@ -87,26 +94,37 @@ def _peak_mb(n: int, duration_s: float) -> float:
         tracemalloc.stop()
 
 
+def _jit_s(accel: str) -> float | None:
+    """Seconds to compile (or load from numba's cache) the compiled path; None for NumPy."""
+    if accel != "numba":
+        return None
+    from ..vector.jit_engine import warm_up
+
+    return warm_up()
+
+
 def measure(sizes: Sequence[int] = (1, 64, 1024, 8192), duration_s: float | Sequence[float] = 1.0,
-            floor_steps: int = 20000) -> dict:
+            floor_steps: int = 20000, accel: str = "numpy") -> dict:
     """Vehicle-steps per second and memory for each N (one process), with the floor of the same run.
 
     ``duration_s``: simulated seconds per N (one value, or one per size; short runs time the same per-step
-    work, steps are independent of t apart from the scenario's phases)."""
+    work, steps are independent of t apart from the scenario's phases). ``accel``: 'numpy' or 'numba' (its
+    compilation, or loading from the cache, is timed apart: ``jit_s``)."""
     durations = list(duration_s) if isinstance(duration_s, (list, tuple)) else [float(duration_s)] * len(sizes)
     load0 = os.getloadavg()
+    jit_s = _jit_s(accel)
     floor_before = rk4_floor_us(floor_steps)
     floor_cpu_before = rk4_floor_us(floor_steps, clock=time.process_time)
     rows = {}
     for n, d in zip(sizes, durations):
-        wall, cpu = _fly(n, d)
+        wall, cpu = _fly(n, d, accel)
         steps = int(round(d / 1e-3))
         vs = n * steps / wall
         rows[str(n)] = {"flights": n, "simulated_s": d, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
                         "vehicle_steps_per_s": vs, "us_per_vehicle_step": 1e6 / vs,
                         "cpu_us_per_vehicle_step": cpu * 1e6 / (n * steps),
                         "real_time_factor_aggregate": n * d / wall,
-                        "peak_mb": round(_peak_mb(n, min(d, 0.05)), 1)}
+                        "peak_mb": round(_peak_mb(n, min(d, 0.05), accel), 1)}
     floor_after = rk4_floor_us(floor_steps)
     floor_cpu_after = rk4_floor_us(floor_steps, clock=time.process_time)
     floor = 0.5 * (floor_before + floor_after)
@@ -114,14 +132,15 @@ def measure(sizes: Sequence[int] = (1, 64, 1024, 8192), duration_s: float | Sequ
     for r in rows.values():
         r["ratio_to_rk4_floor"] = floor / r["us_per_vehicle_step"]
         r["cpu_ratio_to_rk4_floor"] = floor_cpu / r["cpu_us_per_vehicle_step"]
-    return {"rk4_floor_us": floor, "rk4_floor_us_before_after": [floor_before, floor_after],
+    return {"accel": accel, "jit_s": jit_s, "rk4_floor_us": floor, "rk4_floor_us_before_after": [floor_before, floor_after],
             "rk4_floor_cpu_us": floor_cpu, "load_average_start_end": [load0, os.getloadavg()], "by_flights": rows}
 
 
 def _worker(args):
-    n, lo, hi, duration_s = args
-    from ..vector import simulate_flights
+    n, lo, hi, duration_s, accel = args
+    from ..vector.accel import flights_function
 
+    simulate_flights = flights_function(accel)
     exp, ctrls, plants, kw = _setup(n)
     sub = {k: (v[lo:hi] if isinstance(v, (list, np.ndarray)) else v) for k, v in kw.items()}
     t0, c0 = time.perf_counter(), time.process_time()
@@ -129,24 +148,34 @@ def _worker(args):
     return time.perf_counter() - t0, int(np.isnan(r.diverged_at_s).sum()), time.process_time() - c0
 
 
-def campaign(flights: int = 1000, duration_s: float = 80.0, workers: int = 2, floor_steps: int = 20000) -> dict:
+def campaign(flights: int = 1000, duration_s: float = 80.0, workers: int = 2, floor_steps: int = 20000,
+             accel: str = "numpy") -> dict:
     """Wall time of ``flights`` PTFSMC flights of ``duration_s`` of the paper scenario, split evenly over
     ``workers`` processes (each a batch), and the aggregate real-time factor; floor measured alongside.
 
     ``wall_s`` is end to end (process start, the controller's design with its ``auto`` switching gain, the
-    simulation); ``worker_wall_s`` and ``worker_cpu_s`` the simulation alone in each worker."""
+    compiled path's JIT or cache load (numba), the simulation); ``worker_wall_s`` and ``worker_cpu_s`` the
+    simulation alone in each worker; ``cpu_s_all`` this process and its workers. No metrics: the whole
+    ``quadfo-mav sim --runs`` (metrics and tables included) is the acceptance command (docs/performance.md)."""
+    import resource
     from concurrent.futures import ProcessPoolExecutor
+
+    def cpu_all() -> float:
+        a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
     floor_before = rk4_floor_us(floor_steps)
     bounds = np.linspace(0, flights, workers + 1).astype(int)
-    jobs = [(flights, int(a), int(b), duration_s) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-    t0 = time.perf_counter()
+    jobs = [(flights, int(a), int(b), duration_s, accel) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+    t0, cpu0 = time.perf_counter(), cpu_all()
+    jit_s = _jit_s(accel)
     with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
         parts = list(pool.map(_worker, jobs))
-    wall = time.perf_counter() - t0
+    wall, cpu_s_all = time.perf_counter() - t0, cpu_all() - cpu0
     floor = 0.5 * (floor_before + rk4_floor_us(floor_steps))
     vs = flights * duration_s / 1e-3 / wall
-    return {"flights": flights, "simulated_s": duration_s, "workers": len(jobs), "wall_s": round(wall, 2),
+    return {"accel": accel, "jit_s": jit_s, "cpu_s_all": round(cpu_s_all, 2),
+            "flights": flights, "simulated_s": duration_s, "workers": len(jobs), "wall_s": round(wall, 2),
             "worker_wall_s": [round(p[0], 2) for p in parts], "worker_cpu_s": [round(p[2], 2) for p in parts],
             "cpu_us_per_vehicle_step": sum(p[2] for p in parts) * 1e6 / (flights * duration_s / 1e-3),
             "completed": sum(p[1] for p in parts),
@@ -154,11 +183,18 @@ def campaign(flights: int = 1000, duration_s: float = 80.0, workers: int = 2, fl
             "rk4_floor_us": floor, "ratio_to_rk4_floor": floor / (1e6 / vs), "load_average": os.getloadavg()}
 
 
-if __name__ == "__main__":  # python -m quadfo_mav.bench.vector [campaign]
+if __name__ == "__main__":  # python -m quadfo_mav.bench.vector [campaign [FLIGHTS [SECONDS [WORKERS]]]] [--accel A]
     import json
     import sys
 
-    if sys.argv[1:2] == ["campaign"]:
-        print(json.dumps(campaign(*(float(a) if "." in a else int(a) for a in sys.argv[2:])), indent=1))
+    argv = sys.argv[1:]
+    accel = "numpy"
+    if "--accel" in argv:
+        i = argv.index("--accel")
+        accel = argv[i + 1]
+        del argv[i:i + 2]
+    if argv[:1] == ["campaign"]:
+        nums = [float(a) if "." in a else int(a) for a in argv[1:]]
+        print(json.dumps(campaign(*nums, accel=accel), indent=1))
     else:
-        print(json.dumps(measure(), indent=1))
+        print(json.dumps(measure(duration_s=(1.0, 1.0, 0.25, 0.1), accel=accel), indent=1))
