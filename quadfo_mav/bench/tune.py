@@ -1,8 +1,8 @@
 """The issue-13 speed figure: a tuning run of one controller (CMA-ES over the default tuning sample) on the paper
 scenario, timed end to end, with CPU time beside wall time and a plain-Python RK4 floor measured in the same run.
 
-    python -m quadfo_mav.bench.tune [--controller ptfsmc] [--engine vector|scalar] [--evaluations 12]
-                                    [--duration 80] [--jobs 2] [--target 2000]
+    python -m quadfo_mav.bench.tune [--controller ptfsmc] [--engine vector|scalar] [--accel numpy|numba]
+                                    [--evaluations 12] [--duration 80] [--dt S] [--jobs 2] [--target 2000]
 
 It runs :func:`quadfo_mav.tuning.tuner.run` (the starting gains, then whole CMA-ES generations) for
 ``evaluations`` into a temporary directory with the evaluator of ``engine`` over ``jobs`` processes, and
@@ -31,7 +31,8 @@ def _cpu_s() -> float:
 
 
 def measure(controller: str = "ptfsmc", engine: str = "vector", evaluations: int = 12, duration_s: float = 80.0,
-            jobs: int = 2, target: int = 2000, seed: int = 0, floor_steps: int = 20000) -> dict:
+            jobs: int = 2, target: int = 2000, seed: int = 0, floor_steps: int = 20000, accel: str = "numpy",
+            dt_s: float | None = None) -> dict:
     from ..tuning import sample as sampling
     from ..tuning import tuner
     from ..tuning.session import TuneArgs, make_problem
@@ -40,7 +41,7 @@ def measure(controller: str = "ptfsmc", engine: str = "vector", evaluations: int
     from ..tuning.vector_evaluate import make_evaluator
 
     settings = load_tuning()
-    settings["flight"] = dict(settings["flight"], duration_s=duration_s)
+    settings["flight"] = dict(settings["flight"], duration_s=duration_s, **({"dt_s": dt_s} if dt_s else {}))
     a = TuneArgs(controller, output="torque", jobs=jobs)
     problem = make_problem(a, settings)
     samples = sampling.draw(settings["sample"], settings["sample"]["size"], seed)
@@ -49,7 +50,7 @@ def measure(controller: str = "ptfsmc", engine: str = "vector", evaluations: int
     load0 = os.getloadavg()
     floor0, floor0_cpu = rk4_floor_us(floor_steps), rk4_floor_us(floor_steps, clock=time.process_time)
     cpu0, t0 = _cpu_s(), time.perf_counter()
-    ev = make_evaluator(problem, engine, jobs)
+    ev = make_evaluator(problem, engine, jobs, accel)  # numba: compiled (or loaded from its cache) in here
     try:
         with tempfile.TemporaryDirectory(prefix="quadfo-bench-tune-") as d:
             st = tuner.run(ev, problem.space, start, samples, settings["objective"], evaluations, seed,
@@ -63,7 +64,8 @@ def measure(controller: str = "ptfsmc", engine: str = "vector", evaluations: int
     steps = flights * round(problem.scenario.duration_s / problem.dt_s)
     us_step_cpu = cpu * 1e6 / steps
     return {
-        "controller": controller, "engine": engine, "jobs": jobs, "evaluations": st.evaluations,
+        "controller": controller, "engine": engine, "accel": accel if engine == "vector" else None,
+        "jit_s": getattr(ev, "jit_s", None), "jobs": jobs, "evaluations": st.evaluations,
         "generations": len(st.generations), "popsize": int(st.es.popsize), "flights": flights,
         "flight_s": problem.scenario.duration_s, "dt_s": problem.dt_s,
         "control_dt_s": sorted({problem.control_dt_of(s) for s in samples}), "vehicle_steps": steps,
@@ -90,8 +92,11 @@ def main(argv=None) -> None:
     p.add_argument("--duration", type=float, default=80.0, help="flight length in s (default 80: the paper scenario)")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--target", type=int, default=2000)
+    p.add_argument("--accel", default="numpy", choices=("numpy", "numba"), help="the vector engine's implementation")
+    p.add_argument("--dt", type=float, default=None, help="plant step in s (default: config/tuning.yaml's flight)")
     a = p.parse_args(argv)
-    print(json.dumps(measure(a.controller, a.engine, a.evaluations, a.duration, a.jobs, a.target), indent=1))
+    print(json.dumps(measure(a.controller, a.engine, a.evaluations, a.duration, a.jobs, a.target, accel=a.accel,
+                             dt_s=a.dt), indent=1))
 
 
 if __name__ == "__main__":
