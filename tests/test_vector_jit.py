@@ -154,7 +154,5 @@ def test_tune_evaluator_on_the_compiled_path_equals_scalar():
     with VectorEvaluator(problem, 2, accel="numba") as ev:
         got = ev.evaluate(gains, samples)
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
-    # the whole generation is one batch per period: auto keeps the vector engine for it
-    assert batch_width(problem, settings, 2, "numba") > batch_width(problem, settings, 2, "numpy")
-    assert resolve_engine(problem, "auto", batch_width(problem, settings, 1, "numba"), "numba") == (
+    assert resolve_engine(problem, "vector", batch_width(problem, settings, 1), "numba") == (
         "vector", "tune: vector evaluator (batched simulator, numba)")

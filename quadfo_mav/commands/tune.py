@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
     if args.engine != "scalar" and unsupported(problem) is None:
         accel, note = resolve_accel(args.accel, [problem.build(start_values(problem.gains, problem.space,
                                                                              problem.controller))])
-    engine, message = resolve_engine(problem, args.engine, batch_width(problem, settings, a.jobs, accel), accel)
+    engine, message = resolve_engine(problem, args.engine, batch_width(problem, settings, a.jobs), accel)
     print(f"{message}, {a.jobs} worker(s)" + (f"; {note}" if engine == "vector" and note else ""), file=sys.stderr)
     factory = lambda p: make_evaluator(p, engine, a.jobs, accel)  # noqa: E731
     try:

@@ -226,14 +226,17 @@ PTFSMC, whose every α is a batch of 2 flights, 2.0 s against 0.46 s (2 s flight
 ~0.6-1 ms of NumPy calls whatever N, plus ~7 µs per flight; simulate() costs ~50 µs per flight-step here."""
 
 
-def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int, accel: str = "numpy") -> float:
-    """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml) on the
-    ``accel`` implementation (numba flies every α in one batch)."""
+def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int) -> float:
+    """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml).
+
+    Also on the compiled path when α is tuned: it flies every α in one batch, but more than half of random α
+    pairs give operator layouts it does not compile (jit_engine.bank_compiles: 23 of 40 drawn around the
+    starting gains, 18 Dec 2026), and those fly on the NumPy engine, one batch per α."""
     n = len(problem.space)
     pop = settings["optimiser"]["popsize"] or 4 + int(3 * math.log(n))  # cma's default
     rates = settings["sample"]["control_dt_s"] or (problem.control_dt_s,)
     per_rate = settings["sample"]["size"] / len(rates)
-    if accel == "numpy" and problem.controller == "ptfsmc" and any(p.path[-1] == "alpha" for p in problem.space):
+    if problem.controller == "ptfsmc" and any(p.path[-1] == "alpha" for p in problem.space):
         return per_rate  # each gain set's fractional orders are an engine batch of their own
     return pop * per_rate / tasks_per_period(jobs, len(rates))
 
@@ -241,10 +244,10 @@ def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int, accel:
 def resolve_engine(problem: Problem, engine: str, width: float | None = None,
                    accel: str = "numpy") -> tuple[str, str]:
     """``(engine name, one-line message)`` for ``--engine`` ``engine`` (:data:`ENGINES`): auto is the vector
-    engine wherever :func:`unsupported` has no objection and, on the NumPy path (``accel``), its batches
-    (``width`` flights, see :func:`batch_width`; None: not known) hold at least :data:`MIN_BATCH` flights, else
-    the scalar one (the compiled path's cost per flight does not depend on the batch); vector refuses a problem
-    it cannot fly (ConfigError) rather than fly another."""
+    engine wherever :func:`unsupported` has no objection and its batches (``width`` flights, see
+    :func:`batch_width`; None: not known) hold at least :data:`MIN_BATCH` flights, else the scalar one; vector
+    refuses a problem it cannot fly (ConfigError) rather than fly another. ``accel``: the vector engine's
+    implementation, named in the message."""
     from ..config import ConfigError
 
     if engine not in ENGINES:
@@ -252,7 +255,7 @@ def resolve_engine(problem: Problem, engine: str, width: float | None = None,
     why = None if engine == "scalar" else unsupported(problem)
     if engine == "vector" and why:
         raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
-    if engine == "auto" and not why and accel == "numpy" and width is not None and width < MIN_BATCH:
+    if engine == "auto" and not why and width is not None and width < MIN_BATCH:
         why = (f"batches of {width:.3g} flights (the vector engine is faster than simulate() from about "
                f"{MIN_BATCH} flights per batch: raise optimiser.popsize or sample.size, or force --engine vector)")
         return "scalar", f"tune: scalar evaluator (simulate()); the vector engine would fly {why}"
