@@ -93,7 +93,8 @@ def test_sigkill_then_resume_loses_nothing_and_counts_nothing_twice(tmp_path, re
 
 def test_ctrl_c_saves_exits_130_and_says_how_to_resume(tmp_path, reference):
     out = tmp_path / "interrupted"
-    proc = _start(out, "--jobs", "2", "--shard-size", "1")
+    # --accel numpy: the compiled path flies these 24 short flights in about a second, before the signal lands
+    proc = _start(out, "--jobs", "2", "--shard-size", "1", "--accel", "numpy")
     _wait_for_lines(proc, out / RESULTS, 1)
     os.kill(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)  # not a timing: a generous bound for a loaded machine
