@@ -28,7 +28,7 @@ from numba.extending import intrinsic
 
 from ..state import SAT_THRUST, SAT_TILT, SAT_TORQUE, SAT_VERTICAL
 
-_JIT = dict(cache=True, error_model="numpy", nogil=True)  # numpy's float semantics: x/0 = inf, no exception
+_JIT = dict(cache=True, error_model="numpy")  # numpy's float semantics: x/0 = inf, no exception
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 _FLUSH_BELOW = 1e-280
