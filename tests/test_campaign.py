@@ -70,7 +70,7 @@ def test_shards_and_workers_do_not_change_the_tables(tmp_path, reference):
 
 def test_sigkill_then_resume_loses_nothing_and_counts_nothing_twice(tmp_path, reference):
     out = tmp_path / "killed"
-    proc = _start(out, "--jobs", "2", "--shard-size", "1")
+    proc = _start(out, "--jobs", "2", "--shard-size", "1", "--accel", "numpy")  # numba: done before the kill
     _wait_for_lines(proc, out / RESULTS, 2)
     os.killpg(proc.pid, signal.SIGKILL)  # the driver and its workers, with no chance to clean up
     proc.wait(10)
