@@ -65,6 +65,16 @@ landing:                    # how a scenario that ends on the ground is landed (
   handover_below_m: 0.1     # the final descent = the scenario's last waypoints at most this high above where
                             # the vehicle armed; the handover is at the first of them (ours: the paper's
                             # ground waypoint is z = 0, its flight level 0.6 m)
+  # Hand over only once the vehicle has settled over the last waypoint (quadfo_mav/offboard/handover.py): the
+  # autopilot's LAND damps on its own velocity estimate, which on PX4 SIH is 0.2-0.4 m/s RMS off the truth
+  # (GPS_RAW_INT's own velocity: 0.07 m/s), and handed over on a wrong one it lands sliding sideways.
+  settle_speed_m_s: 0.25    # GNSS ground speed at most this (the estimate's speed without GNSS)
+  settle_agree_m_s: 0.15    # the estimate's horizontal velocity within this of the GNSS velocity
+  settle_tilt_deg: 8.0      # tilt at most this
+  settle_timeout_s: 10.0    # vehicle time after the start of the final descent: then hand over anyway (0: at once)
+  settle_gnss_max_age_s: 0.5  # a GPS_RAW_INT older than this (vehicle time) is not used
+  settle_max_error_m: 0.5   # a vehicle this far (horizontally) from the last waypoint is handed over at once: one
+                            # that drifts is better off in the autopilot's position hold than waiting in ours
 
 timeouts:                   # wall clock; each step fails with a clear message when it runs out
   heartbeat_s: 10.0
@@ -104,6 +114,21 @@ takeoff:                    # quadfo_mav/offboard/takeoff.py (issue 14)
   ramp_s: 3.0               # from liftoff the reference ramps (quintic) to the first target over this long, as
                             # PX4's takeoff ramp (MPC_TKO_RAMP_T, 3 s); before liftoff it holds the horizontal
                             # position where the vehicle armed. 0: the scenario's first step as it is
+
+estimate:                   # the height the controller flies (quadfo_mav/offboard/baro_height.py, docs/offboard.md)
+  height_source: autopilot  # autopilot: LOCAL_POSITION_NED z as the vehicle estimates it. baro: the barometer's
+                            # height since the scenario started (ALTITUDE altitude_monotonic), complementary-
+                            # filtered with the autopilot's vertical velocity. On PX4 SIH EKF2's height was 21-42 cm
+                            # RMS off the truth at 0.6 m, the barometer 6-8 cm (measured, 30 flights); the
+                            # autopilot's LAND and landed state are used either way
+  baro_rate_hz: 25.0        # rate asked for ALTITUDE with height_source baro (PX4's onboard default is 10 Hz)
+  baro_time_constant_s: 0.2 # filter crossover: EKF2's vertical velocity carries the drift of its height, so a
+                            # short one (0.1-0.2 s: 8 cm RMS on the truth, 1 s: 18 cm, 3 s: 43 cm; replayed on 6
+                            # recorded SIH flights) trusts the barometer most
+  baro_ground_average_s: 1.0  # the barometer's reference: its average over about this long before the start
+  baro_max_age_s: 0.5       # vehicle time without an ALTITUDE sample: fly the autopilot's z again (and say so)
+  baro_max_disagreement_m: 2.0  # barometer height this far from the autopilot's: fly the autopilot's z again.
+                            # EKF2's own error reached 1.0-1.4 m on SIH, so a tighter bound would trip on EKF2
 
 thrust_model:               # normalised SET_ATTITUDE_TARGET thrust (quadfo_mav/offboard/thrust_model.py)
   hover_thrust: 0.5         # PX4 MPC_THR_HOVER on its simulated quad (about 0.5, MAVLINK.md); equals

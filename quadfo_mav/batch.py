@@ -412,7 +412,7 @@ def run_batch(exp: Experiment, runs: int, vary_items: Sequence[str], jobs: int |
     if engine_name == "vector":
         from .vector.accel import resolve_accel
 
-        accel_used, accel_note = resolve_accel(accel, [exp.build(c) for c in exp.controllers])
+        accel_used, accel_note = resolve_accel(accel, [exp.build(c) for c in exp.controllers], exp.sensors)
     elif accel not in (None, "auto"):
         raise ConfigError(f"--accel {accel} is an option of the vector engine (not of --engine {engine_name})")
     vary = parse_vary(vary_items)

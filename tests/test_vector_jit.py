@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("numba")
+import numba  # noqa: F401  (the `test` extra installs it: these tests must run in CI, not skip)
 
 from quadfo_mav.controllers import build_controller  # noqa: E402
 from quadfo_mav.experiment import prepare  # noqa: E402
@@ -110,6 +110,25 @@ def test_what_it_cannot_fly_is_said():
     assert "oustaloup" in unsupported_reason([exp.build("ptfsmc")])
     with pytest.raises(ValueError, match="NumPy engine"):
         simulate_flights_jit([exp.build("ptfsmc")], [exp.vehicle], exp.scenario, duration_s=0.01)
+
+
+@pytest.mark.parametrize("output,profile", [("attitude", "perfect"), ("torque", "gps"), ("torque", "mocap")])
+def test_what_is_not_compiled_is_refused_and_auto_picks_numpy(output, profile):
+    """Attitude output and the sensing regimes are the NumPy engine's only: the compiled path refuses them
+    with the reason, --accel numba is a ConfigError, and auto flies NumPy and says why."""
+    from quadfo_mav.config import ConfigError
+    from quadfo_mav.vector.accel import resolve_accel
+
+    exp = prepare(controllers=["pid"], output=output, sensors=profile, duration_s=0.01)
+    c = exp.build("pid")
+    why = unsupported_reason([c], sensors=exp.sensors)
+    assert why and (output in why or profile in why)
+    with pytest.raises(ValueError, match="NumPy engine"):
+        simulate_flights_jit([c], [exp.vehicle], exp.scenario, sensors=exp.sensors, duration_s=0.01)
+    accel, note = resolve_accel("auto", [c], exp.sensors)
+    assert accel == "numpy" and why in note
+    with pytest.raises(ConfigError, match="--accel numpy"):
+        resolve_accel("numba", [c], exp.sensors)
 
 
 def test_a_campaign_gives_the_same_tables_on_both_implementations(tmp_path, capsys):

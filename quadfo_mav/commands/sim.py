@@ -62,11 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="run the shards on this Dask distributed cluster instead (docs/campaigns.md)")
     batch.add_argument("--shard-size", metavar="K", help="flights per task (default: the engine's choice)")
     batch.add_argument("--engine", metavar="E",
-                       help="vector (the flights of a shard flown together as arrays; the default where it applies: "
-                            "torque output, perfect sensing) or scalar (one simulate() per flight)")
+                       help="vector (the flights of a shard flown together as arrays; the default: every output and "
+                            "sensing profile) or scalar (one simulate() per flight)")
     batch.add_argument("--accel", metavar="auto|numpy|numba",
-                       help="the vector engine's implementation: numpy, numba (compiled; pip install "
-                            "'quadfo-mav[fast]'), or auto (default: numba where installed); same results")
+                       help="the vector engine's implementation: numpy, numba (compiled: torque output, perfect "
+                            "sensing; pip install 'quadfo-mav[fast]'), or auto (default: numba where installed and "
+                            "it can fly the campaign, else numpy); same results")
 
 
 def _int(name: str, value: str | None, lo: int, default: int | None = None) -> int | None:

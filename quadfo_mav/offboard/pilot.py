@@ -23,10 +23,13 @@ reproduces every setpoint bit for bit (:mod:`.replay`):
   has then, and its time is the vehicle time since then;
 - a scenario that ends on the ground has its final descent handed over to the vehicle's LAND
   (``landing.handover: autopilot``, :meth:`~quadfo_mav.scenario.Scenario.final_descent_s`): from that time on the
-  reference is held at its pre-descent value until the vehicle accepts the LAND;
+  reference is held at its pre-descent value until the vehicle has settled over it (:mod:`.handover`, GNSS
+  velocity from GPS_RAW_INT) and then until it accepts the LAND;
 - with a land detector (:mod:`quadfo_mav.land_detector`), checked at every sample of the flight on the state, the
   reference and the thrust the controller demanded last: a landed vehicle ends the scenario there (the sequence
   streams idle setpoints, lands and disarms, as at the scenario's end) instead of being pushed into the ground;
+- with ``estimate.height_source: baro`` the state's z is the barometer's height from the scenario's start on
+  (:mod:`.baro_height`, fed with every ALTITUDE; the autopilot's z again, said in the log, if it stops or disagrees);
 - while the sequence streams, the latest state sample is answered exactly once (also when streaming starts
   between two samples: a lockstep vehicle waits for that answer before it steps again).
 
@@ -45,12 +48,14 @@ from ..mavlink.codec import mavlink2
 from ..model import VehicleParams
 from ..state import SAT_TILT, ZERO3, Reference, VehicleState
 from .autopilot import MULTIROTOR_TYPES
+from .baro_height import BaroHeight, BaroHeightConfig
 from .settings import OffboardConfig
 from .setpoints import (SetpointGuard, actuator_scales, actuator_setpoint, attitude_setpoint, idle_actuator,
                         idle_attitude, limit_tilt)
 from .state_machine import (Finish, FlightSequence, Log, Phase, RequestParam, SelectRate, SendCommand, Stream,
                             UseHoverThrust, VehicleStatus)
 from .excursion import ExcursionConfig, ExcursionMonitor, at_tilt_limit, tilt_limit_cos
+from .handover import SettleConfig, SettleGate
 from .record import TickRecorder
 from .takeoff import LiftoffDetector, TakeoffConfig, TakeoffRamp
 from .telemetry import TelemetryAssembler
@@ -127,13 +132,18 @@ class Pilot:
         self.descent_s = scenario.final_descent_s(landing["handover_below_m"], until_s=setup.duration_s)
         """Scenario time of the start of the final descent, or None (the scenario does not end on the ground)."""
         self.land_at_s = self.descent_s if landing["handover"] == "autopilot" else None
-        """Scenario time of the handover to the vehicle's LAND (the start of the final descent), or None."""
+        """Scenario time of the start of the final descent, from which the flight is handed over to the vehicle's
+        LAND (once settled: :attr:`settle`), or None."""
+        self.settle = SettleGate(SettleConfig.from_settings(landing))
         self.seq = FlightSequence(settings.sequence(duration_s=setup.duration_s, rate_hz=setup.rate_hz,
                                                     dry_run=setup.dry_run, allow_takeover=setup.allow_takeover,
                                                     land_at_s=self.land_at_s,
                                                     select_rate=controller_factory is not None,
                                                     hover_param=setup.hover_param))
         self.thrust = ThrustModel(settings.thrust_model(setup.hover_thrust), vehicle.mass_kg, vehicle.gravity_m_s2)
+        est = settings["estimate"]
+        self.baro = BaroHeight(BaroHeightConfig.from_settings(est)) if est["height_source"] == "baro" else None
+        """The barometer height flown instead of the autopilot's z (``estimate.height_source: baro``), or None."""
         self.tilt_max_rad = math.radians(settings["control"]["tilt_max_deg"])
         self._tilt_limit_cos = tilt_limit_cos(self.tilt_max_rad)
         self.guard = SetpointGuard()
@@ -319,10 +329,18 @@ class Pilot:
             return out
         state = self.telemetry.feed(msg, now)
         if state is not None:
+            if self.baro is not None:
+                state = self._baro_height(state)
             self._on_state(state, now, out)
             return out
         seq = self.seq
         name = msg.get_type()
+        if name == "ALTITUDE" and self.baro is not None:
+            try:
+                self.baro.on_baro(int(msg.time_usec), float(msg.altitude_monotonic))
+            except (TypeError, ValueError, OverflowError):
+                self.counters["altitude_malformed"] += 1
+            return out
         if name == "HEARTBEAT":
             try:
                 st = VehicleStatus(int(msg.type), int(msg.autopilot), int(msg.base_mode), int(msg.custom_mode),
@@ -342,6 +360,8 @@ class Pilot:
             self._run(seq.on_sys_status(int(msg.onboard_control_sensors_present),
                                         int(msg.onboard_control_sensors_health), now), out)
         elif name == "GPS_RAW_INT":
+            if msg.vel != 0xFFFF and (msg.cog != 0xFFFF or msg.vel == 0):
+                self.settle.on_gnss(msg.time_usec * 1e-6, msg.vel * 0.01, 0.0 if msg.cog == 0xFFFF else msg.cog * 0.01)
             self._run(seq.on_gps(int(msg.fix_type), int(msg.satellites_visible), now), out)
         elif name == "PARAM_VALUE":
             pid = msg.param_id if isinstance(msg.param_id, str) else bytes(msg.param_id).decode("ascii", "replace")
@@ -361,6 +381,24 @@ class Pilot:
         self._release_lockstep(out)
         return out
 
+    def _baro_height(self, state: VehicleState) -> VehicleState:
+        """``state`` with the barometer height (:mod:`.baro_height`) as z, from the scenario's start on."""
+        baro, stamp = self.baro, self.telemetry.tick_stamp_us
+        if not baro.anchored:
+            if self._t0 is None and self.seq.phase is not _FLY:
+                return state
+            why = baro.anchor(stamp, state.pos_nwu_m[2])
+            self._say("warning" if why else "info", f"height source: {why}; flying the autopilot's z" if why else
+                      f"height source: barometer from here (reference {baro.baro_ref_m:.2f} m, autopilot z "
+                      f"{baro.z_ref_m:.2f} m)")
+            return state
+        was = baro.fallback
+        z = baro.height(stamp, state.pos_nwu_m[2], state.vel_nwu_m_s[2])
+        if baro.fallback is not None and was is None:
+            self._say("warning", f"height source: {baro.fallback}; flying the autopilot's z from here")
+        p = state.pos_nwu_m
+        return dataclasses.replace(state, pos_nwu_m=(p[0], p[1], z))
+
     def _on_state(self, state: VehicleState, now: float, out: list) -> None:
         """A new state sample (a tick): the land detector, the sequence, the answer if streaming."""
         seq = self.seq
@@ -372,7 +410,16 @@ class Pilot:
             self._check_ground_contact(state, now, out)
         if seq.phase is _FLY and self.land is not None:
             self._check_landed(state, now, out)
-        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None)
+        settled, detail = True, ""
+        if phase is _FLY and self.land_at_s is not None and self._t0 is not None \
+                and state.t_s - self._t0 >= self.land_at_s:
+            hold = self._reference(state.t_s - self._t0).pos_nwu_m
+            settled = self.settle.settled(state.t_s, state.vel_nwu_m_s, state.euler_rad, state.pos_nwu_m, hold)
+            detail = self.settle.last
+            if seq.landed_state == px4.MAV_LANDED_STATE_ON_GROUND:  # down already (the estimate was off)
+                settled, detail = True, "the vehicle says it is on the ground"
+        stream = seq.on_tick(state.t_s, now, self.telemetry.stream_rate_hz() if phase is _PRESTREAM else None,
+                             settled, detail)
         self._run(seq.take(), out)
         if stream is not _NO_STREAM:
             self._answer(stream, out)

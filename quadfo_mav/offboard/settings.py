@@ -13,6 +13,7 @@ from typing import Any, Mapping
 
 from ..config import CONFIG_DIR, Choice, ConfigError, Flag, Num, load_yaml, validate, with_overrides
 from ..mavlink.codec import mavlink2
+from .baro_height import HEIGHT_SOURCES
 from .state_machine import SequenceConfig
 from .telemetry import ATTITUDE_SOURCES, POSITION_SOURCES, TICK_RULES
 from .thrust_model import ThrustModelConfig
@@ -99,6 +100,12 @@ SCHEMA = {
     "landing": {
         "handover": Choice(LANDING_HANDOVERS),
         "handover_below_m": Num(0.0, 100.0, unit="m"),
+        "settle_speed_m_s": Num(0.0, 10.0, lo_open=True, unit="m/s"),
+        "settle_agree_m_s": Num(0.0, 10.0, lo_open=True, unit="m/s"),
+        "settle_tilt_deg": Num(0.0, 90.0, lo_open=True, unit="deg"),
+        "settle_timeout_s": Num(0.0, 600.0, unit="s, 0: hand over at once"),
+        "settle_gnss_max_age_s": Num(0.0, 60.0, lo_open=True, unit="s"),
+        "settle_max_error_m": Num(0.0, 100.0, lo_open=True, unit="m"),
     },
     "timeouts": {
         "heartbeat_s": _S, "precheck_s": _S, "ready_s": _S, "rates_s": _S, "prestream_s": _S, "offboard_s": _S, "arm_s": _S,
@@ -116,6 +123,14 @@ SCHEMA = {
         "hold_until_liftoff": Flag(),
         "liftoff_height_m": Num(0.0, 100.0, unit="m"),
         "ramp_s": Num(0.0, 600.0, unit="s (0: off)"),
+    },
+    "estimate": {
+        "height_source": Choice(HEIGHT_SOURCES),
+        "baro_rate_hz": Num(1.0, 1000.0, unit="Hz"),
+        "baro_time_constant_s": Num(0.0, 100.0, lo_open=True, unit="s"),
+        "baro_ground_average_s": Num(0.0, 100.0, lo_open=True, unit="s"),
+        "baro_max_age_s": Num(0.01, 60.0, unit="s"),
+        "baro_max_disagreement_m": Num(0.0, 1000.0, lo_open=True, unit="m"),
     },
     "thrust_model": {
         "hover_thrust": Num(0.0, 1.0, lo_open=True, hi_open=True),
@@ -179,6 +194,9 @@ class OffboardConfig:
         if r["status_hz"] > 0:  # readiness: EKF and pre-arm health, GPS fix (ArduPilot streams nothing unasked)
             reqs.append((mavlink2.MAVLINK_MSG_ID_SYS_STATUS, 1e6 / r["status_hz"]))
             reqs.append((mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, 1e6 / r["status_hz"]))
+        e = self.raw["estimate"]
+        if e["height_source"] == "baro":  # ALTITUDE altitude_monotonic: the barometer's height (baro_height.py)
+            reqs.append((mavlink2.MAVLINK_MSG_ID_ALTITUDE, 1e6 / e["baro_rate_hz"]))
         if position_msg != attitude_msg:
             reqs.append((position_msg, 1e6 / pos_hz))
         reqs.append((attitude_msg, period_us))
@@ -196,7 +214,7 @@ class OffboardConfig:
             command_retries=t["command_retries"], allowed_types=tuple(s["allowed_vehicle_types"]),
             allow_takeover=s["allow_takeover"] if allow_takeover is None else allow_takeover,
             failsafe_action=f["action"], rate_requests=tuple(reqs), duration_s=duration_s, dry_run=dry_run,
-            land_at_s=land_at_s)
+            land_at_s=land_at_s, settle_timeout_s=self.raw["landing"]["settle_timeout_s"])
 
 
 def offboard_from_dict(data: Mapping[str, Any], source: str) -> OffboardConfig:
@@ -219,6 +237,10 @@ def offboard_from_dict(data: Mapping[str, Any], source: str) -> OffboardConfig:
             and r["position_source"] != "ODOMETRY":
         raise ConfigError(f"{source}: key 'telemetry.tick_on' = 'attitude_and_position' is not allowed with "
                           f"ODOMETRY attitude and {r['position_source']} position (their stamps never match)")
+    e = v["estimate"]
+    if e["height_source"] == "baro" and "ALTITUDE" in r["streams_off"]:
+        raise ConfigError(f"{source}: key 'telemetry.streams_off' lists ALTITUDE, which estimate.height_source = "
+                          f"'baro' reads")
     return OffboardConfig(v)
 
 

@@ -16,7 +16,10 @@ What the engine takes per flight and what it does not:
 - the controller design: the NumPy engine runs one batch per design (kind, step and, for PTFSMC, the
   fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed"); the compiled engine
   (``accel="numba"``, :mod:`quadfo_mav.vector.jit_engine`) takes every gain, α included, per flight, so a
-  generation's G gain sets × S samples at one controller period are one batch.
+  generation's G gain sets × S samples at one controller period are one batch;
+- attitude output: the controller wrapped as ``Problem.build`` wraps it, flown with the autopilot's attitude
+  loop every ``attitude_dt_s`` (the engine's :class:`~quadfo_mav.vector.engine.AutopilotAttitudeArrays`; the
+  NumPy path only: the compiled one flies torque output).
 
 On the NumPy path a batch of one is flown as two, as :mod:`quadfo_mav.vector.runs` does: at N = 1 numpy takes a
 SIMD pow for PTTSMM's (3, 1) power terms, which rounds unlike libm's.
@@ -29,15 +32,13 @@ from __future__ import annotations
 
 import math
 import signal
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from ..metrics import compute_metrics
-from ..pools import stop_now
 from . import sample as sampling
-from .evaluate import Problem, failed_row
+from .evaluate import PooledEvaluator, Problem, failed_row
 from .objective import METRICS, flight_metrics
 from .space import start_values
 
@@ -52,15 +53,13 @@ DEFAULT_CHUNK = 64
 
 def unsupported(problem: Problem) -> str | None:
     """Why the batched simulator cannot fly ``problem``'s flights as ``Problem.fly`` does (None: it can)."""
-    if problem.output != "torque":
-        return (f"output {problem.output!r} (the vector engine has no model of the autopilot's attitude loop; "
-                "it flies the controllers' own torque law only)")
     from ..vector.engine import CONTROLLER_ARRAYS
 
     try:
         c = problem.build(start_values(problem.gains, problem.space, problem.controller))
     except (ValueError, ArithmeticError) as e:
         return f"the starting gains do not build ({e})"
+    c = getattr(c, "outer", c)  # attitude output: the autopilot's attitude loop around the controller
     if type(c) not in CONTROLLER_ARRAYS:
         return f"controller {type(c).__name__} (no batched form)"
     ops = getattr(c, "_ops", None)
@@ -95,6 +94,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             ok.append(i)
     v = problem.vehicle
     prof = problem.noise_profile
+    sim_cdt = problem.attitude_dt_s if problem.output == "attitude" else control_dt_s  # as Problem.fly
     for c0 in range(0, len(ok), chunk):
         part = ok[c0:c0 + chunk]
         ctrls = [built[id(flights[i][0])] for i in part]
@@ -114,7 +114,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             noise_seed=[int(s["seed"]) for s in samples],
             sensor_noise=np.array([[sc.sensor_noise[k] for k in ("pos_m", "vel_m_s", "euler_rad", "euler_rate_rad_s")]
                                    for sc in scen]),
-            dt_s=problem.dt_s, control_dt_s=control_dt_s, land_detector=problem.land_detector, escape_m=100.0,
+            dt_s=problem.dt_s, control_dt_s=sim_cdt, land_detector=problem.land_detector, escape_m=100.0,
             record_every=1, record_columns=METRIC_COLUMNS)
         for j, i in enumerate(part):
             m = compute_metrics(res.series(j, scen[j]))
@@ -152,7 +152,7 @@ def _split(items: list, parts: int, boundary) -> list[list]:
     return [p for p in out if p]
 
 
-class VectorEvaluator:
+class VectorEvaluator(PooledEvaluator):
     """The evaluator on the batched simulator (``accel``: its 'numpy' or 'numba' implementation), over ``jobs``
     worker processes (1: in this process). A context manager; the pool lives until :meth:`close`."""
 
@@ -160,13 +160,12 @@ class VectorEvaluator:
         why = unsupported(problem)
         if why:
             raise ValueError(f"the vector engine cannot fly {why}")
-        self.problem, self.jobs, self.chunk, self.accel = problem, max(1, int(jobs)), int(chunk), accel
+        self.chunk, self.accel = int(chunk), accel
         if accel == "numba":  # compiled (or loaded from numba's cache) here, before the workers load it
             from ..vector.jit_engine import warm_up
 
             self.jit_s = warm_up()
-        self._pool = (ProcessPoolExecutor(max_workers=self.jobs, initializer=_init, initargs=(problem,))
-                      if self.jobs > 1 else None)
+        super().__init__(problem, jobs, _init)
 
     def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
         G, S = len(gain_sets), len(samples)
@@ -185,32 +184,12 @@ class VectorEvaluator:
         if self._pool is None:
             rows = [fly_flights(self.problem, cdt, fl, self.chunk, self.accel) for cdt, fl in payload]
         else:
-            try:
-                rows = list(self._pool.map(_task, [p[0] for p in payload], [p[1] for p in payload],
-                                           [self.chunk] * len(payload), [self.accel] * len(payload)))
-            except BaseException:  # Ctrl-C or a killed worker: the batch is lost, the checkpoint is not
-                self.close(abort=True)
-                raise
+            rows = self._map(_task, [p[0] for p in payload], [p[1] for p in payload], [self.chunk] * len(payload),
+                             [self.accel] * len(payload))
         for (_, part), r in zip(tasks, rows):
             for (g, s), row in zip(part, r):
                 out[g, s] = row
         return out
-
-    def close(self, abort: bool = False) -> None:
-        """Stop the workers; ``abort``: at once, without finishing the flights they are flying."""
-        pool, self._pool = self._pool, None
-        if pool is None:
-            return
-        if abort:
-            stop_now(pool)
-        else:
-            pool.shutdown(wait=True)
-
-    def __enter__(self) -> "VectorEvaluator":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def tasks_per_period(jobs: int, periods: int) -> int:

@@ -3,7 +3,7 @@
 - ``numpy``: :func:`quadfo_mav.vector.engine.simulate_flights`, the default install's path and the reference;
 - ``numba``: :func:`quadfo_mav.vector.jit_engine.simulate_flights_jit` (the ``fast`` extra), the same flights
   compiled, each flight with its own fractional orders in one batch;
-- ``auto``: numba where it is installed and can fly the controllers, else numpy.
+- ``auto``: numba where it is installed and can fly the flights (torque output, perfect sensing), else numpy.
 
 Both give the same flights (tests/test_vector_jit.py), so the choice is not part of a campaign's identity: a
 campaign started with one resumes with the other.
@@ -23,9 +23,11 @@ def numba_available() -> bool:
     return True
 
 
-def resolve_accel(name: str | None, controllers: Sequence[Any] = ()) -> tuple[str, str]:
-    """(``numpy`` or ``numba``, one line saying which flies and why) for ``--accel name`` and the controllers
-    (built) that will fly; ConfigError for a name not in :data:`ACCELS` or numba asked for and not possible."""
+def resolve_accel(name: str | None, controllers: Sequence[Any] = (), sensors=None) -> tuple[str, str]:
+    """(``numpy`` or ``numba``, one line saying which flies and why) for ``--accel name``, the controllers
+    (built, as they will fly: attitude output wrapped) and the sensing regime (a SensorConfig or None);
+    ConfigError for a name not in :data:`ACCELS` or numba asked for and not possible (attitude output, the
+    mocap and gps regimes: the compiled path does not cover them, auto then picks numpy and says why)."""
     from ..config import ConfigError
 
     name = name or "auto"
@@ -39,7 +41,7 @@ def resolve_accel(name: str | None, controllers: Sequence[Any] = ()) -> tuple[st
         return "numpy", "batched simulator: NumPy (numba is not installed: pip install 'quadfo-mav[fast]')"
     from .jit_engine import unsupported_reason
 
-    why = unsupported_reason(controllers)
+    why = unsupported_reason(controllers, sensors=sensors)
     if why:
         if name == "numba":
             raise ConfigError(f"--accel numba cannot fly {why}: use --accel numpy")

@@ -10,8 +10,12 @@ does). Python runs once per block of 8192 samples, so the cost is the arithmetic
 Unlike the NumPy engine, the PTFSMC operator bank takes each flight's own fractional orders (α of the
 position and attitude loops): flights of any α share a batch (a CMA-ES generation of G gain sets × S samples
 is one call). Flights whose bank layout the compiled bank cannot round as the reference does
-(:func:`bank_compiles`: some α pairs) are handed to the NumPy engine within the same call. Supported: PTFSMC with ``sumexp`` operators, PTTSMM, the cascade PID; perfect sensing with
-seeded white noise (no ``sensing`` function). :func:`unsupported_reason` says why a call cannot be compiled.
+(:func:`bank_compiles`: some α pairs) are handed to the NumPy engine within the same call. Supported: PTFSMC
+with ``sumexp`` operators, PTTSMM, the cascade PID (its attitude loop as the NumPy engine's
+``attitude_loop_update``, inside the compiled PID stage), torque output, perfect sensing with seeded white noise.
+Not compiled, refused with the reason (the NumPy engine flies them; ``--accel auto`` picks it and says why):
+attitude output (``AutopilotAttitude``), the mocap and gps sensing regimes (``sensors``), a ``sensing`` function.
+:func:`unsupported_reason` says why a call cannot be compiled.
 
 The compiled functions are cached on disk by numba (``cache=True``: ``__pycache__`` beside the module, or
 ``NUMBA_CACHE_DIR``), so only the first run on a machine pays the compilation (:func:`warm_up` times it).
@@ -26,6 +30,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from numba import njit
 
+from ..controllers.autopilot_attitude import AutopilotAttitude
 from ..controllers.pid import CascadePID
 from ..controllers.ptfsmc import ERROR_LIMIT, PTFSMC
 from ..controllers.pttsmm import PTTSMM
@@ -346,18 +351,21 @@ def _pttsmm_rows(ctrls, n):
 
 def _pid_rows(ctrls, n):
     a = PIDArrays(ctrls, n)
+    r = a.attitude  # the attitude P + rate PID (engine.AttitudeLoopArrays, engine.attitude_loop_update)
+    if not np.array_equal(r.dt, a.dt):
+        raise ValueError("no compiled form of a cascade PID whose attitude loop runs at another step")
     G = np.zeros((n, J.PD_SIZE))
     G[:, J.PD_DT] = a.dt
     G[:, J.PD_P_POS:J.PD_P_POS + 3] = a.p_pos.T
     G[:, J.PD_VMAX_XY], G[:, J.PD_VMAX_UP], G[:, J.PD_VMAX_DN] = a.vmax_xy, a.vmax_up, a.vmax_dn
     for o, v in ((J.PD_V_KP, a.v_kp), (J.PD_V_KI, a.v_ki), (J.PD_V_KD, a.v_kd), (J.PD_V_LIM, a.v_lim),
-                 (J.PD_P_ATT, a.p_att), (J.PD_RATE_MAX, a.rate_max), (J.PD_R_KP, a.r_kp), (J.PD_R_KI, a.r_ki),
-                 (J.PD_R_KD, a.r_kd), (J.PD_R_LIM, a.r_lim), (J.PD_SCALE, a.scale)):
+                 (J.PD_P_ATT, r.p_att), (J.PD_RATE_MAX, r.rate_max), (J.PD_R_KP, r.r_kp), (J.PD_R_KI, r.r_ki),
+                 (J.PD_R_KD, r.r_kd), (J.PD_R_LIM, r.r_lim), (J.PD_SCALE, r.scale)):
         G[:, o:o + 3] = v.T
-    G[:, J.PD_V_KF], G[:, J.PD_G], G[:, J.PD_R_KF] = a.v_kf, a.g, a.r_kf
+    G[:, J.PD_V_KF], G[:, J.PD_G], G[:, J.PD_R_KF] = a.v_kf, a.g, r.r_kf
     G[:, J.PD_TV:J.PD_TV + 5] = np.column_stack([a.tv.uc_min, a.tv.tan_tilt, a.tv.t_min, a.tv.t_max, a.tv.m])
-    G[:, J.PD_WEIGHT], G[:, J.PD_T_MAX], G[:, J.PD_T_MIN] = a.weight, a.t_max, a.t_min
-    G[:, J.PD_TL:J.PD_TL + 4] = np.column_stack([a.tl.f_lo, a.tl.f_hi, a.tl.l, a.tl.yaw_k])
+    G[:, J.PD_WEIGHT], G[:, J.PD_T_MAX], G[:, J.PD_T_MIN] = r.weight, r.t_max, r.t_min
+    G[:, J.PD_TL:J.PD_TL + 4] = np.column_stack([r.tl.f_lo, r.tl.f_hi, r.tl.l, r.tl.yaw_k])
     return G, 1, 2
 
 
@@ -378,11 +386,18 @@ def _group_key(c) -> tuple:
     raise TypeError(f"no compiled form of controller {type(c).__name__}")
 
 
-def unsupported_reason(controllers: Sequence[Any], sensing=None) -> str | None:
-    """Why :func:`simulate_flights_jit` cannot fly these flights (None: it can)."""
+def unsupported_reason(controllers: Sequence[Any], sensing=None, sensors=None) -> str | None:
+    """Why :func:`simulate_flights_jit` cannot fly these flights (None: it can). Not compiled (the NumPy engine
+    flies them): a caller's sensing function, the mocap and gps sensing regimes (``sensors``, engine's
+    :mod:`.sensing`), attitude output (``AutopilotAttitude``, engine's ``attitude_loop_update``)."""
     if sensing is not None:
         return "a sensing function (the compiled path has perfect sensing with white noise)"
+    profile = getattr(sensors, "profile", "perfect")
+    if profile != "perfect":
+        return f"sensing profile {profile!r} (the compiled path has perfect sensing with white noise)"
     for c in controllers:
+        if isinstance(c, AutopilotAttitude):
+            return "attitude output (the compiled path flies the controllers' own torque law)"
         if type(c) not in _KIND:
             return f"controller {type(c).__name__}"
         if isinstance(c, PTFSMC) and c.fractional_method != "sumexp":
@@ -419,10 +434,12 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
                          control_dt_s: float | None = None, duration_s: float | None = None,
                          land_detector: LandDetectorConfig | None = None, escape_m: float = 1e3,
                          record_every: int | None = None, record_columns: Sequence[int] | None = None,
-                         sensing: Callable | None = None, meta: Mapping[str, Any] | None = None) -> FlightsResult:
-    """:func:`quadfo_mav.vector.engine.simulate_flights`, compiled (see there for every argument)."""
+                         sensing: Callable | None = None, sensors=None, sensing_preroll_s: float | None = None,
+                         meta: Mapping[str, Any] | None = None) -> FlightsResult:
+    """:func:`quadfo_mav.vector.engine.simulate_flights`, compiled (see there for every argument); ``sensors``
+    only perfect (:func:`unsupported_reason`), ``sensing_preroll_s`` then unused."""
     wall0 = time.perf_counter()
-    why = unsupported_reason(controllers, sensing)
+    why = unsupported_reason(controllers, sensing, sensors)
     if why:
         raise ValueError(f"no compiled form of {why}: use the NumPy engine")
     n_flights = len(controllers)
@@ -524,6 +541,8 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
         if rec_idx[-1] != n - 1:
             rec_idx = np.append(rec_idx, n - 1)
         columns = tuple(range(_NCOL)) if record_columns is None else tuple(int(c) for c in record_columns)
+        if any(not 0 <= c < _NCOL for c in columns):
+            raise ValueError(f"record_columns {columns!r}: columns must lie in 0..{_NCOL - 1}")
         rec = np.empty((rec_idx.shape[0], len(columns), N))
         rec_cols = np.asarray(columns, dtype=np.int64)
     else:
