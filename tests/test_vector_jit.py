@@ -155,8 +155,8 @@ def test_a_campaign_gives_the_same_tables_on_both_implementations(tmp_path, caps
 
 def test_tune_evaluator_on_the_compiled_path_equals_scalar():
     """A CMA-ES-like generation of PTFSMC gain sets, each with its own α, over samples at two controller periods:
-    the compiled evaluator (one batch per period; a bank it cannot compile flies on the NumPy engine) returns
-    the scalar evaluator's metrics."""
+    the compiled evaluator (one batch per period; a bank it cannot compile flies on simulate(), its batch being
+    narrow) returns the scalar evaluator's metrics; auto takes the compiled evaluator at any batch width."""
     from quadfo_mav.tuning import sample as sampling
     from quadfo_mav.tuning.evaluate import ScalarEvaluator
     from quadfo_mav.tuning.vector_evaluate import VectorEvaluator, batch_width, resolve_engine
@@ -170,8 +170,25 @@ def test_tune_evaluator_on_the_compiled_path_equals_scalar():
     compiled = [bank_compiles(problem.build(g, 0.002)._ops) for g in gains]
     assert any(compiled) and not all(compiled)  # both paths: compiled banks, and the NumPy engine's fallback
     ref = ScalarEvaluator(problem, 1).evaluate(gains, samples)
-    with VectorEvaluator(problem, 2, accel="numba") as ev:
-        got = ev.evaluate(gains, samples)
+    import quadfo_mav.tuning.vector_evaluate as ve
+
+    fell_back = []
+    real = ve._fly_narrow_fallbacks
+
+    def spy(*a):
+        left = real(*a)
+        fell_back.append(len(a[3]) - len(left))
+        return left
+    ve._fly_narrow_fallbacks = spy
+    try:
+        with VectorEvaluator(problem, 1, accel="numba") as ev:
+            got = ev.evaluate(gains, samples)
+    finally:
+        ve._fly_narrow_fallbacks = real
+    assert sum(fell_back) == 4 * compiled.count(False)  # each uncompiled gain set's 4 flights, on simulate()
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
-    assert resolve_engine(problem, "vector", batch_width(problem, settings, 1), "numba") == (
+    with VectorEvaluator(problem, 2, accel="numba") as ev:  # the same over two worker processes
+        np.testing.assert_array_equal(ev.evaluate(gains, samples), got)
+    assert batch_width(problem, settings, 1) < ve.MIN_BATCH
+    assert resolve_engine(problem, "auto", batch_width(problem, settings, 1), "numba") == (
         "vector", "tune: vector evaluator (batched simulator, numba)")

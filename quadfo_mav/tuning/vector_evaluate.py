@@ -92,6 +92,8 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             out[i] = failed_row(dur)
         else:
             ok.append(i)
+    if accel == "numba":
+        ok = _fly_narrow_fallbacks(problem, flights, built, ok, out)
     v = problem.vehicle
     prof = problem.noise_profile
     sim_cdt = problem.attitude_dt_s if problem.output == "attitude" else control_dt_s  # as Problem.fly
@@ -117,9 +119,33 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             dt_s=problem.dt_s, control_dt_s=sim_cdt, land_detector=problem.land_detector, escape_m=100.0,
             record_every=1, record_columns=METRIC_COLUMNS)
         for j, i in enumerate(part):
-            m = compute_metrics(res.series(j, scen[j]))
+            m = compute_metrics(res.series(j, scen[j], disturbance=False))
             out[i] = flight_metrics(m, v.torque_max_flu_nm, dur, not math.isnan(res.diverged_at_s[j]))
     return out
+
+
+def _fly_narrow_fallbacks(problem: Problem, flights, built: dict, ok: list[int], out: np.ndarray) -> list[int]:
+    """On the compiled path: fly with simulate() (``Problem.fly``, the scalar evaluator's flight, rows into
+    ``out``) the flights whose PTFSMC bank has no compiled form (jit_engine.bank_compiles: about half of random
+    α pairs) when their design is flown by fewer than :data:`MIN_BATCH` flights, where the NumPy engine would
+    be slower than simulate() (one batch per α). Returns the flights left for the batched call."""
+    import copy
+
+    from ..vector.engine import _group_key
+    from ..vector.jit_engine import bank_compiles
+
+    def ctrl(i):
+        return built[id(flights[i][0])]
+
+    fallback = [i for i in ok if hasattr(ctrl(i), "_ops") and not bank_compiles(ctrl(i)._ops)]
+    keys = [_group_key(ctrl(i)) for i in fallback]
+    narrow = {i for i, key in zip(fallback, keys) if keys.count(key) < MIN_BATCH}
+    for i in narrow:
+        try:
+            out[i] = problem.fly(copy.deepcopy(ctrl(i)), flights[i][1])
+        except (ValueError, ArithmeticError):  # as Problem.evaluate_one: a failed flight
+            out[i] = failed_row(problem.scenario.duration_s)
+    return [i for i in ok if i not in narrow]
 
 
 _PROBLEM: Problem | None = None
@@ -208,9 +234,8 @@ PTFSMC, whose every α is a batch of 2 flights, 2.0 s against 0.46 s (2 s flight
 def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int) -> float:
     """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml).
 
-    Also on the compiled path when α is tuned: it flies every α in one batch, but more than half of random α
-    pairs give operator layouts it does not compile (jit_engine.bank_compiles: 23 of 40 drawn around the
-    starting gains, 18 Dec 2026), and those fly on the NumPy engine, one batch per α."""
+    The NumPy engine's width (:func:`resolve_engine` does not apply it to the compiled path, which flies every
+    α in one batch)."""
     n = len(problem.space)
     pop = settings["optimiser"]["popsize"] or 4 + int(3 * math.log(n))  # cma's default
     rates = settings["sample"]["control_dt_s"] or (problem.control_dt_s,)
@@ -226,7 +251,10 @@ def resolve_engine(problem: Problem, engine: str, width: float | None = None,
     engine wherever :func:`unsupported` has no objection and its batches (``width`` flights, see
     :func:`batch_width`; None: not known) hold at least :data:`MIN_BATCH` flights, else the scalar one; vector
     refuses a problem it cannot fly (ConfigError) rather than fly another. ``accel``: the vector engine's
-    implementation, named in the message."""
+    implementation, named in the message; on the compiled path ('numba') the width rule does not apply: it is
+    faster than simulate() at any width (4.4 against ~50 µs per vehicle-step at N = 1), every α in one batch,
+    and the flights it cannot compile fly on simulate() where their batch would be narrow
+    (:func:`_fly_narrow_fallbacks`), so auto on numba is never slower than the scalar evaluator."""
     from ..config import ConfigError
 
     if engine not in ENGINES:
@@ -234,7 +262,7 @@ def resolve_engine(problem: Problem, engine: str, width: float | None = None,
     why = None if engine == "scalar" else unsupported(problem)
     if engine == "vector" and why:
         raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
-    if engine == "auto" and not why and width is not None and width < MIN_BATCH:
+    if engine == "auto" and not why and width is not None and width < MIN_BATCH and accel != "numba":
         why = (f"batches of {width:.3g} flights (the vector engine is faster than simulate() from about "
                f"{MIN_BATCH} flights per batch: raise optimiser.popsize or sample.size, or force --engine vector)")
         return "scalar", f"tune: scalar evaluator (simulate()); the vector engine would fly {why}"
