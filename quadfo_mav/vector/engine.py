@@ -976,8 +976,10 @@ class FlightsResult:
     """(N, 3) with a sensing regime: each flight's mean position error over the pre-roll's last second
     (simulate()'s ``meta.truth_offset_at_start_m``)."""
 
-    def series(self, i: int, scenario: Scenario, meta: Mapping[str, Any] | None = None) -> TimeSeries:
-        """Flight ``i`` as the TimeSeries simulate() would return (``scenario``: that flight's)."""
+    def series(self, i: int, scenario: Scenario, meta: Mapping[str, Any] | None = None,
+               disturbance: bool = True) -> TimeSeries:
+        """Flight ``i`` as the TimeSeries simulate() would return (``scenario``: that flight's); ``disturbance``
+        False leaves its disturbance out (the metrics do not read it; 15 ms of an 80 s flight's ~75 ms)."""
         if self.record is None:
             raise ValueError("no record: call simulate_flights(..., record_every=k)")
         m = int(self.recorded[i])
@@ -988,7 +990,7 @@ class FlightsResult:
             want = [a] if b is None else list(range(a, b, step))
             if not all(c in at for c in want):
                 return None
-            v = rec[:m, [at[c] for c in want], i].astype(dtype)
+            v = rec[:m, [at[c] for c in want], i].astype(dtype, copy=False)  # a gather: already a copy
             return v[:, 0] if b is None else v
 
         def zeros3(v):
@@ -1023,7 +1025,7 @@ class FlightsResult:
             ref_acc_nwu_m_s2=ref["acc"], ref_yaw_rad=ref["yaw"], euler_sp_rad=cols(16, 19), thrust_n=cols(19),
             torque_flu_nm=cols(20, 23), saturation=cols(23, dtype=np.int64), ctrl_error=cols(28, 34),
             sigma=cols(34, 40), rotor_speed_rad_s=cols(12, 16), rotor_cmd_rad_s=cols(24, 28),
-            disturbance=scenario.disturbance_array(t),
+            disturbance=scenario.disturbance_array(t) if disturbance else None,
             landed=None if self.landed_at_s is None else cols(40, dtype=np.int64), meta=info)
 
 

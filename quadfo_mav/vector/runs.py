@@ -60,7 +60,7 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, float]], ch
         for i, s in enumerate(part[:len(samples[c0:c0 + chunk])]):
             sci = sc.replace(disturbance_scale=sc.disturbance_scale * s["disturbance"],
                              start_pos_nwu_m=tuple(starts[i].tolist()))
-            m = compute_metrics(res.series(i, sci))
+            m = compute_metrics(res.series(i, sci, disturbance=False))
             m["diverged_reason"] = res.reason[i]
             out.append(m)
     return out
