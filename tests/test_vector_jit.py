@@ -90,6 +90,27 @@ def test_same_record_as_the_numpy_engine(name):
     assert np.allclose(b.record, a.record, rtol=0.0, atol=REL * float(np.max(np.abs(a.record))))
 
 
+def test_every_bank_layout_compiles_bit_for_bit():
+    """Random α pairs give operator banks of 4, 5 and 6 groups: the 4-group ones run as the compiled FMA chains,
+    the others as ExpSum's own BLAS products through numba (the "blas" form); all in one batch, each flight's
+    whole record equal to the NumPy engine's (itself simulate()'s, tests/test_vector_engine.py) bit for bit."""
+    from quadfo_mav.vector.jit_engine import bank_form
+    from test_tune_vector import _gain_sets, _problem
+
+    problem, _ = _problem("ptfsmc", duration_s=0.5)
+    gains = _gain_sets(problem, 12, seed=7)
+    ctrls = [problem.build(g, 0.002) for g in gains]
+    groups = {c._ops._hist.shape[0] for c in ctrls}
+    forms = [bank_form(c._ops) for c in ctrls]
+    assert {4, 5, 6} <= groups and {"chain", "blas"} == set(forms)
+    v, n = problem.vehicle, len(ctrls)
+    kw = dict(models=[v] * n, control_dt_s=0.002, dt_s=problem.dt_s, land_detector=problem.land_detector,
+              record_every=1, noise_seed=list(range(n)))
+    a = simulate_flights([copy.deepcopy(c) for c in ctrls], [v] * n, problem.scenario, **kw)
+    b = simulate_flights_jit([copy.deepcopy(c) for c in ctrls], [v] * n, problem.scenario, **kw)
+    assert np.array_equal(a.record, b.record)
+
+
 def test_divergence_is_reported_as_by_the_numpy_engine():
     """A disturbance 300 times the scenario's pushes one flight through the escape bound: same time, reason
     and record length as the NumPy engine's, the other flight unaffected."""
@@ -155,8 +176,8 @@ def test_a_campaign_gives_the_same_tables_on_both_implementations(tmp_path, caps
 
 def test_tune_evaluator_on_the_compiled_path_equals_scalar():
     """A CMA-ES-like generation of PTFSMC gain sets, each with its own α, over samples at two controller periods:
-    the compiled evaluator (one batch per period; a bank it cannot compile flies on simulate(), its batch being
-    narrow) returns the scalar evaluator's metrics; auto takes the compiled evaluator at any batch width."""
+    the compiled evaluator (one batch per period, banks of both compiled forms) returns the scalar evaluator's
+    metrics; auto takes the compiled evaluator at any batch width."""
     from quadfo_mav.tuning import sample as sampling
     from quadfo_mav.tuning.evaluate import ScalarEvaluator
     from quadfo_mav.tuning.vector_evaluate import VectorEvaluator, batch_width, resolve_engine
@@ -166,9 +187,9 @@ def test_tune_evaluator_on_the_compiled_path_equals_scalar():
     samples = sampling.draw(settings["sample"], 4, seed=5)
     gains = _gain_sets(problem, 3)
     assert len({(g["position.alpha"], g["attitude.alpha"]) for g in gains}) == 3
-    from quadfo_mav.vector.jit_engine import bank_compiles
-    compiled = [bank_compiles(problem.build(g, 0.002)._ops) for g in gains]
-    assert any(compiled) and not all(compiled)  # both paths: compiled banks, and the NumPy engine's fallback
+    from quadfo_mav.vector.jit_engine import bank_form
+    forms = [bank_form(problem.build(g, 0.002)._ops) for g in gains]
+    assert "chain" in forms and "blas" in forms  # both compiled forms of the bank in one batch
     ref = ScalarEvaluator(problem, 1).evaluate(gains, samples)
     import quadfo_mav.tuning.vector_evaluate as ve
 
@@ -185,7 +206,7 @@ def test_tune_evaluator_on_the_compiled_path_equals_scalar():
             got = ev.evaluate(gains, samples)
     finally:
         ve._fly_narrow_fallbacks = real
-    assert sum(fell_back) == 4 * compiled.count(False)  # each uncompiled gain set's 4 flights, on simulate()
+    assert sum(fell_back) == 0  # every bank compiles: none left for simulate()
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
     with VectorEvaluator(problem, 2, accel="numba") as ev:  # the same over two worker processes
         np.testing.assert_array_equal(ev.evaluate(gains, samples), got)

@@ -126,18 +126,19 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
 
 def _fly_narrow_fallbacks(problem: Problem, flights, built: dict, ok: list[int], out: np.ndarray) -> list[int]:
     """On the compiled path: fly with simulate() (``Problem.fly``, the scalar evaluator's flight, rows into
-    ``out``) the flights whose PTFSMC bank has no compiled form (jit_engine.bank_compiles: about half of random
-    α pairs) when their design is flown by fewer than :data:`MIN_BATCH` flights, where the NumPy engine would
-    be slower than simulate() (one batch per α). Returns the flights left for the batched call."""
+    ``out``) the flights whose PTFSMC bank has no compiled form (jit_engine.bank_form: Caputo starts; every
+    sumexp bank without them compiles) when their design is flown by fewer than :data:`MIN_BATCH` flights,
+    where the NumPy engine would be slower than simulate() (one batch per α). Returns the flights left for the
+    batched call."""
     import copy
 
     from ..vector.engine import _group_key
-    from ..vector.jit_engine import bank_compiles
+    from ..vector.jit_engine import bank_form
 
     def ctrl(i):
         return built[id(flights[i][0])]
 
-    fallback = [i for i in ok if hasattr(ctrl(i), "_ops") and not bank_compiles(ctrl(i)._ops)]
+    fallback = [i for i in ok if hasattr(ctrl(i), "_ops") and bank_form(ctrl(i)._ops) is None]
     keys = [_group_key(ctrl(i)) for i in fallback]
     narrow = {i for i, key in zip(fallback, keys) if keys.count(key) < MIN_BATCH}
     for i in narrow:

@@ -29,6 +29,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from numba import njit
+from threadpoolctl import threadpool_limits
 
 from ..controllers.autopilot_attitude import AutopilotAttitude
 from ..controllers.pid import CascadePID
@@ -58,6 +59,7 @@ def fly_block(i0, i1, n, every, record_every, kind, sub, h, dt_s, escape_m,
               X, P, A, G, Fs, Z, dscale, dist, ref_k, ref_s, starts, prev, delta, prev_yaw, dyaw, start_yaw,
               noise, noisy, tick0,
               tmpl, W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, ngb, put, gstart, grun, S, st,
+              blas, Wf, PQf, decf, dims, putf, SB,
               has_land, ld_cfg, ld_tmax, ld_ground, D, landed_at,
               omega, last_thrust, ctrl, landed_row, alive, div_i, reason, rec, rec_cols, record):
     """Advance every live flight from sample i0 to i1 (exclusive); one step of one flight, in order:
@@ -120,6 +122,7 @@ def fly_block(i0, i1, n, every, record_every, kind, sub, h, dt_s, escape_m,
                         Z[j, :] = 0.0
                         if kind == 0:
                             S[j] = 0.0
+                            SB[j] = 0.0
                             st[j, 0], st[j, 1] = 0, 0
                         if math.isnan(landed_at[j]):
                             landed_at[j] = t
@@ -130,7 +133,8 @@ def fly_block(i0, i1, n, every, record_every, kind, sub, h, dt_s, escape_m,
                     if kind == 0:
                         J.ptfsmc_update(G[j], sub, Fs[j], W[t_], nzr[t_], nnz[t_], pick[t_], npick[t_], gcol[t_],
                                         PQT[t_], decay[t_], kb[t_], ngb[t_], put[t_], gstart[t_], grun[t_], S[j], st[j], H,
-                                        tmp, meas, ref, row)
+                                        tmp, meas, ref, row, blas[t_], Wf[t_], PQf[t_], decf[t_], dims[t_], putf[t_],
+                                        SB[j])
                     elif kind == 1:
                         J.pttsmm_update(G[j], sub, Fs[j], meas, ref, row)
                     else:
@@ -204,11 +208,20 @@ def _dot_rule(A, B):
 
 
 _ROUNDING_OK: dict = {}
+_BLAS_SHAPES = ((5, 103, 15), (5, 113, 15), (6, 101, 18), (87, 20, 15), (75, 12, 18))
+"""Products of the BLAS bank form (history: groups × rows @ rows × columns; update: exponentials × slots @
+slots × columns) for layouts of 5 and 6 groups."""
+
+
+@njit(**J._JIT)
+def _numba_dot(a, b):
+    return np.dot(a, b)
 
 
 def check_bank_rounding(shapes=((2, 87, 12), (75, 8, 12), (4, 90, 12), (73, 16, 12)), trials: int = 3) -> bool:
     """Whether this machine's BLAS (numpy's, one thread) rounds the operator bank's products as the compiled
-    bank does; on False the compiled path still runs, equal to the NumPy path only to rounding."""
+    bank does: as the FMA chains, and as numba's own BLAS (the BLAS form); on False the compiled path still
+    runs, equal to the NumPy path only to rounding."""
     from threadpoolctl import threadpool_limits
 
     key = tuple(shapes)
@@ -220,6 +233,10 @@ def check_bank_rounding(shapes=((2, 87, 12), (75, 8, 12), (4, 90, 12), (73, 16, 
                 for _ in range(trials):
                     a, b = rng.standard_normal((m, k)), rng.standard_normal((k, c))
                     ok &= bool(np.array_equal(np.dot(a, b), _dot_rule(a, b)))
+            for m, k, c in _BLAS_SHAPES:  # the BLAS form: numba's BLAS (scipy's) against numpy's
+                for _ in range(trials):
+                    a, b = rng.standard_normal((m, k)), rng.standard_normal((k, c))
+                    ok &= bool(np.array_equal(np.dot(a, b), _numba_dot(a, b)))
         _ROUNDING_OK[key] = ok
         if not ok:
             warnings.warn("this machine's BLAS rounds the PTFSMC operator products unlike the compiled bank: "
@@ -228,15 +245,27 @@ def check_bank_rounding(shapes=((2, 87, 12), (75, 8, 12), (4, 90, 12), (73, 16, 
 
 
 def bank_compiles(t) -> bool:
-    """Whether the compiled bank reproduces ExpSum ``t``'s rounding: sumexp without Caputo starts, two slots per
-    term and at most two terms per column (the four-slot chain of jit_stages.bank_commit), and an even number of
-    operator groups (the history product's rows; an odd last row sums in another order, not reproduced). Odd
+    """Whether the compiled FMA chains reproduce ExpSum ``t``'s rounding: sumexp without Caputo starts, two slots
+    per term and at most two terms per column (the four-slot chain of jit_stages.bank_commit), and an even number
+    of operator groups (the history product's rows; an odd last row sums in another order, not reproduced). Odd
     counts happen where the kernels of I^α and D^(1−α) of one α differ in their last bits, which splits σ's
     columns (measured: α = (0.3531, 0.5855) at 2 ms gives 5 groups)."""
     if not hasattr(t, "_w_slot") or t._any_caputo:
         return False
     ng, kk = t._hist.shape[0], t._pq_slot[0].shape[1]
     return ng % 2 == 0 and ng <= 4 and kk == 4 * ng
+
+
+def bank_form(t) -> str | None:
+    """How the compiled path runs ExpSum ``t``: 'chain' (:func:`bank_compiles`: its own FMA chains, fastest),
+    'blas' (any other sumexp bank without Caputo starts: the same two BLAS products as ExpSum, through numba's
+    BLAS, which :func:`check_bank_rounding` checks rounds as numpy's), or None (no compiled form: the NumPy
+    engine flies it)."""
+    if bank_compiles(t):
+        return "chain"
+    if hasattr(t, "_w_slot") and not t._any_caputo:
+        return "blas"
+    return None
 
 
 def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
@@ -248,17 +277,40 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
         key = (c.gains["position"]["alpha"], c.gains["attitude"]["alpha"])
         tmpl[i] = templates.setdefault(key, (len(templates), c._ops))[0]
     ops = [o for _, o in templates.values()]
-    if not all(bank_compiles(t) for t in ops):
-        raise ValueError("no compiled form of these PTFSMC operators (sumexp banks without Caputo starts, an "
-                         "even number of operator groups of at most two terms per column)")
-    C = ops[0]._s.shape[1]
-    if any(t._s.shape[1] != C or t.inputs != 18 or t.channels != 12 for t in ops):
+    forms = [bank_form(t) for t in ops]
+    if None in forms:
+        raise ValueError("no compiled form of these PTFSMC operators (sumexp banks without Caputo starts)")
+    chain = [t for t, f in zip(ops, forms) if f == "chain"] or ops[:0]
+    if any(t.inputs != 18 or t.channels != 12 for t in ops):
+        raise ValueError("PTFSMC operator banks of another layout than 18 inputs, 12 channels")
+    C = chain[0]._s.shape[1] if chain else 1
+    if any(t._s.shape[1] != C for t in chain):
         raise ValueError("PTFSMC operator banks of different layouts cannot share a compiled batch")
     T = len(ops)
-    R = max(t._s.shape[0] for t in ops)
-    K = max(t._u.shape[0] for t in ops)
-    KK = max(t._pq_slot[0].shape[1] for t in ops)
-    NG = max(t._hist.shape[0] for t in ops)
+    R = max((t._s.shape[0] for t in chain), default=1)
+    K = max((t._u.shape[0] for t in chain), default=1)
+    KK = max((t._pq_slot[0].shape[1] for t in chain), default=1)
+    NG = max((t._hist.shape[0] for t in chain), default=1)
+    # the BLAS form's arrays: each template's own matrices, flat (jit_stages.blas_history, blas_commit)
+    blas = np.array([f == "blas" for f in forms], dtype=np.bool_)
+    dims = np.zeros((T, 5), dtype=np.int64)
+    for ti, t in enumerate(ops):
+        dims[ti] = t._u.shape[0], t._pq_slot[0].shape[1], t._s.shape[0], t._s.shape[1], t._hist.shape[0]
+    bt = [ti for ti in range(T) if blas[ti]]
+    nw = max([int(dims[ti, 4] * dims[ti, 2]) for ti in bt], default=1)
+    npq = max([int(dims[ti, 0] * dims[ti, 1]) for ti in bt], default=1)
+    nkc = max([int(dims[ti, 0] * dims[ti, 3]) for ti in bt], default=1)
+    nsb = max([int(dims[ti, 2] * dims[ti, 3]) for ti in bt], default=1)
+    Wf, PQf = np.zeros((T, 2, nw)), np.zeros((T, 2, npq))
+    decf = np.zeros((T, nkc))
+    putf = np.zeros((T, 2, 18), dtype=np.int64)
+    for ti in bt:
+        t = ops[ti]
+        for p in (0, 1):
+            Wf[ti, p, :t._w_slot[p].size] = t._w_slot[p].ravel()
+            PQf[ti, p, :t._pq_slot[p].size] = t._pq_slot[p].ravel()
+            putf[ti, p] = t._put_slot[p]
+        decf[ti, :t._decay.size] = t._decay.ravel()
     W = np.zeros((T, 2, NG, R))
     nzr = np.zeros((T, 2, NG, R), dtype=np.int64)
     nnz = np.zeros((T, 2, NG), dtype=np.int64)
@@ -273,6 +325,9 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
     gstart = np.zeros((T, 18))
     grun = np.zeros((T, 18))
     for ti, t in enumerate(ops):
+        _channel_picks(t, pick, npick, ti)
+        if blas[ti]:
+            continue
         r, k = t._s.shape[0], t._u.shape[0]
         ng, kk = t._hist.shape[0], t._pq_slot[0].shape[1]
         kb[ti], ngb[ti] = k, ng
@@ -287,23 +342,31 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
             rows, cols = np.unravel_index(np.asarray(t._put_slot[p]), t._s.shape)
             put[ti, p, :, 0], put[ti, p, :, 1] = rows, cols
         decay[ti, :, :k] = t._decay.T
-        for c in range(12):
-            ent = [(int(j) // cols_h, int(j) % cols_h) for j in np.flatnonzero(t._mix[c])]
-            if not 1 <= len(ent) <= 2:
-                raise ValueError("operator layout: a channel of more than two columns")
-            npick[ti, c] = len(ent)
-            for e, (g, at) in enumerate(ent):
-                if not g * (C // ng) <= at < (g + 1) * (C // ng):
-                    raise ValueError("operator layout: a channel reads another group's column")
-                pick[ti, c, e] = (g, at)
-        gstart[ti], grun[ti] = t._start, t._running
         cm = C // ng
         for g in range(ng):
             gcol[ti, g] = g * cm, (g + 1) * cm
         if ng > 4:
             raise ValueError("no compiled form of more than 4 operator groups (scratch rows)")
+    for ti, t in enumerate(ops):
+        gstart[ti], grun[ti] = t._start, t._running
     PQT = np.ascontiguousarray(PQ.transpose(0, 1, 3, 2))
-    return tmpl, (W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, ngb, put, gstart, grun), (R, C)
+    return (tmpl, (W, nzr, nnz, pick, npick, gcol, PQT, decay, kb, ngb, put, gstart, grun),
+            (blas, Wf, PQf, decf, dims, putf), (R, C, nsb))
+
+
+def _channel_picks(t, pick, npick, ti: int) -> None:
+    """Each channel's one or two (group, column) entries of ExpSum ``t``'s history matrix (its ``_mix``)."""
+    ng, C = t._hist.shape[0], t._s.shape[1]
+    cols_h = t._hist.shape[1]
+    for c in range(12):
+        ent = [(int(j) // cols_h, int(j) % cols_h) for j in np.flatnonzero(t._mix[c])]
+        if not 1 <= len(ent) <= 2:
+            raise ValueError("operator layout: a channel of more than two columns")
+        npick[ti, c] = len(ent)
+        for e, (g, at) in enumerate(ent):
+            if not g * (C // ng) <= at < (g + 1) * (C // ng):
+                raise ValueError("operator layout: a channel reads another group's column")
+            pick[ti, c, e] = (g, at)
 
 
 # ========================================================================================= gains rows
@@ -374,9 +437,9 @@ _ROWS: dict[type, Callable] = {PTFSMC: _ptfsmc_rows, PTTSMM: _pttsmm_rows, Casca
 
 def _group_key(c) -> tuple:
     """Flights of one compiled batch: one kind, step and (PTFSMC) operator method and options; α may differ.
-    PTFSMC flights whose bank does not compile (:func:`bank_compiles`) are keyed for the NumPy engine."""
+    PTFSMC flights whose bank has no compiled form (:func:`bank_form`) are keyed for the NumPy engine."""
     if isinstance(c, PTFSMC):
-        if not bank_compiles(c._ops):
+        if bank_form(c._ops) is None:
             return ("numpy",)
         return ("ptfsmc", c.fractional_method, repr(c.fractional_options), c.dt_s)
     if isinstance(c, PTTSMM):
@@ -494,8 +557,9 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
     Z = np.zeros((N, J.PS_SIZE))
     if kind == 0:
         check_bank_rounding()
-        tmpl, bank, (R, C) = _bank_layout(controllers)
-        S = np.zeros((N, C, R))  # ExpSum's S transposed, per flight
+        tmpl, bank, bank_blas, (R, C, nsb) = _bank_layout(controllers)
+        S = np.zeros((N, C, R))  # ExpSum's S transposed, per flight (the FMA chains)
+        SB = np.zeros((N, nsb))  # ExpSum's S, flat, per flight (the BLAS form)
     else:
         tmpl = np.zeros(N, dtype=np.int64)
         bank = (np.zeros((1, 2, 1, 1)), np.zeros((1, 2, 1, 1), dtype=np.int64), np.zeros((1, 2, 1), dtype=np.int64),
@@ -504,6 +568,9 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
                 np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.int64),
                 np.zeros((1, 2, 18, 2), dtype=np.int64), np.zeros((1, 18)), np.zeros((1, 18)))
         S = np.zeros((N, 1, 1))
+        bank_blas = (np.zeros(1, dtype=np.bool_), np.zeros((1, 2, 1)), np.zeros((1, 2, 1)), np.zeros((1, 1)),
+                     np.zeros((1, 5), dtype=np.int64), np.zeros((1, 2, 18), dtype=np.int64))
+        SB = np.zeros((N, 1))
     st = np.zeros((N, 2), dtype=np.int64)
     Rf = _References(scenario, starts)
     W_ = len(Rf.times)
@@ -551,23 +618,24 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
         rec_cols = np.zeros(1, dtype=np.int64)
         rec_idx = np.zeros(0, dtype=np.int64)
     h = (dt_s, 0.5 * dt_s, dt_s / 6.0)
-    for b0 in range(0, n, _BLOCK):
-        if not alive.any():
-            break
-        b1 = min(n, b0 + _BLOCK)
-        dist = np.ascontiguousarray(base.disturbance_array(np.arange(b0, b1) * dt_s))
-        tick0 = -(-b0 // every)
-        ticks = (np.arange(tick0 * every, b1, every) * dt_s).tolist()
-        ref_k, ref_s = _reference_ticks(Rf, ticks)
-        if noisy:
-            noise = np.stack([r.standard_normal((len(ticks), 12)) * s for r, s in zip(rngs, scale)], axis=1)
-        else:
-            noise = np.zeros((1, 1, 12))
-        fly_block(b0, b1, n, every, record_every or 1, kind, sub, h, dt_s, escape_m,
-                  X, P, A, G, Fs, Z, dscale, dist, ref_k, ref_s, starts, prev, delta, prev_yaw, dyaw,
-                  float(scenario.start_yaw_rad), noise, noisy, tick0, tmpl, *bank, S, st,
-                  has_land, ld_cfg, ld_tmax, ld_ground, D, landed_at,
-                  omega, last_thrust, ctrl, landed_row, alive, div_i, reason, rec, rec_cols, record)
+    with threadpool_limits(1, user_api="blas"):  # the BLAS bank form rounds as ExpSum's on one thread
+        for b0 in range(0, n, _BLOCK):
+            if not alive.any():
+                break
+            b1 = min(n, b0 + _BLOCK)
+            dist = np.ascontiguousarray(base.disturbance_array(np.arange(b0, b1) * dt_s))
+            tick0 = -(-b0 // every)
+            ticks = (np.arange(tick0 * every, b1, every) * dt_s).tolist()
+            ref_k, ref_s = _reference_ticks(Rf, ticks)
+            if noisy:
+                noise = np.stack([r.standard_normal((len(ticks), 12)) * s for r, s in zip(rngs, scale)], axis=1)
+            else:
+                noise = np.zeros((1, 1, 12))
+            fly_block(b0, b1, n, every, record_every or 1, kind, sub, h, dt_s, escape_m,
+                      X, P, A, G, Fs, Z, dscale, dist, ref_k, ref_s, starts, prev, delta, prev_yaw, dyaw,
+                      float(scenario.start_yaw_rad), noise, noisy, tick0, tmpl, *bank, S, st, *bank_blas, SB,
+                      has_land, ld_cfg, ld_tmax, ld_ground, D, landed_at,
+                      omega, last_thrust, ctrl, landed_row, alive, div_i, reason, rec, rec_cols, record)
     diverged_at = np.where(alive, np.nan, div_i * dt_s)
     if record:
         recorded = np.searchsorted(rec_idx, div_i, side="left").astype(np.int64)

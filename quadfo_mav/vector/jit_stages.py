@@ -330,6 +330,48 @@ def bank_commit(x, PQT, decay, k, ng, put, S, st):
                     S[col, r] = 0.0
 
 
+# The same bank on numba's own BLAS (scipy's OpenBLAS; jit_engine.check_bank_rounding checks that it rounds
+# as numpy's): for layouts whose products the chains above do not reproduce (an odd number of operator groups,
+# one term per column). The flight's state is ExpSum's S itself, row-major, flat (``Sf[:R * C]``); W, PQ and
+# the decays are the template's, flat, cut to its own shapes, so each product is ExpSum's, call for call.
+@njit(**_JIT)
+def blas_history(Wf, dims, slot, Sf, pick, npick, hs):
+    """ExpSum.history into ``hs``: ``W[slot] @ S`` as ExpSum computes it, then each channel's picked entries.
+    ``dims`` = (k, kk, R, C, groups)."""
+    R, C, ng = dims[2], dims[3], dims[4]
+    H = np.dot(Wf[slot, :ng * R].reshape((ng, R)), Sf[:R * C].reshape((R, C)))
+    for c in range(hs.shape[0]):
+        v = H[pick[c, 0, 0], pick[c, 0, 1]]
+        if npick[c] == 2:
+            v = v + H[pick[c, 1, 0], pick[c, 1, 1]]
+        hs[c] = v
+
+
+@njit(**_JIT)
+def blas_commit(x, PQf, decf, dims, putf, Sf, st):
+    """ExpSum.commit without Caputo starts: ``x`` into the slot rows, then ``U <- U * E + PQ[slot] @ slots``
+    (ExpSum's ``u *= decay; u += PQ @ slots``: two roundings per element). ``putf[slot, i]``: flat index of
+    input i in S."""
+    slot = st[0]
+    for i in range(x.shape[0]):
+        Sf[putf[slot, i]] = x[i]
+    st[0] = 1 - slot
+    if st[1] == 0:
+        st[1] = 1
+        return
+    k, kk, R, C = dims[0], dims[1], dims[2], dims[3]
+    S = Sf[:R * C].reshape((R, C))
+    tmp = np.dot(PQf[slot, :k * kk].reshape((k, kk)), S[k:k + kk])
+    for r in range(k):
+        for c in range(C):
+            S[r, c] = S[r, c] * decf[r * C + c] + tmp[r, c]
+    st[1] += 1
+    if (st[1] & 255) == 0:
+        for q in range(k * C):
+            if abs(Sf[q]) < _FLUSH_BELOW:
+                Sf[q] = 0.0
+
+
 # ================================================================================================ PTFSMC
 # gains row of the sliding-mode controllers: λ (11), 1/b (3), arm, g, thrust-vector (5), torque (4), filter (5)
 SM_LAM, SM_IB, SM_ARM, SM_G, SM_TV, SM_TL, SM_F = 0, 11, 14, 15, 16, 21, 25
@@ -341,9 +383,10 @@ FS_SIZE = SM_SIZE + 48
 
 @njit(**_JIT)
 def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQT, decay, k, ng, put, start, running, S, st, H,
-                  tmp, meas, ref, out):
+                  tmp, meas, ref, out, blas, Wf, PQf, decf, dims, putf, Sf):
     """PTFSMC.update for one flight (engine.ptfsmc_update); writes the control row ``out`` (24,).
-    ``H`` (4, columns), ``tmp`` (48,): scratch."""
+    ``H`` (4, columns), ``tmp`` (48,): scratch. ``blas``: the bank on BLAS (``Wf`` .. ``Sf``: blas_history,
+    blas_commit), else on the FMA chains (``W`` .. ``S``)."""
     L = 1e3  # quadfo_mav.controllers.ptfsmc.ERROR_LIMIT (checked at import of jit_engine)
     pos, vel, eul, rate, om = meas[0:3], meas[3:6], meas[6:9], meas[9:12], meas[12]
     psi_d = inside(ref[9], -L, L, 0.0)
@@ -361,7 +404,10 @@ def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQT, decay, k, ng, 
     for i in range(6):
         de[i] = clip(de[i], L)
 
-    bank_history(W, nzr, nnz, pick, npick, gcol, S, st[0], H, hs)
+    if blas:
+        blas_history(Wf, dims, st[0], Sf, pick, npick, hs)
+    else:
+        bank_history(W, nzr, nnz, pick, npick, gcol, S, st[0], H, hs)
     gain = start if st[1] == 0 else running
     f, g, w = x[0:6], x[6:12], x[12:18]
     for c in range(6):
@@ -374,7 +420,10 @@ def ptfsmc_update(G, sub, F, W, nzr, nnz, pick, npick, gcol, PQT, decay, k, ng, 
         w[c] = math.copysign(G[FS_KS + c] * (a ** G[FS_S1 + c] + a ** G[FS_S2 + c]) + G[FS_H + c], sig) \
             if a > 0.0 else 0.0
         v[c] = hs[6 + c] + gain[12 + c] * w[c]
-    bank_commit(x, PQT, decay, k, ng, put, S, st)
+    if blas:
+        blas_commit(x, PQf, decf, dims, putf, Sf, st)
+    else:
+        bank_commit(x, PQT, decay, k, ng, put, S, st)
 
     lam = G[SM_LAM:SM_LAM + 11]
     gam = G[FS_GAM:FS_GAM + 6]
