@@ -250,3 +250,25 @@ def test_never_outputs_nan_for_finite_inputs(pos, vel, eul, rates, om, rpos, rve
 
 
 _CTRLS = {name: build_controller(name, P, DT) for name in CONTROLLERS}
+
+
+def test_the_disturbance_profile_is_sampled_once_per_scenario():
+    """sample_disturbance remembers a scenario's bound profile (every gain set of a tune is designed for the
+    same one): the same read-only samples again, another scenario or step sampled anew, a plain function
+    every time; a controller built twice gets the same switching gains."""
+    from quadfo_mav.controllers.switching_gain import sample_disturbance
+    from quadfo_mav.experiment import prepare
+
+    sc = prepare(controllers=["ptfsmc"], duration_s=2.0).scenario
+    a = sample_disturbance(sc.disturbance, 1e-3, 2.0)
+    assert sample_disturbance(sc.disturbance, 1e-3, 2.0) is a and not a.flags.writeable
+    assert np.array_equal(a, [sc.disturbance(k * 1e-3) for k in range(2001)])
+    other = sc.replace(disturbance_scale=2.0)
+    b = sample_disturbance(other.disturbance, 1e-3, 2.0)
+    assert b is not a and np.array_equal(b, 2.0 * a)
+    assert sample_disturbance(sc.disturbance, 2e-3, 2.0).shape == (1001, 6)
+    f = lambda t: sc.disturbance(t)  # noqa: E731
+    assert sample_disturbance(f, 1e-3, 2.0) is not sample_disturbance(f, 1e-3, 2.0)
+    v = load_vehicle()
+    c1, c2 = (build_controller("ptfsmc", v, 0.004, disturbance=sc.disturbance, duration_s=2.0) for _ in range(2))
+    assert c1.switching_gain == c2.switching_gain

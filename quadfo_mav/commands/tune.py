@@ -34,12 +34,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", default="1", metavar="J", help="worker processes (default 1)")
     parser.add_argument("--engine", default="auto", metavar="auto|vector|scalar",
                         help="simulator of the evaluations: vector (batched) or scalar (simulate()); auto (default): "
-                             "vector wherever it can fly the problem (torque output) in batches of >= 32 flights, "
-                             "else scalar")
+                             "vector wherever it can fly the problem, on the compiled path always, on the NumPy "
+                             "path in batches of >= 32 flights; else scalar")
     parser.add_argument("--accel", default="auto", metavar="auto|numpy|numba",
                         help="the vector engine's implementation: numpy, numba (compiled: every gain set's fractional "
                              "orders in one batch; pip install 'quadfo-mav[fast]'), auto (default: numba where "
-                             "installed); same results")
+                             "installed and it can fly the problem: torque output); same results")
     parser.add_argument("--config", metavar="FILE", help="a --config file to start from (its gains, vehicle, scenario)")
     parser.add_argument("--tuning", metavar="FILE", help="partial config/tuning.yaml: flight, sample, objective, optimiser")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory (also the checkpoint)")

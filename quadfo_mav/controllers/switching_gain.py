@@ -42,14 +42,33 @@ Disturbance = Callable[[float], Sequence[float]]
 
 
 def sample_disturbance(disturbance: Disturbance, dt_s: float, duration_s: float) -> np.ndarray:
-    """The profile at ``t = k·dt`` for ``k = 0 .. round(duration/dt)``, shape (n, 6)."""
+    """The profile at ``t = k·dt`` for ``k = 0 .. round(duration/dt)``, shape (n, 6), read-only.
+
+    Remembered for the last few profiles of a bound method (``Scenario.disturbance``): a tuning run designs
+    every gain set for the same nominal scenario, and sampling an 80 s profile point by point cost 0.6 s per
+    design, 85 % of a compiled evaluation (cProfile, 18 Dec 2026). Any other callable is sampled every time."""
+    owner = getattr(disturbance, "__self__", None)
+    key = None if owner is None else (id(owner), getattr(disturbance, "__func__", None), float(dt_s),
+                                      float(duration_s))
+    hit = _SAMPLED.get(key) if key is not None else None
+    if hit is not None and hit[0] is owner:
+        return hit[1]
     n = int(round(duration_s / dt_s)) + 1
     out = np.empty((n, 6))
     for k in range(n):
         out[k] = disturbance(k * dt_s)
     if not np.all(np.isfinite(out)):
         raise ValueError("the disturbance profile returned non-finite values")
+    out.setflags(write=False)
+    if key is not None:
+        if len(_SAMPLED) >= 8:
+            _SAMPLED.pop(next(iter(_SAMPLED)))
+        _SAMPLED[key] = (owner, out)  # holding the owner keeps its id from being reused
     return out
+
+
+_SAMPLED: dict = {}
+"""(id of the profile's owner, function, dt, duration) -> (owner, samples): :func:`sample_disturbance`'s memory."""
 
 
 JUMP_RATE = 100.0
