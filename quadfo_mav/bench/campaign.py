@@ -5,11 +5,12 @@
   paper scenario with PTFSMC at 1 kHz (plant and control), mass 0.8-1.2 and disturbance 0-1.5 sampled.
   The figure is the aggregate real-time factor, flights × simulated s / wall s, including the pool's
   start-up, the metrics and the tables (what a campaign waits for). One whole 80 s flight per core.
-- ``rtf_campaign_batched``: the batched engine's campaign (issue 12, part 2): 1,000 flights of the 80 s paper
-  scenario with PTFSMC at 1 kHz, sampled mass, inertia, motor time constant, disturbance and start, split
-  over one process per core (:func:`quadfo_mav.bench.vector.campaign`); beside it the batched engine's
-  vehicle-steps per second and memory for N = 1, 64, 1024 and 8192 flights in one process
-  (:func:`quadfo_mav.bench.vector.measure`). "Not measured" with the reason where that module is missing.
+- ``rtf_campaign_batched``: the batched engine's campaign (issue 12, part 2): 1,000 flights of the paper
+  scenario (its first seconds: :data:`BATCHED_CAMPAIGN`) with PTFSMC at 1 kHz, sampled mass, inertia, motor
+  time constant, disturbance and start, split over one process per core
+  (:func:`quadfo_mav.bench.vector.campaign`); beside it the batched engine's vehicle-steps per second and
+  memory for N = 1, 64, 1024 and 8192 flights in one process (:func:`quadfo_mav.bench.vector.measure`).
+  "Not measured" with the reason where that module is missing.
 
 Both are also given in floor steps (:mod:`.floor`) by the bench: wall µs per vehicle-step / the floor.
 """
@@ -25,11 +26,14 @@ from pathlib import Path
 
 BATCHED = "quadfo_mav.bench.vector"
 """The batched engine's benchmark module (``campaign(flights, duration_s, workers)``, ``measure(sizes, duration_s)``)."""
-BATCHED_CAMPAIGN = {False: (1000, 8.0), True: (8, 0.5)}
-"""(flights, simulated s per flight) of the batched campaign: (full, quick). The full bench flies the first 8 s
-of the paper scenario, a tenth, so that it fits its 3 minutes (the whole 80 s campaign takes about 330 s of
-CPU on 2 idle cores, docs/performance.md); the aggregate rate per vehicle-step is the figure, and
-``quadfo_mav.bench.vector.campaign(flights=1000, duration_s=80.0)`` measures the whole one."""
+BATCHED_CAMPAIGN = {False: (1000, 2.0), True: (8, 0.5)}
+"""(flights, simulated s per flight) of the batched campaign on the NumPy path: (full, quick). The full bench
+flies 1 000 flights of the first 2 s of the paper scenario so that the whole bench fits its 3 minutes (at
+8 s this campaign alone took 45 s of the bench's 209 s, load 2-4, 18 Dec 2026 19:35 UTC); the figure is a
+rate per vehicle-step (1 000 flights, 2 M vehicle-steps per worker), and
+``quadfo_mav.bench.vector.campaign(flights=1000, duration_s=80.0)`` measures the whole 80 s one."""
+BATCHED_CAMPAIGN_COMPILED = {False: (1000, 4.0), True: (8, 0.5)}
+"""The same on the compiled path (--accel numba), 4 s per flight (23 s at 8 s in that bench)."""
 BATCHED_SIZES = {False: ((1, 64, 1024, 8192), (1.0, 1.0, 0.25, 0.1)), True: ((1, 64), (0.2, 0.2))}
 """(N flights in one batch, simulated s for each N) of the vehicle-steps/s table: enough steps for a
 stable rate at each N, no more (8192 flights x 0.1 s is 819,200 vehicle-steps)."""
@@ -101,7 +105,7 @@ def batched(quick: bool) -> tuple[dict | None, str]:
         "peak_mb_by_n": {n: r["peak_mb"] for n, r in by_n.items()},
         "simulated_s_by_n": {n: r["simulated_s"] for n, r in by_n.items()},
         "source": {"campaign": c, "measure": m},
-        "numba": _batched_numba(mod, flights, duration, workers, sizes, durations),
+        "numba": _batched_numba(mod, *BATCHED_CAMPAIGN_COMPILED[quick], workers, sizes, durations),
     }, ""
 
 
