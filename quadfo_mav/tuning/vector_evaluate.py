@@ -13,13 +13,17 @@ What the engine takes per flight and what it does not:
 - disturbance scale, start offset, sensor-noise level and noise seed: per flight;
 - the controller period (``sample.control_dt_s`` cycles 250 / 500 Hz) and the sensing profile
   (``sample.sensors``): one of each per engine call, so the flights are split by the pair first;
-- the controller design: the engine itself runs one batch per design (kind, step and, for PTFSMC, the
-  fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed");
+- the controller design: the NumPy engine runs one batch per design (kind, step and, for PTFSMC, the
+  fractional orders α: each tuned α is a batch of its own, see docs/tuning.md "Speed"); the compiled engine
+  (``accel="numba"``, :mod:`quadfo_mav.vector.jit_engine`) takes every gain, α included, per flight, so a
+  generation's G gain sets × S samples at one controller period are one batch (perfect sensing: a sensed
+  profile's flights fly on NumPy);
 - attitude output: the controller wrapped as ``Problem.build`` wraps it, flown with the autopilot's attitude
-  loop every ``attitude_dt_s`` (the engine's :class:`~quadfo_mav.vector.engine.AutopilotAttitudeArrays`).
+  loop every ``attitude_dt_s`` (the engine's :class:`~quadfo_mav.vector.engine.AutopilotAttitudeArrays`; the
+  NumPy path only: the compiled one flies torque output).
 
-A batch of one is flown as two, as :mod:`quadfo_mav.vector.runs` does: at N = 1 numpy takes a SIMD pow for
-PTTSMM's (3, 1) power terms, which rounds unlike libm's.
+On the NumPy path a batch of one is flown as two, as :mod:`quadfo_mav.vector.runs` does: at N = 1 numpy takes a
+SIMD pow for PTTSMM's (3, 1) power terms, which rounds unlike libm's.
 
 Work is spread over ``jobs`` processes: per controller period, the flights are cut into ``jobs`` tasks at
 gain-set boundaries, each task flown ``chunk`` flights per engine call (memory: the record of
@@ -66,10 +70,17 @@ def unsupported(problem: Problem) -> str | None:
 
 
 def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[Mapping[str, float], Mapping[str, Any]]],
-                chunk: int = DEFAULT_CHUNK) -> np.ndarray:
+                chunk: int = DEFAULT_CHUNK, accel: str = "numpy") -> np.ndarray:
     """METRICS rows ``[len(flights), len(METRICS)]`` of ``(gain_set, sample)`` flights, all at ``control_dt_s``
-    and in one sensing profile."""
-    from ..vector.engine import _group_key, metric_columns, simulate_flights
+    and in one sensing profile, on the batched simulator's ``accel`` implementation ('numpy' or 'numba'; the
+    compiled path flies perfect sensing only, so a sensed profile's flights fly on NumPy)."""
+    from ..vector.accel import flights_function
+    from ..vector.engine import _group_key, metric_columns
+
+    sensors = problem.sensors_of(flights[0][1]) if flights else None
+    if sensors is not None:
+        accel = "numpy"
+    simulate_flights = flights_function(accel)
 
     out = np.empty((len(flights), len(METRICS)))
     dur = problem.scenario.duration_s
@@ -86,9 +97,10 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             out[i] = failed_row(dur)
         else:
             ok.append(i)
+    if accel == "numba":
+        ok = _fly_narrow_fallbacks(problem, flights, built, ok, out)
     v = problem.vehicle
     prof = problem.noise_profile
-    sensors = problem.sensors_of(flights[0][1]) if flights else None
     sim_cdt = problem.attitude_dt_s if problem.output == "attitude" else control_dt_s  # as Problem.fly
     for c0 in range(0, len(ok), chunk):
         part = ok[c0:c0 + chunk]
@@ -96,7 +108,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
         keys = [_group_key(c) for c in ctrls]
         fly = list(part)
         for j, key in enumerate(keys):  # a design flown alone is flown twice (numpy's N = 1 pow; module docstring)
-            if keys.count(key) == 1:
+            if accel == "numpy" and keys.count(key) == 1:
                 fly.append(part[j])
         ctrls = [built[id(flights[i][0])] for i in fly]
         samples = [flights[i][1] for i in fly]
@@ -112,9 +124,34 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
             dt_s=problem.dt_s, control_dt_s=sim_cdt, land_detector=problem.land_detector, escape_m=100.0,
             record_every=1, record_columns=metric_columns(sensors is not None), sensors=sensors)
         for j, i in enumerate(part):
-            m = compute_metrics(scored(res.series(j, scen[j])))
+            m = compute_metrics(scored(res.series(j, scen[j], disturbance=False)))
             out[i] = flight_metrics(m, v.torque_max_flu_nm, dur, not math.isnan(res.diverged_at_s[j]))
     return out
+
+
+def _fly_narrow_fallbacks(problem: Problem, flights, built: dict, ok: list[int], out: np.ndarray) -> list[int]:
+    """On the compiled path: fly with simulate() (``Problem.fly``, the scalar evaluator's flight, rows into
+    ``out``) the flights whose PTFSMC bank has no compiled form (jit_engine.bank_form: Caputo starts; every
+    sumexp bank without them compiles) when their design is flown by fewer than :data:`MIN_BATCH` flights,
+    where the NumPy engine would be slower than simulate() (one batch per α). Returns the flights left for the
+    batched call."""
+    import copy
+
+    from ..vector.engine import _group_key
+    from ..vector.jit_engine import bank_form
+
+    def ctrl(i):
+        return built[id(flights[i][0])]
+
+    fallback = [i for i in ok if hasattr(ctrl(i), "_ops") and bank_form(ctrl(i)._ops) is None]
+    keys = [_group_key(ctrl(i)) for i in fallback]
+    narrow = {i for i, key in zip(fallback, keys) if keys.count(key) < MIN_BATCH}
+    for i in narrow:
+        try:
+            out[i] = problem.fly(copy.deepcopy(ctrl(i)), flights[i][1])
+        except (ValueError, ArithmeticError):  # as Problem.evaluate_one: a failed flight
+            out[i] = failed_row(problem.scenario.duration_s)
+    return [i for i in ok if i not in narrow]
 
 
 _PROBLEM: Problem | None = None
@@ -126,9 +163,9 @@ def _init(problem: Problem) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's: it stops the pool
 
 
-def _task(control_dt_s: float, flights, chunk: int) -> np.ndarray:
+def _task(control_dt_s: float, flights, chunk: int, accel: str) -> np.ndarray:
     assert _PROBLEM is not None
-    return fly_flights(_PROBLEM, control_dt_s, flights, chunk)
+    return fly_flights(_PROBLEM, control_dt_s, flights, chunk, accel)
 
 
 def _split(items: list, parts: int, boundary) -> list[list]:
@@ -148,15 +185,19 @@ def _split(items: list, parts: int, boundary) -> list[list]:
 
 
 class VectorEvaluator(PooledEvaluator):
-    """The evaluator on the batched simulator, over ``jobs`` worker processes (1: in this process). A context
-    manager; the pool lives until :meth:`close`."""
+    """The evaluator on the batched simulator (``accel``: its 'numpy' or 'numba' implementation), over ``jobs``
+    worker processes (1: in this process). A context manager; the pool lives until :meth:`close`."""
 
-    def __init__(self, problem: Problem, jobs: int = 1, chunk: int = DEFAULT_CHUNK):
+    def __init__(self, problem: Problem, jobs: int = 1, chunk: int = DEFAULT_CHUNK, accel: str = "numpy"):
         why = unsupported(problem)
         if why:
             raise ValueError(f"the vector engine cannot fly {why}")
+        self.chunk, self.accel = int(chunk), accel
+        if accel == "numba":  # compiled (or loaded from numba's cache) here, before the workers load it
+            from ..vector.jit_engine import warm_up
+
+            self.jit_s = warm_up()
         super().__init__(problem, jobs, _init)
-        self.chunk = int(chunk)
 
     def evaluate(self, gain_sets: Sequence[Mapping[str, float]], samples: Sequence[Mapping[str, Any]]) -> np.ndarray:
         G, S = len(gain_sets), len(samples)
@@ -174,9 +215,10 @@ class VectorEvaluator(PooledEvaluator):
         gs = [dict(g) for g in gain_sets]
         payload = [(cdt, [(gs[g], samples[s]) for g, s in part]) for cdt, part in tasks]
         if self._pool is None:
-            rows = [fly_flights(self.problem, cdt, fl, self.chunk) for cdt, fl in payload]
+            rows = [fly_flights(self.problem, cdt, fl, self.chunk, self.accel) for cdt, fl in payload]
         else:
-            rows = self._map(_task, [p[0] for p in payload], [p[1] for p in payload], [self.chunk] * len(payload))
+            rows = self._map(_task, [p[0] for p in payload], [p[1] for p in payload], [self.chunk] * len(payload),
+                             [self.accel] * len(payload))
         for (_, part), r in zip(tasks, rows):
             for (g, s), row in zip(part, r):
                 out[g, s] = row
@@ -197,7 +239,10 @@ PTFSMC, whose every α is a batch of 2 flights, 2.0 s against 0.46 s (2 s flight
 
 
 def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int) -> float:
-    """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml)."""
+    """Mean flights per engine batch in a generation of the tune of ``settings`` (config/tuning.yaml).
+
+    The NumPy engine's width (:func:`resolve_engine` does not apply it to the compiled path, which flies every
+    α in one batch)."""
     n = len(problem.space)
     pop = settings["optimiser"]["popsize"] or 4 + int(3 * math.log(n))  # cma's default
     size = settings["sample"]["size"]
@@ -209,11 +254,16 @@ def batch_width(problem: Problem, settings: Mapping[str, Any], jobs: int) -> flo
     return pop * per_kind / tasks_per_period(jobs, kinds)
 
 
-def resolve_engine(problem: Problem, engine: str, width: float | None = None) -> tuple[str, str]:
+def resolve_engine(problem: Problem, engine: str, width: float | None = None,
+                   accel: str = "numpy") -> tuple[str, str]:
     """``(engine name, one-line message)`` for ``--engine`` ``engine`` (:data:`ENGINES`): auto is the vector
     engine wherever :func:`unsupported` has no objection and its batches (``width`` flights, see
-    :func:`batch_width`; None: not known) hold at least :data:`MIN_BATCH` flights, else the scalar one;
-    vector refuses a problem it cannot fly (ConfigError) rather than fly another."""
+    :func:`batch_width`; None: not known) hold at least :data:`MIN_BATCH` flights, else the scalar one; vector
+    refuses a problem it cannot fly (ConfigError) rather than fly another. ``accel``: the vector engine's
+    implementation, named in the message; on the compiled path ('numba') the width rule does not apply: it is
+    faster than simulate() at any width (4.4 against ~50 µs per vehicle-step at N = 1), every α in one batch,
+    and the flights it cannot compile fly on simulate() where their batch would be narrow
+    (:func:`_fly_narrow_fallbacks`), so auto on numba is never slower than the scalar evaluator."""
     from ..config import ConfigError
 
     if engine not in ENGINES:
@@ -221,18 +271,19 @@ def resolve_engine(problem: Problem, engine: str, width: float | None = None) ->
     why = None if engine == "scalar" else unsupported(problem)
     if engine == "vector" and why:
         raise ConfigError(f"--engine vector cannot fly {why}: use --engine scalar")
-    if engine == "auto" and not why and width is not None and width < MIN_BATCH:
+    if engine == "auto" and not why and width is not None and width < MIN_BATCH and accel != "numba":
         why = (f"batches of {width:.3g} flights (the vector engine is faster than simulate() from about "
                f"{MIN_BATCH} flights per batch: raise optimiser.popsize or sample.size, or force --engine vector)")
         return "scalar", f"tune: scalar evaluator (simulate()); the vector engine would fly {why}"
     if engine == "scalar" or why:
         return "scalar", "tune: scalar evaluator (simulate())" + ("" if engine == "scalar" else
                                                                   f"; the vector engine cannot fly {why}")
-    return "vector", "tune: vector evaluator (batched simulator)"
+    return "vector", "tune: vector evaluator (batched simulator" + (", numba)" if accel == "numba" else ")")
 
 
-def make_evaluator(problem: Problem, engine: str, jobs: int):
-    """The evaluator of engine ``engine`` ('vector' or 'scalar', as :func:`resolve_engine` names it)."""
+def make_evaluator(problem: Problem, engine: str, jobs: int, accel: str = "numpy"):
+    """The evaluator of engine ``engine`` ('vector' or 'scalar', as :func:`resolve_engine` names it); ``accel``:
+    the vector engine's implementation."""
     from .evaluate import ScalarEvaluator
 
-    return VectorEvaluator(problem, jobs) if engine == "vector" else ScalarEvaluator(problem, jobs)
+    return VectorEvaluator(problem, jobs, accel=accel) if engine == "vector" else ScalarEvaluator(problem, jobs)

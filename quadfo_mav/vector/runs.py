@@ -15,7 +15,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..metrics import compute_metrics_with_truth
-from .engine import BATCHED_FRACTIONAL_METHODS, metric_columns, simulate_flights
+from .accel import flights_function
+from .engine import BATCHED_FRACTIONAL_METHODS, metric_columns
 
 __all__ = ["run_samples", "run_shard", "unsupported", "DEFAULT_CHUNK"]
 
@@ -24,13 +25,14 @@ DEFAULT_CHUNK = 64
 
 
 def run_samples(exp, controller: str, samples: Sequence[Mapping[str, Any]], chunk: int = DEFAULT_CHUNK,
-                design=None) -> list[dict[str, Any]]:
+                design=None, accel: str = "numpy") -> list[dict[str, Any]]:
     """Metrics of each sampled run of ``controller`` (``exp``: a :class:`quadfo_mav.experiment.Experiment`).
 
     Each sample flies its own true vehicle, start, disturbance, noise seed and sensing regime
     (:func:`quadfo_mav.batch.perturbed`, :func:`~quadfo_mav.batch.sensors_of`); one engine call per sensing
     profile and ``chunk`` flights. ``design``: the controller to fly (default ``exp.build(controller)``, the
-    nominal design)."""
+    nominal design); ``accel``: the simulator's implementation, 'numpy' or 'numba' (:mod:`.accel`; the compiled
+    path flies perfect sensing only, so a sensed profile's flights fly on NumPy)."""
     from ..batch import perturbed, sensors_of
 
     ctrl = exp.build(controller) if design is None else design
@@ -40,12 +42,14 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, Any]], chun
     for profile in dict.fromkeys(r.profile for r in regimes):
         idx = [i for i, r in enumerate(regimes) if r.profile == profile]
         sensors = None if profile == "perfect" else regimes[idx[0]]
+        path = accel if sensors is None else "numpy"
+        simulate_flights = flights_function(path)
         for c0 in range(0, len(idx), chunk):
             part = idx[c0:c0 + chunk]
-            # A batch of one is flown as two: with N = 1 the (3, N) power terms of PTTSMM have the shape of their
-            # (3, 1) exponents, and numpy then takes its contiguous SIMD pow, which rounds unlike libm's pow that
-            # simulate() and every wider batch use (measured: pttsmm run 2 of tests/test_campaign.py's sample).
-            flown = part * 2 if len(part) == 1 else part
+            # A batch of one is flown as two on NumPy: with N = 1 the (3, N) power terms of PTTSMM have the shape
+            # of their (3, 1) exponents, and numpy then takes its contiguous SIMD pow, which rounds unlike libm's
+            # pow that simulate() and every wider batch use (measured: pttsmm run 2 of tests/test_campaign.py).
+            flown = part * 2 if len(part) == 1 and path == "numpy" else part
             truth = [perturbed(exp, samples[i]) for i in flown]
             res = simulate_flights([ctrl] * len(flown), [t[0] for t in truth], exp.scenario,
                                    models=[exp.vehicle] * len(flown),
@@ -56,7 +60,7 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, Any]], chun
                                    record_columns=metric_columns(sensors is not None), sensors=sensors,
                                    meta={"controller": controller})
             for j, i in enumerate(part):
-                m = compute_metrics_with_truth(res.series(j, truth[j][1]))
+                m = compute_metrics_with_truth(res.series(j, truth[j][1], disturbance=False))
                 m["diverged_reason"] = res.reason[j]
                 out[i] = m
     return out
@@ -72,9 +76,9 @@ def unsupported(exp) -> str | None:
     return None
 
 
-def run_shard(exp, shard: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+def run_shard(exp, shard: Sequence[Mapping[str, Any]], accel: str = "numpy") -> list[dict[str, Any]]:
     """The vector engine behind :func:`quadfo_mav.batch.run_shard`'s signature: the shard's flights (one
-    controller per shard, as quadfo_mav.batch cuts them) as one batch."""
+    controller per shard, as quadfo_mav.batch cuts them) as one batch, on the ``accel`` implementation."""
     from ..config import ConfigError
 
     why = unsupported(exp)
@@ -83,6 +87,6 @@ def run_shard(exp, shard: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     for c in dict.fromkeys(f["controller"] for f in shard):
         mine = [f for f in shard if f["controller"] == c]
-        for f, m in zip(mine, run_samples(exp, c, [f["sample"] for f in mine])):
+        for f, m in zip(mine, run_samples(exp, c, [f["sample"] for f in mine], accel=accel)):
             rows.append({"run": f["run"], "controller": c, "sample": f["sample"], "metrics": m})
     return rows
