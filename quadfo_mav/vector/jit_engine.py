@@ -331,7 +331,6 @@ def _bank_layout(ctrls: Sequence[PTFSMC]) -> tuple:
         r, k = t._s.shape[0], t._u.shape[0]
         ng, kk = t._hist.shape[0], t._pq_slot[0].shape[1]
         kb[ti], ngb[ti] = k, ng
-        cols_h = t._hist.shape[1]
         for p in (0, 1):
             W[ti, p, :ng, :r] = t._w_slot[p]
             PQ[ti, p, :k, :kk] = t._pq_slot[p]
