@@ -54,10 +54,10 @@ def test_vector_evaluator_equals_scalar_with_attitude_output(controller):
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
 
 
-@pytest.mark.parametrize("controller", ["pttsmm", "pid"])
-def test_a_sample_over_sensing_profiles_is_scored_on_the_truth_by_both_evaluators(controller):
+@pytest.mark.parametrize("controller, accel", [("pttsmm", "numpy"), ("pid", "numpy"), ("pid", "numba")])
+def test_a_sample_over_sensing_profiles_is_scored_on_the_truth_by_both_evaluators(controller, accel):
     """sample.sensors [perfect, gps]: every (period, profile) pair flown, gps flights on their estimator (scored
-    on the truth), the same rows from both evaluators."""
+    on the truth), the same rows from both evaluators (on the compiled path the gps flights fly on NumPy)."""
     problem, settings = _problem(controller, duration_s=2.0)
     cfg = dict(settings["sample"], sensors=("perfect", "gps"))
     samples = sampling.draw(cfg, 4, seed=5)
@@ -65,7 +65,7 @@ def test_a_sample_over_sensing_profiles_is_scored_on_the_truth_by_both_evaluator
         (0.004, "perfect"), (0.002, "perfect"), (0.004, "gps"), (0.002, "gps")]
     gains = _gain_sets(problem, 2)
     ref = ScalarEvaluator(problem, 1).evaluate(gains, samples)
-    with VectorEvaluator(problem, 2) as ev:
+    with VectorEvaluator(problem, 2, accel=accel) as ev:
         got = ev.evaluate(gains, samples)
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=0.0)
     plain = ScalarEvaluator(problem, 1).evaluate(gains, [dict(s, sensors="perfect") for s in samples])
