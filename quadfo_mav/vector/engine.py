@@ -1171,6 +1171,21 @@ def _merge(parts: list, n: int, wall: float) -> FlightsResult:
                          origin_nwu_m=origin, truth_offset_m=offset)
 
 
+def per_flight_inputs(scenario: Scenario, N: int, disturbance_scale, starts_nwu_m, sensor_noise):
+    """``simulate_flights``' per-flight arguments with their defaults: (the scenario at disturbance scale 1, each
+    flight's disturbance scale (N,), start (N, 3) and 1-σ sensor noise (N, 4): pos, vel, euler, euler rate)."""
+    base = scenario.replace(disturbance_scale=1.0)
+    dscale = scenario.disturbance_scale * (np.ones(N) if disturbance_scale is None else _col(disturbance_scale))
+    if starts_nwu_m is None:
+        starts = np.tile(np.asarray(scenario.start_pos_nwu_m, dtype=float), (N, 1))
+    else:
+        starts = np.asarray(starts_nwu_m, dtype=float).reshape(N, 3)
+    sn = scenario.sensor_noise
+    noise4 = (np.tile([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], (N, 1))
+              if sensor_noise is None else np.asarray(sensor_noise, dtype=float).reshape(N, 4))
+    return base, dscale, starts, noise4
+
+
 def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams], scenario: Scenario, *,
                      models: Sequence[VehicleParams] | None = None, starts_nwu_m: np.ndarray | None = None,
                      disturbance_scale: np.ndarray | None = None, noise_seed: Sequence[int] | None = None,
@@ -1237,15 +1252,7 @@ def simulate_flights(controllers: Sequence[Any], plants: Sequence[VehicleParams]
     n, every = check_steps(dt_s, control_dt_s, duration)
     N = n_flights
     models = [c.vehicle for c in controllers] if models is None else list(models)
-    base = scenario.replace(disturbance_scale=1.0)
-    dscale = scenario.disturbance_scale * (np.ones(N) if disturbance_scale is None else _col(disturbance_scale))
-    if starts_nwu_m is None:
-        starts = np.tile(np.asarray(scenario.start_pos_nwu_m, dtype=float), (N, 1))
-    else:
-        starts = np.asarray(starts_nwu_m, dtype=float).reshape(N, 3)
-    sn = scenario.sensor_noise
-    noise4 = (np.tile([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], (N, 1))
-              if sensor_noise is None else np.asarray(sensor_noise, dtype=float).reshape(N, 4))
+    base, dscale, starts, noise4 = per_flight_inputs(scenario, N, disturbance_scale, starts_nwu_m, sensor_noise)
     seeds = [0] * N if noise_seed is None else [int(s) for s in noise_seed]
     noise = _Noise(seeds, np.repeat(noise4, 3, axis=1))
 

@@ -42,7 +42,8 @@ from ..simulate import _NCOL, check_steps
 from ..state import SAT_ROTOR
 from . import jit_stages as J
 from .engine import (AllocationArrays, FilterArrays, FlightsResult, PIDArrays, PlantArrays, PTTSMMArrays,
-                     ThrustVectorArrays, TorqueLimitArrays, _col, _merge, _References, simulate_flights)
+                     ThrustVectorArrays, TorqueLimitArrays, _col, _merge, _References, per_flight_inputs,
+                     simulate_flights)
 
 __all__ = ["simulate_flights_jit", "unsupported_reason", "warm_up", "check_bank_rounding"]
 
@@ -533,15 +534,7 @@ def simulate_flights_jit(controllers: Sequence[Any], plants: Sequence[VehiclePar
     duration = scenario.duration_s if duration_s is None else duration_s
     n, every = check_steps(dt_s, control_dt_s, duration)
     models = [c.vehicle for c in controllers] if models is None else list(models)
-    base = scenario.replace(disturbance_scale=1.0)
-    dscale = scenario.disturbance_scale * (np.ones(N) if disturbance_scale is None else _col(disturbance_scale))
-    if starts_nwu_m is None:
-        starts = np.tile(np.asarray(scenario.start_pos_nwu_m, dtype=float), (N, 1))
-    else:
-        starts = np.asarray(starts_nwu_m, dtype=float).reshape(N, 3)
-    sn = scenario.sensor_noise
-    noise4 = (np.tile([sn["pos_m"], sn["vel_m_s"], sn["euler_rad"], sn["euler_rate_rad_s"]], (N, 1))
-              if sensor_noise is None else np.asarray(sensor_noise, dtype=float).reshape(N, 4))
+    base, dscale, starts, noise4 = per_flight_inputs(scenario, N, disturbance_scale, starts_nwu_m, sensor_noise)
     scale = np.repeat(noise4, 3, axis=1)
     noisy = bool(np.any(scale > 0.0))
     rngs = [np.random.default_rng(int(s)) for s in ([0] * N if noise_seed is None else noise_seed)]
