@@ -453,7 +453,10 @@ def _resolve(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     if "/" in base or base.endswith((".yaml", ".yml")):
         base_path = path.parent / base  # a path, relative to the file that names it (or absolute)
     else:
-        base_path = config_path("scenarios", base)
+        try:
+            base_path = config_path("scenarios", base)
+        except ConfigError as e:  # the file that names it, and the key
+            raise ConfigError(f"{path}: key 'base' = {base!r} is not allowed: {e}") from None
     return deep_merge(_resolve(base_path, seen + (path.resolve(),)), data)
 
 

@@ -194,6 +194,10 @@ def test_unknown_scenario_and_bad_base(tmp_path):
     f.write_text("base: loop.yaml\nname: loop\n")
     with pytest.raises(ConfigError, match="refers back to itself"):
         load_scenario(str(f))
+    for bad in ("''", "nope"):  # an unknown bundled base names the file that names it, and the key
+        f.write_text(f"base: {bad}\nname: loop\n")
+        with pytest.raises(ConfigError, match=rf"^{f}: key 'base' = '\w*' is not allowed: no scenarios named"):
+            load_scenario(str(f))
     with pytest.raises(ConfigError, match="duration"):
         load_scenario("paper").replace(duration_s=0.0)
 
