@@ -99,6 +99,12 @@ class Experiment:
     def control_period_s(self) -> float:
         return self.dt_s if self.control_dt_s is None else self.control_dt_s
 
+    @property
+    def sim_control_dt_s(self) -> float | None:
+        """The step simulate() calls the controller at: with attitude output every plant step (the autopilot's
+        attitude loop; the outer law keeps its own period inside), else ``control_dt_s``."""
+        return self.dt_s if self.output == "attitude" else self.control_dt_s
+
     def build(self, name: str, scenario: Scenario | None = None):
         """A fresh controller ``name`` for the *nominal* vehicle and scenario (what its designer knows)."""
         from .controllers import build_controller
@@ -125,7 +131,7 @@ class Experiment:
         ctrl = self.build(name) if controller is None else controller
         plant = Plant(self.vehicle if plant_vehicle is None else plant_vehicle)
         return simulate(ctrl, plant, self.scenario if scenario is None else scenario, dt_s=self.dt_s,
-                        control_dt_s=self.dt_s if self.output == "attitude" else self.control_dt_s,
+                        control_dt_s=self.sim_control_dt_s,
                         seed=self.seed if seed is None else seed,
                         alloc_params=self.vehicle, progress=progress, meta={"controller": name},
                         land_detector=self.land_detector, sensors=self.sensors if sensors is None else sensors)

@@ -211,7 +211,7 @@ def regimes(n: int = 64, duration_s: float = 2.0, scalar_flights: int = 2, contr
         _, _, plants, kw = _setup(n)
         ctrl = exp.build(controller)
         sensors = None if profile == "perfect" else exp.sensors
-        cdt = exp.dt_s if output == "attitude" else exp.control_dt_s
+        cdt = exp.sim_control_dt_s
         seeds = list(range(n))
         sc = exp.scenario.replace(duration_s=duration_s)
         c0 = time.process_time()

@@ -82,6 +82,11 @@ class Problem:
         through ``sample.control_dt_s``), else the flight's."""
         return float(s.get("control_dt_s") or self.control_dt_s)
 
+    def sim_control_dt(self, control_dt_s: float) -> float:
+        """The step the simulation calls a controller built for ``control_dt_s`` at: with attitude output
+        ``attitude_dt_s`` (the autopilot's loop, the outer law every ``control_dt_s / attitude_dt_s`` calls)."""
+        return self.attitude_dt_s if self.output == "attitude" else control_dt_s
+
     def build(self, gain_set: Mapping[str, float], control_dt_s: float | None = None):
         """The controller for the nominal vehicle and scenario at ``control_dt_s`` (default the flight's),
         wrapped for attitude output (then the simulation steps it every ``attitude_dt_s``, the autopilot
@@ -102,7 +107,7 @@ class Problem:
     def fly(self, controller, s: Mapping[str, Any]) -> np.ndarray:
         """One flight of ``controller`` (fresh or reset, built for this sample's control period) on sample
         ``s``: its METRICS row."""
-        sim_cdt = self.attitude_dt_s if self.output == "attitude" else self.control_dt_of(s)
+        sim_cdt = self.sim_control_dt(self.control_dt_of(s))
         res = simulate(controller, Plant(sampling.plant_vehicle(self.vehicle, s)),
                        sampling.flight_scenario(self.scenario, s, self.noise_profile), dt_s=self.dt_s,
                        control_dt_s=sim_cdt, seed=int(s["seed"]), alloc_params=self.vehicle,

@@ -101,7 +101,7 @@ def fly_flights(problem: Problem, control_dt_s: float, flights: Sequence[tuple[M
         ok = _fly_narrow_fallbacks(problem, flights, built, ok, out)
     v = problem.vehicle
     prof = problem.noise_profile
-    sim_cdt = problem.attitude_dt_s if problem.output == "attitude" else control_dt_s  # as Problem.fly
+    sim_cdt = problem.sim_control_dt(control_dt_s)
     for c0 in range(0, len(ok), chunk):
         part = ok[c0:c0 + chunk]
         ctrls = [built[id(flights[i][0])] for i in part]

@@ -36,7 +36,6 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, Any]], chun
     from ..batch import perturbed, sensors_of
 
     ctrl = exp.build(controller) if design is None else design
-    cdt = exp.dt_s if exp.output == "attitude" else exp.control_dt_s  # attitude: the autopilot loop every step
     out: list[dict[str, Any] | None] = [None] * len(samples)
     regimes = [sensors_of(exp, s) for s in samples]
     for profile in dict.fromkeys(r.profile for r in regimes):
@@ -56,7 +55,7 @@ def run_samples(exp, controller: str, samples: Sequence[Mapping[str, Any]], chun
                                    starts_nwu_m=np.array([t[1].start_pos_nwu_m for t in truth]),
                                    disturbance_scale=np.array([samples[i]["disturbance"] for i in flown]),
                                    noise_seed=[samples[i]["noise_seed"] for i in flown], dt_s=exp.dt_s,
-                                   control_dt_s=cdt, land_detector=exp.land_detector, record_every=1,
+                                   control_dt_s=exp.sim_control_dt_s, land_detector=exp.land_detector, record_every=1,
                                    record_columns=metric_columns(sensors is not None), sensors=sensors,
                                    meta={"controller": controller})
             for j, i in enumerate(part):
