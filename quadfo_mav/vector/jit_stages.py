@@ -261,6 +261,17 @@ def filter_advance(G, o, sub, F, u0, u1):
 # The bank's state per flight is ExpSum's matrix S transposed, ``S[column, row]``: rows 0..k are the
 # exponentials, then the kk input slots. Column-major because the update runs down the rows of a column.
 @njit(**_JIT)
+def picked_channels(H, pick, npick, hs):
+    """Each channel's value from the history products ``H``: its one or two picked entries (ExpSum.history's
+    gather), into ``hs``."""
+    for c in range(hs.shape[0]):
+        v = H[pick[c, 0, 0], pick[c, 0, 1]]
+        if npick[c] == 2:
+            v = v + H[pick[c, 1, 0], pick[c, 1, 1]]
+        hs[c] = v
+
+
+@njit(**_JIT)
 def bank_history(W, nzr, nnz, pick, npick, gcol, S, slot, H, hs):
     """ExpSum.history into ``hs`` (channels,): per channel its column's group row of ``W[slot] @ S`` (one or two
     entries, summed). ``nzr[p, g, :nnz[p, g]]``: the rows where ``W[p, g]`` is non-zero, ascending (the others
@@ -284,11 +295,7 @@ def bank_history(W, nzr, nnz, pick, npick, gcol, S, slot, H, hs):
             H[g, i1] = a1
             H[g, i2] = a2
             H[g, i3] = a3
-    for c in range(hs.shape[0]):
-        v = H[pick[c, 0, 0], pick[c, 0, 1]]
-        if npick[c] == 2:
-            v = v + H[pick[c, 1, 0], pick[c, 1, 1]]
-        hs[c] = v
+    picked_channels(H, pick, npick, hs)
 
 
 @njit(**_JIT)
@@ -340,11 +347,7 @@ def blas_history(Wf, dims, slot, Sf, pick, npick, hs):
     ``dims`` = (k, kk, R, C, groups)."""
     R, C, ng = dims[2], dims[3], dims[4]
     H = np.dot(Wf[slot, :ng * R].reshape((ng, R)), Sf[:R * C].reshape((R, C)))
-    for c in range(hs.shape[0]):
-        v = H[pick[c, 0, 0], pick[c, 0, 1]]
-        if npick[c] == 2:
-            v = v + H[pick[c, 1, 0], pick[c, 1, 1]]
-        hs[c] = v
+    picked_channels(H, pick, npick, hs)
 
 
 @njit(**_JIT)
